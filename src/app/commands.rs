@@ -1,0 +1,225 @@
+//! Every user action with its name, help text and shortcut, in one table, so that menus, buttons,
+//! hotkeys and the help window cannot disagree.
+
+use egui::{Key, KeyboardShortcut, Modifiers};
+
+/// An action the user can trigger.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Command {
+    /// Open a dataset folder.
+    Open,
+    /// Save the current frame's labels.
+    Save,
+    /// Undo the last gesture.
+    Undo,
+    /// Redo.
+    Redo,
+    /// Redo (alternative shortcut).
+    RedoAlt,
+    /// Previous frame.
+    PrevFrame,
+    /// Previous frame (arrow key).
+    PrevFrameArrow,
+    /// Next frame.
+    NextFrame,
+    /// Next frame (arrow key).
+    NextFrameArrow,
+    /// First frame in the list.
+    FirstFrame,
+    /// Last frame in the list.
+    LastFrame,
+    /// Brush tool.
+    Brush,
+    /// Eraser tool.
+    Eraser,
+    /// Flood-fill tool.
+    Fill,
+    /// Polygon tool.
+    Polygon,
+    /// Smaller brush.
+    BrushSmaller,
+    /// Larger brush.
+    BrushLarger,
+    /// Toggle Overwrite / Preserve.
+    TogglePaintMode,
+    /// Protect or unprotect the selected class.
+    ToggleProtect,
+    /// Fit the image to the panes.
+    Fit,
+    /// One image pixel per screen pixel.
+    ActualSize,
+    /// Toggle outline-only labels.
+    ToggleOutline,
+    /// Switch thermal between 8-bit AGC and raw 16-bit.
+    ToggleThermalSource,
+    /// Fill the polygon being drawn.
+    FinishPolygon,
+    /// Cancel the polygon being drawn.
+    CancelPolygon,
+    /// Remove the polygon's last vertex.
+    RemoveVertex,
+    /// Show the hotkey table.
+    Help,
+}
+
+impl Command {
+    /// Every command, in help-table order.
+    pub const ALL: [Command; 27] = [
+        Command::Open,
+        Command::Save,
+        Command::Undo,
+        Command::Redo,
+        Command::RedoAlt,
+        Command::PrevFrame,
+        Command::PrevFrameArrow,
+        Command::NextFrame,
+        Command::NextFrameArrow,
+        Command::FirstFrame,
+        Command::LastFrame,
+        Command::Brush,
+        Command::Eraser,
+        Command::Fill,
+        Command::Polygon,
+        Command::BrushSmaller,
+        Command::BrushLarger,
+        Command::TogglePaintMode,
+        Command::ToggleProtect,
+        Command::Fit,
+        Command::ActualSize,
+        Command::ToggleOutline,
+        Command::ToggleThermalSource,
+        Command::FinishPolygon,
+        Command::CancelPolygon,
+        Command::RemoveVertex,
+        Command::Help,
+    ];
+
+    /// Short name for menus and buttons.
+    pub fn text(self) -> &'static str {
+        match self {
+            Command::Open => "Open dataset…",
+            Command::Save => "Save",
+            Command::Undo => "Undo",
+            Command::Redo | Command::RedoAlt => "Redo",
+            Command::PrevFrame | Command::PrevFrameArrow => "Previous frame",
+            Command::NextFrame | Command::NextFrameArrow => "Next frame",
+            Command::FirstFrame => "First frame",
+            Command::LastFrame => "Last frame",
+            Command::Brush => "Brush",
+            Command::Eraser => "Eraser",
+            Command::Fill => "Fill",
+            Command::Polygon => "Polygon",
+            Command::BrushSmaller => "Smaller brush",
+            Command::BrushLarger => "Larger brush",
+            Command::TogglePaintMode => "Overwrite / Preserve",
+            Command::ToggleProtect => "Protect selected class",
+            Command::Fit => "Fit",
+            Command::ActualSize => "1:1",
+            Command::ToggleOutline => "Outline only",
+            Command::ToggleThermalSource => "Thermal 8-bit / raw 16-bit",
+            Command::FinishPolygon => "Fill polygon",
+            Command::CancelPolygon => "Cancel polygon",
+            Command::RemoveVertex => "Remove last vertex",
+            Command::Help => "Hotkeys",
+        }
+    }
+
+    /// What it does, for tooltips and the help table.
+    pub fn help(self) -> &'static str {
+        match self {
+            Command::Open => "Open a PST900 or MFNet dataset folder (or drop a folder on the window)",
+            Command::Save => "Save the current frame's labels (atomic; the first original is kept in labels_orig/)",
+            Command::Undo => "Undo the last gesture (stroke, fill or polygon)",
+            Command::Redo | Command::RedoAlt => "Redo the last undone gesture",
+            Command::PrevFrame | Command::PrevFrameArrow => "Go to the previous frame in the list (autosaves)",
+            Command::NextFrame | Command::NextFrameArrow => "Go to the next frame in the list (autosaves)",
+            Command::FirstFrame => "Go to the first frame in the list",
+            Command::LastFrame => "Go to the last frame in the list",
+            Command::Brush => "Paint the selected class with a round brush",
+            Command::Eraser => "Paint background (id 0)",
+            Command::Fill => "Flood-fill the 4-connected region under the cursor",
+            Command::Polygon => "Click vertices, Enter or double-click fills, Esc cancels",
+            Command::BrushSmaller => "Brush radius down",
+            Command::BrushLarger => "Brush radius up",
+            Command::TogglePaintMode => "Overwrite paints over anything; Preserve paints only over background",
+            Command::ToggleProtect => "Protected classes are never painted over or erased",
+            Command::Fit => "Fit the whole frame in the panes",
+            Command::ActualSize => "Zoom to one image pixel per screen pixel",
+            Command::ToggleOutline => "Draw label borders only",
+            Command::ToggleThermalSource => "Show the camera's 8-bit AGC image or the raw 16-bit counts",
+            Command::FinishPolygon => "Fill the polygon being drawn",
+            Command::CancelPolygon => "Drop the polygon being drawn",
+            Command::RemoveVertex => "Remove the polygon's last vertex",
+            Command::Help => "Show this table",
+        }
+    }
+
+    /// Keyboard shortcut.
+    pub fn shortcut(self) -> Option<KeyboardShortcut> {
+        let plain = |k| Some(KeyboardShortcut::new(Modifiers::NONE, k));
+        let cmd = |k| Some(KeyboardShortcut::new(Modifiers::COMMAND, k));
+        match self {
+            Command::Open => cmd(Key::O),
+            Command::Save => cmd(Key::S),
+            Command::Undo => cmd(Key::Z),
+            Command::Redo => Some(KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z)),
+            Command::RedoAlt => cmd(Key::Y),
+            Command::PrevFrame => plain(Key::A),
+            Command::PrevFrameArrow => plain(Key::ArrowLeft),
+            Command::NextFrame => plain(Key::D),
+            Command::NextFrameArrow => plain(Key::ArrowRight),
+            Command::FirstFrame => plain(Key::Home),
+            Command::LastFrame => plain(Key::End),
+            Command::Brush => plain(Key::B),
+            Command::Eraser => plain(Key::E),
+            Command::Fill => plain(Key::G),
+            Command::Polygon => plain(Key::P),
+            Command::BrushSmaller => plain(Key::OpenBracket),
+            Command::BrushLarger => plain(Key::CloseBracket),
+            Command::TogglePaintMode => plain(Key::M),
+            Command::ToggleProtect => plain(Key::R),
+            Command::Fit => plain(Key::F),
+            Command::ActualSize => plain(Key::Z),
+            Command::ToggleOutline => plain(Key::O),
+            Command::ToggleThermalSource => plain(Key::T),
+            Command::FinishPolygon => plain(Key::Enter),
+            Command::CancelPolygon => plain(Key::Escape),
+            Command::RemoveVertex => plain(Key::Backspace),
+            Command::Help => plain(Key::F1),
+        }
+    }
+
+    /// Shortcut as text, e.g. "Ctrl+Shift+Z".
+    pub fn shortcut_text(self) -> String {
+        self.shortcut().map_or_else(String::new, |s| {
+            let mut parts = Vec::new();
+            if s.logical_key == Key::Z && s.modifiers.shift {
+                parts.push("Ctrl+Shift".to_owned());
+            } else if s.modifiers.command {
+                parts.push("Ctrl".to_owned());
+            }
+            parts.push(s.logical_key.name().to_owned());
+            parts.join("+")
+        })
+    }
+
+    /// Commands with modifiers first, so that Ctrl+Shift+Z is matched before Ctrl+Z and Z.
+    pub fn in_match_order() -> impl Iterator<Item = Command> {
+        let mut all = Self::ALL.to_vec();
+        all.sort_by_key(|c| c.shortcut().map_or(0, |s| -(s.modifiers.command as i32 * 2 + s.modifiers.shift as i32)));
+        all.into_iter()
+    }
+}
+
+/// Keys that are held rather than pressed, listed in the help table.
+pub const HELD_KEYS: [(&str, &str); 5] = [
+    ("H (hold)", "Hide labels while held"),
+    ("Space (hold) + drag", "Pan"),
+    ("Middle drag", "Pan"),
+    ("Wheel", "Zoom around the cursor"),
+    ("Right drag (raw 16-bit)", "Window / level: horizontal = width, vertical = level"),
+];
+
+/// Digit keys choose classes.
+pub const DIGIT_KEYS: [Key; 10] =
+    [Key::Num0, Key::Num1, Key::Num2, Key::Num3, Key::Num4, Key::Num5, Key::Num6, Key::Num7, Key::Num8, Key::Num9];

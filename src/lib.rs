@@ -1,0 +1,22 @@
+//! rgbt-label: build and audit RGB-thermal semantic-segmentation datasets.
+//!
+//! Layers: the core modules below never import egui. [`app`] (feature `gui`) is a thin egui front
+//! end that reads core state and sends commands; [`cli`] drives the same core from the terminal.
+//! Errors are `thiserror` enums in the core, each naming the file involved; the app and CLI add
+//! context with `anyhow`.
+
+pub mod cache;
+pub mod classes;
+pub mod cli;
+pub mod dataset;
+pub mod history;
+pub mod overlay;
+pub mod paint;
+pub mod raster;
+pub mod session;
+pub mod settings;
+pub mod synth;
+pub mod thermal;
+
+#[cfg(feature = "gui")]
+pub mod app;

@@ -1,0 +1,196 @@
+//! Preferences that persist between runs: last dataset and frame, view and tool settings.
+//! Stored as pretty JSON in the user's config folder; every field has a default so that files from
+//! older versions still load.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::paint::PaintMode;
+use crate::thermal::Palette;
+
+/// Which image a pane shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum PaneContent {
+    /// Colour image.
+    #[default]
+    Rgb,
+    /// Thermal (8-bit AGC or raw 16-bit, per the thermal source).
+    Thermal,
+    /// Labels over the colour image.
+    LabelsOverRgb,
+    /// Labels over thermal.
+    LabelsOverThermal,
+    /// Thermal blended over colour with the blend slider.
+    ThermalOverRgb,
+}
+
+impl PaneContent {
+    /// Every choice, in menu order.
+    pub const ALL: [PaneContent; 5] = [
+        PaneContent::Rgb,
+        PaneContent::Thermal,
+        PaneContent::LabelsOverRgb,
+        PaneContent::LabelsOverThermal,
+        PaneContent::ThermalOverRgb,
+    ];
+
+    /// Menu label.
+    pub fn label(self) -> &'static str {
+        match self {
+            PaneContent::Rgb => "RGB",
+            PaneContent::Thermal => "Thermal",
+            PaneContent::LabelsOverRgb => "Labels over RGB",
+            PaneContent::LabelsOverThermal => "Labels over thermal",
+            PaneContent::ThermalOverRgb => "Thermal over RGB",
+        }
+    }
+}
+
+/// Which thermal data the thermal panes show.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ThermalSource {
+    /// The camera's 8-bit AGC image (`thermal/`).
+    #[default]
+    Agc8,
+    /// Raw 16-bit counts (`thermal_raw/`) through a percentile stretch or window.
+    Raw16,
+}
+
+/// Persisted preferences.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Settings {
+    /// Dataset opened last.
+    pub last_dataset: Option<PathBuf>,
+    /// Frame name shown last.
+    pub last_frame: Option<String>,
+    /// Number of panes shown (1..=3).
+    pub pane_count: usize,
+    /// What each pane shows.
+    pub panes: [PaneContent; 3],
+    /// Thermal palette.
+    pub palette: Palette,
+    /// 8-bit or raw thermal.
+    pub thermal_source: ThermalSource,
+    /// Lower percentile of the 16-bit stretch.
+    pub stretch_low_pct: f32,
+    /// Upper percentile of the 16-bit stretch.
+    pub stretch_high_pct: f32,
+    /// Show holes filled (display only).
+    pub fill_holes: bool,
+    /// Label fill opacity.
+    pub label_opacity: f32,
+    /// Draw label outlines only.
+    pub outline_only: bool,
+    /// Opacity of thermal over RGB.
+    pub thermal_blend: f32,
+    /// Brush radius in image pixels.
+    pub brush_radius: f32,
+    /// Paint mode.
+    pub paint_mode: PaintMode,
+    /// Save automatically when leaving a frame with unsaved changes.
+    pub autosave: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            last_dataset: None,
+            last_frame: None,
+            pane_count: 3,
+            panes: [PaneContent::Rgb, PaneContent::Thermal, PaneContent::LabelsOverRgb],
+            palette: Palette::Ironbow,
+            thermal_source: ThermalSource::Agc8,
+            stretch_low_pct: 1.0,
+            stretch_high_pct: 99.0,
+            fill_holes: false,
+            label_opacity: 0.5,
+            outline_only: false,
+            thermal_blend: 0.5,
+            brush_radius: 8.0,
+            paint_mode: PaintMode::Overwrite,
+            autosave: true,
+        }
+    }
+}
+
+/// Errors reading or writing the settings file.
+#[derive(Debug, thiserror::Error)]
+pub enum SettingsError {
+    /// Read or write failed.
+    #[error("cannot access settings {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid settings JSON.
+    #[error("malformed settings {path}: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// Parser error.
+        source: serde_json::Error,
+    },
+}
+
+impl Settings {
+    /// The settings file: `$RGBT_LABEL_CONFIG_DIR/settings.json`, else
+    /// `$XDG_CONFIG_HOME/rgbt-label/settings.json`, else `~/.config/rgbt-label/settings.json`.
+    pub fn default_path() -> PathBuf {
+        let dir = std::env::var_os("RGBT_LABEL_CONFIG_DIR")
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("XDG_CONFIG_HOME").map(|d| PathBuf::from(d).join("rgbt-label")))
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config").join("rgbt-label")))
+            .unwrap_or_else(|| PathBuf::from(".rgbt-label"));
+        dir.join("settings.json")
+    }
+
+    /// Loads settings; a missing file gives the defaults.
+    pub fn load(path: &Path) -> Result<Self, SettingsError> {
+        match std::fs::read_to_string(path) {
+            Ok(text) => {
+                serde_json::from_str(&text).map_err(|source| SettingsError::Json { path: path.to_owned(), source })
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Self::default()),
+            Err(source) => Err(SettingsError::Io { path: path.to_owned(), source }),
+        }
+    }
+
+    /// Saves settings atomically, creating the folder.
+    pub fn save(&self, path: &Path) -> Result<(), SettingsError> {
+        let io = |source| SettingsError::Io { path: path.to_owned(), source };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|source| SettingsError::Json { path: path.to_owned(), source })?;
+        crate::raster::write_atomic(path, |out| std::io::Write::write_all(out, text.as_bytes())).map_err(|e| match e {
+            crate::raster::RasterError::Write { source, .. } => io(source),
+            other => io(std::io::Error::other(other.to_string())),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_old_files_load_with_defaults() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/settings.json");
+        assert_eq!(Settings::load(&path).unwrap(), Settings::default());
+        let s = Settings { brush_radius: 21.0, last_frame: Some("x".into()), ..Default::default() };
+        s.save(&path).unwrap();
+        assert_eq!(Settings::load(&path).unwrap(), s);
+        std::fs::write(&path, r#"{"brush_radius": 3.0}"#).unwrap();
+        let old = Settings::load(&path).unwrap();
+        assert_eq!(old.brush_radius, 3.0);
+        assert_eq!(old.pane_count, 3);
+        std::fs::write(&path, "{").unwrap();
+        assert!(Settings::load(&path).unwrap_err().to_string().contains("settings.json"));
+    }
+}
