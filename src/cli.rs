@@ -52,6 +52,9 @@ pub enum Command {
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
+        /// Also decode every image (slower): finds corrupt pixels data and label ids outside the class set.
+        #[arg(long)]
+        decode: bool,
     },
 }
 
@@ -108,9 +111,12 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             );
             Ok(Outcome::Done)
         }
-        Some(Command::Info { path, json }) => {
+        Some(Command::Info { path, json, decode }) => {
             let dataset = Dataset::open(&path).with_context(|| format!("cannot open dataset {}", path.display()))?;
-            let info = DatasetInfo::gather(&dataset);
+            let mut info = DatasetInfo::gather(&dataset);
+            if decode {
+                info.add_decode_problems(&dataset);
+            }
             if json {
                 println!("{}", serde_json::to_string_pretty(&info)?);
             } else {

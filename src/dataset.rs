@@ -233,7 +233,9 @@ fn list_pngs(dir: &Path) -> Result<BTreeMap<String, PathBuf>, DatasetError> {
 
 /// A PST900 split has at least one image folder (`labels/` alone also occurs in MFNet roots).
 fn is_pst_split(dir: &Path) -> bool {
-    [Modality::Rgb, Modality::Thermal, Modality::ThermalRaw, Modality::Depth].iter().any(|m| dir.join(m.folder()).exists())
+    [Modality::Rgb, Modality::Thermal, Modality::ThermalRaw, Modality::Depth]
+        .iter()
+        .any(|m| dir.join(m.folder()).exists())
 }
 
 /// Whether new files can be created in `dir` (or, if it does not exist yet, its parent).
@@ -702,6 +704,21 @@ impl DatasetInfo {
             read_only: dataset.is_read_only(),
             warnings: dataset.warnings().to_vec(),
             problems,
+        }
+    }
+
+    /// Decodes every frame (in parallel) and adds the failures that headers alone cannot show:
+    /// corrupt pixel data and label ids outside the class set.
+    pub fn add_decode_problems(&mut self, dataset: &Dataset) {
+        use rayon::prelude::*;
+        let failures: Vec<String> = (0..dataset.frames().len())
+            .into_par_iter()
+            .filter_map(|i| dataset.load_frame(i).err().map(|e| e.to_string()))
+            .collect();
+        for f in failures {
+            if !self.problems.contains(&f) {
+                self.problems.push(f);
+            }
         }
     }
 }

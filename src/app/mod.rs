@@ -536,7 +536,7 @@ impl WorkbenchApp {
         egui::Panel::bottom("status").show(ui, |ui| {
             if let Some(err) = self.error.clone() {
                 ui.horizontal(|ui| {
-                    ui.colored_label(Color32::from_rgb(255, 120, 100), format!("⚠ {err}"));
+                    ui.colored_label(Color32::from_rgb(255, 120, 100), format!("Error: {err}"));
                     if ui.small_button("Dismiss").clicked() {
                         self.error = None;
                     }
@@ -590,11 +590,11 @@ impl WorkbenchApp {
             return;
         };
         ui.heading(wb.dataset().name());
-        ui.label(format!("{} · {} frames", wb.dataset().format().name(), wb.dataset().frames().len()));
+        ui.label(format!("{}, {} frames", wb.dataset().format().name(), wb.dataset().frames().len()));
         let splits = wb.dataset().splits().to_vec();
         let warnings = wb.dataset().warnings().to_vec();
         ui.horizontal(|ui| {
-            egui::ComboBox::from_id_salt("split-filter")
+            egui::ComboBox::new("split-filter", "split")
                 .selected_text(self.filter_split.clone().unwrap_or_else(|| "all splits".into()))
                 .show_ui(ui, |ui| {
                     ui.selectable_value(&mut self.filter_split, None, "all splits");
@@ -605,7 +605,7 @@ impl WorkbenchApp {
             ui.add(egui::TextEdit::singleline(&mut self.filter_text).hint_text("filter names").desired_width(110.0));
         });
         if !warnings.is_empty() {
-            ui.collapsing(format!("⚠ {} warnings", warnings.len()), |ui| {
+            ui.collapsing(format!("{} warnings", warnings.len()), |ui| {
                 egui::ScrollArea::vertical().id_salt("warnings").max_height(120.0).show(ui, |ui| {
                     for w in &warnings {
                         ui.label(w);
@@ -626,10 +626,16 @@ impl WorkbenchApp {
             |ui, range| {
                 for &i in &visible[range] {
                     let f = &wb.dataset().frames()[i];
-                    let dirty = if wb.is_frame_dirty(i) { "● " } else { "" };
-                    let mark = if f.labelled { "✔" } else { "·" };
-                    let text = format!("{dirty}{mark} {}  [{}]", f.name, f.split);
-                    let response = ui.selectable_label(current == Some(i), text);
+                    let dirty = if wb.is_frame_dirty(i) { "* " } else { "" };
+                    let response = ui
+                        .horizontal(|ui| {
+                            // Green dot: a label file exists; grey: unlabelled (starts as background).
+                            let (dot, _) = ui.allocate_exact_size(Vec2::splat(10.0), Sense::hover());
+                            let color = if f.labelled { Color32::from_rgb(90, 200, 90) } else { Color32::from_gray(90) };
+                            ui.painter().circle_filled(dot.center(), 4.0, color);
+                            ui.selectable_label(current == Some(i), format!("{dirty}{}  ({})", f.name, f.split))
+                        })
+                        .inner;
                     if current == Some(i) && self.fit_pending {
                         response.scroll_to_me(None);
                     }
@@ -694,7 +700,7 @@ impl WorkbenchApp {
                         self.class = c.id;
                     }
                     let lock = &mut self.protected[c.id as usize];
-                    ui.toggle_value(lock, if *lock { "🔒" } else { "🔓" })
+                    ui.toggle_value(lock, "protect")
                         .on_hover_text(format!("Protect {}: never painted over or erased (R)", c.name));
                 });
             }
@@ -830,7 +836,7 @@ impl WorkbenchApp {
             let rect = Rect::from_min_max(Pos2::new(x0, full.top() + header), Pos2::new(x0 + pane_w, full.bottom()));
             let mut content = self.settings.panes[i];
             ui.scope_builder(egui::UiBuilder::new().max_rect(header_rect), |ui| {
-                egui::ComboBox::from_id_salt(("pane", i)).selected_text(content.label()).show_ui(ui, |ui| {
+                egui::ComboBox::new(("pane", i), format!("pane {}", i + 1)).selected_text(content.label()).show_ui(ui, |ui| {
                     for c in PaneContent::ALL {
                         ui.selectable_value(&mut content, c, c.label());
                     }
@@ -1083,7 +1089,7 @@ impl WorkbenchApp {
                 if !matches!(pending, Pending::Quit)
                     && ui
                         .button("Keep in memory")
-                        .on_hover_text("Keep the edits without saving; the frame stays marked ●")
+                        .on_hover_text("Keep the edits without saving; the frame stays marked *")
                         .clicked()
                 {
                     choice = Some("keep");

@@ -1,0 +1,298 @@
+//! egui_kittest tests that drive the real app: open a generated dataset, drag to paint, undo,
+//! polygon fill, fill, save, autosave on frame change, error frames.
+#![cfg(feature = "gui")]
+
+use std::path::PathBuf;
+
+use egui::{Key, Modifiers, Pos2, Vec2};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use rgbt_label::app::WorkbenchApp;
+use rgbt_label::raster;
+use rgbt_label::synth::{SynthOptions, generate};
+
+struct Fixture {
+    _dir: tempfile::TempDir,
+    root: PathBuf,
+    config: PathBuf,
+}
+
+fn fixture() -> Fixture {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    generate(&root, &SynthOptions { frames: 3, width: 320, height: 180, seed: 11 }).unwrap();
+    let config = dir.path().join("config/settings.json");
+    Fixture { root, config, _dir: dir }
+}
+
+fn harness(f: &Fixture) -> Harness<'static, WorkbenchApp> {
+    let app = WorkbenchApp::new(f.config.clone(), Some(f.root.clone()), None);
+    let mut h = Harness::builder().with_size(Vec2::new(1500.0, 800.0)).build_ui_state(
+        |ui, app: &mut WorkbenchApp| {
+            app.logic(&ui.ctx().clone());
+            app.ui(ui);
+        },
+        app,
+    );
+    h.run_steps(3);
+    h
+}
+
+/// Screen position of image pixel `(x, y)` (its centre) in the pane with this label.
+fn screen_of(h: &Harness<'_, WorkbenchApp>, pane: &str, x: f32, y: f32) -> Pos2 {
+    let rect = h.get_by_label(pane).rect();
+    h.state().view().screen_from_image(rect, Vec2::new(x + 0.5, y + 0.5))
+}
+
+fn label_at(h: &Harness<'_, WorkbenchApp>, x: i64, y: i64) -> u8 {
+    h.state().workbench().unwrap().current().unwrap().labels().get(x, y).unwrap()
+}
+
+fn drag(h: &mut Harness<'_, WorkbenchApp>, points: &[Pos2]) {
+    h.hover_at(points[0]);
+    h.run_steps(1);
+    h.drag_at(points[0]);
+    h.run_steps(1);
+    for &p in &points[1..] {
+        h.hover_at(p);
+        h.run_steps(1);
+    }
+    h.drop_at(*points.last().unwrap());
+    h.run_steps(2);
+}
+
+
+/// Drags through image pixels in the named pane.
+fn drag_image(h: &mut Harness<'_, WorkbenchApp>, pane: &str, points: &[(f32, f32)]) {
+    let screen: Vec<Pos2> = points.iter().map(|&(x, y)| screen_of(h, pane, x, y)).collect();
+    drag(h, &screen);
+}
+
+/// Clicks an image pixel in the named pane.
+fn click_image(h: &mut Harness<'_, WorkbenchApp>, pane: &str, x: f32, y: f32) {
+    drag_image(h, pane, &[(x, y)]);
+}
+
+fn frame_label_file(_f: &Fixture, h: &Harness<'_, WorkbenchApp>, index: usize) -> PathBuf {
+    h.state().workbench().unwrap().dataset().frames()[index].label_path.clone()
+}
+
+fn clear_labels(h: &mut Harness<'_, WorkbenchApp>) {
+    // Start from an all-background frame so that painted pixels are unambiguous.
+    let s = h.state_mut().workbench_mut().unwrap().current_mut().unwrap();
+    let rule = rgbt_label::paint::PaintRule::default();
+    let (w, hgt) = s.labels().size();
+    s.polygon(&[(0.0, 0.0), (w as f32, 0.0), (w as f32, hgt as f32), (0.0, hgt as f32)], 0, &rule);
+    h.run_steps(2);
+}
+
+#[test]
+fn drag_in_rgb_pane_paints_and_undo_restores() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    let before = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    h.key_press(Key::Num2);
+    h.run_steps(1);
+    assert_eq!(h.state().class(), 2);
+    let a = screen_of(&h, "RGB pane", 60.0, 90.0);
+    let b = screen_of(&h, "RGB pane", 200.0, 90.0);
+    drag(&mut h, &[a, Pos2::new((a.x + b.x) / 2.0, a.y), b]);
+    for x in [60, 100, 130, 170, 200] {
+        assert_eq!(label_at(&h, x, 90), 2, "pixel ({x}, 90) painted");
+    }
+    assert_eq!(label_at(&h, 130, 10), 0, "far from the stroke stays background");
+    assert!(h.state().window_title().ends_with('●'), "{}", h.state().window_title());
+    let session = h.state().workbench().unwrap().current().unwrap();
+    let undo_steps = session.history().undo_len();
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    let session = h.state().workbench().unwrap().current().unwrap();
+    assert_eq!(session.history().undo_len(), undo_steps - 1, "one drag is one undo step");
+    assert_eq!(session.labels(), &before);
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    h.run_steps(2);
+    assert_eq!(label_at(&h, 130, 90), 2, "redo");
+}
+
+#[test]
+fn stroke_in_thermal_pane_lands_on_the_same_label_pixels() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    h.key_press(Key::Num4);
+    let a = screen_of(&h, "Thermal pane", 40.0, 40.0);
+    let b = screen_of(&h, "Thermal pane", 90.0, 40.0);
+    drag(&mut h, &[a, b]);
+    assert_eq!(label_at(&h, 40, 40), 4);
+    assert_eq!(label_at(&h, 90, 40), 4);
+}
+
+#[test]
+fn polygon_fill_with_enter() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    h.key_press(Key::P);
+    h.key_press(Key::Num3);
+    h.run_steps(1);
+    for (x, y) in [(100.0, 40.0), (200.0, 40.0), (200.0, 120.0), (100.0, 120.0)] {
+        click_image(&mut h, "Labels over RGB pane", x, y);
+    }
+    assert_eq!(label_at(&h, 150, 80), 0, "nothing filled before Enter");
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    assert_eq!(label_at(&h, 150, 80), 3);
+    assert_eq!(label_at(&h, 101, 41), 3);
+    assert_eq!(label_at(&h, 90, 80), 0);
+    assert_eq!(label_at(&h, 210, 80), 0);
+    // Esc cancels a polygon in progress.
+    click_image(&mut h, "Labels over RGB pane", 10.0, 10.0);
+    click_image(&mut h, "Labels over RGB pane", 60.0, 10.0);
+    click_image(&mut h, "Labels over RGB pane", 60.0, 30.0);
+    h.key_press(Key::Escape);
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    assert_eq!(label_at(&h, 50, 15), 0);
+}
+
+#[test]
+fn fill_tool_and_class_picker_buttons() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    h.get_by_label("Fill (G)").click();
+    h.run_steps(1);
+    h.get_by_label("2 backpack").click();
+    h.run_steps(1);
+    assert_eq!(h.state().class(), 2);
+    click_image(&mut h, "RGB pane", 150.0, 90.0);
+    let labels = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    assert!(labels.pixels().iter().all(|&v| v == 2), "fill of an all-background frame covers it");
+}
+
+#[test]
+fn protected_class_is_not_painted_over() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    h.key_press(Key::Num1);
+    drag_image(&mut h, "RGB pane", &[(50.0, 50.0), (120.0, 50.0)]);
+    assert_eq!(label_at(&h, 80, 50), 1);
+    h.key_press(Key::R); // protect class 1
+    h.key_press(Key::Num3);
+    h.run_steps(1);
+    drag_image(&mut h, "RGB pane", &[(80.0, 30.0), (80.0, 70.0)]);
+    assert_eq!(label_at(&h, 80, 50), 1, "protected pixel kept");
+    assert_eq!(label_at(&h, 80, 35), 3, "background around it painted");
+}
+
+#[test]
+fn ctrl_s_saves_a_png_and_clears_the_mark() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    h.key_press(Key::Num4);
+    drag_image(&mut h, "RGB pane", &[(30.0, 30.0), (90.0, 30.0)]);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(2);
+    let path = frame_label_file(&f, &h, 0);
+    let saved = raster::read_gray8(&path).unwrap();
+    assert_eq!(saved.get(60, 30), Some(4));
+    assert_eq!(&saved, h.state().workbench().unwrap().current().unwrap().labels());
+    assert!(!h.state().window_title().ends_with('●'));
+    assert!(h.state().status().starts_with("Saved"), "{}", h.state().status());
+    // The pre-existing ground truth was kept once.
+    let original = path.parent().unwrap().parent().unwrap().join("labels_orig").join(path.file_name().unwrap());
+    assert!(original.exists());
+}
+
+#[test]
+fn switching_frames_autosaves_and_keys_navigate() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    h.key_press(Key::Num2);
+    drag_image(&mut h, "RGB pane", &[(30.0, 100.0), (90.0, 100.0)]);
+    let painted = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    h.key_press(Key::D);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(1));
+    let on_disk = raster::read_gray8(&frame_label_file(&f, &h, 0)).unwrap();
+    assert_eq!(on_disk, painted, "leaving the frame saved it");
+    h.key_press(Key::End);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(2));
+    h.key_press(Key::A);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(1));
+    h.key_press(Key::Home);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(0));
+    assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &painted, "reopened from disk");
+}
+
+#[test]
+fn without_autosave_leaving_asks_and_keep_in_memory_keeps_edits() {
+    let f = fixture();
+    let mut h = harness(&f);
+    h.state_mut().settings_mut().autosave = false;
+    clear_labels(&mut h);
+    let label_file = frame_label_file(&f, &h, 0);
+    let on_disk_before = std::fs::read(&label_file).unwrap();
+    h.key_press(Key::D);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(0), "did not leave yet");
+    h.get_by_label("Keep in memory").click();
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(1));
+    assert_eq!(std::fs::read(&label_file).unwrap(), on_disk_before, "not saved");
+    assert!(h.state().workbench().unwrap().is_frame_dirty(0), "kept in memory");
+    assert!(h.state().window_title().ends_with('●'));
+}
+
+#[test]
+fn a_broken_frame_shows_its_error_and_the_rest_keeps_working() {
+    let f = fixture();
+    let broken = {
+        let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+        d.frames()[1].rgb.clone().unwrap()
+    };
+    let bytes = std::fs::read(&broken).unwrap();
+    std::fs::write(&broken, &bytes[..bytes.len() / 3]).unwrap();
+    let mut h = harness(&f);
+    h.key_press(Key::D);
+    h.run_steps(2);
+    let err = h.state().workbench().unwrap().current_error().unwrap().to_owned();
+    assert!(err.contains(&*broken.file_name().unwrap().to_string_lossy()), "{err}");
+    h.key_press(Key::D);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(2));
+    assert!(h.state().workbench().unwrap().current().is_some());
+}
+
+#[test]
+fn view_is_shared_and_wheel_zooms_around_the_cursor() {
+    let f = fixture();
+    let mut h = harness(&f);
+    let rect = h.get_by_label("RGB pane").rect();
+    let anchor = rect.center() + Vec2::new(40.0, 20.0);
+    let before = h.state().view();
+    let under = before.image_from_screen(rect, anchor);
+    h.hover_at(anchor);
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: Vec2::new(0.0, 120.0),
+        phase: egui::TouchPhase::Move,
+        modifiers: Modifiers::NONE,
+        source: egui::MouseWheelSource::Wheel,
+    });
+    h.run_steps(20);
+    let after = h.state().view();
+    assert!(after.zoom > before.zoom * 1.2, "zoomed in: {} -> {}", before.zoom, after.zoom);
+    let still = after.image_from_screen(rect, anchor);
+    assert!((still - under).length() < 1.0, "point under the cursor stays: {under:?} vs {still:?}");
+    h.key_press(Key::F);
+    h.run_steps(2);
+    assert!((h.state().view().zoom - before.zoom).abs() < 1e-3, "fit restores");
+}
