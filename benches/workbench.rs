@@ -1,1 +1,173 @@
-fn main() {}
+//! Benchmarks of the annotator's hot paths at PST900's 1280x720 (targets in docs/PERFORMANCE.md).
+
+use std::hint::black_box;
+use std::path::Path;
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use rgbt_label::classes::ClassSet;
+use rgbt_label::dataset::Dataset;
+use rgbt_label::overlay::{OverlayStyle, composite_labels, rgb_to_rgba};
+use rgbt_label::paint::{Gesture, PaintRule, PixelRect, brush_dab, flood_fill};
+use rgbt_label::raster::{self, Plane};
+use rgbt_label::session::{BrushParams, FrameSession};
+use rgbt_label::synth::{SynthOptions, generate, synth_frame};
+use rgbt_label::thermal::{Palette, ThermalStyle, percentile_window, render_gray16};
+
+const W: u32 = 1280;
+const H: u32 = 720;
+
+fn painting(c: &mut Criterion) {
+    let frame = synth_frame(W, H, 1, 0);
+    let mut base = vec![0u8; (W * H * 4) as usize];
+    rgb_to_rgba(&frame.rgb, &mut base);
+    let colors = ClassSet::pst900().color_table();
+    let style = OverlayStyle::default();
+    let rule = PaintRule::default();
+
+    c.bench_function("brush dab r16 + overlay update", |b| {
+        let mut labels = frame.labels.clone();
+        let mut out = base.clone();
+        let mut g = Gesture::new(&labels);
+        let mut i = 0u32;
+        b.iter(|| {
+            i = (i + 7) % 1200;
+            let rect =
+                brush_dab(&mut labels, &mut g, (40.0 + i as f32, 360.0), 16.0, (i % 4 + 1) as u8, &rule).unwrap();
+            composite_labels(&base, &labels, &colors, &style, rect, &mut out);
+            black_box(&out);
+        });
+    });
+
+    c.bench_function("stroke of 120 dabs + overlay updates", |b| {
+        let data = std::sync::Arc::new(rgbt_label::dataset::FrameData {
+            rgb: Some(frame.rgb.clone()),
+            thermal: None,
+            thermal_raw: None,
+            depth: None,
+            labels: frame.labels.clone(),
+            width: W,
+            height: H,
+        });
+        let brush = BrushParams { radius: 16.0, class: 2, rule: rule.clone() };
+        b.iter_batched(
+            || (FrameSession::new(0, data.clone()), base.clone()),
+            |(mut s, mut out)| {
+                s.begin_stroke((100.0, 200.0), &brush);
+                for k in 1..120 {
+                    // 4 px apart: one dab per step, as a quick drag delivers them.
+                    s.continue_stroke((100.0 + k as f32 * 4.0, 200.0 + (k as f32 * 0.1).sin() * 80.0), &brush);
+                    if let Some(rect) = s.take_changed() {
+                        composite_labels(&base, s.labels(), &colors, &style, rect, &mut out);
+                    }
+                }
+                s.end_stroke();
+                black_box((s, out))
+            },
+            BatchSize::LargeInput,
+        );
+    });
+
+    // Half the frame is one background region, walled off by a column of class 1.
+    let mut walled = Plane::filled(W, H, 0u8);
+    for y in 0..H {
+        walled.pixels_mut()[(y * W + W / 2) as usize] = 1;
+    }
+    c.bench_function("flood fill half frame", |b| {
+        b.iter_batched(
+            || walled.clone(),
+            |mut l| {
+                let mut g = Gesture::new(&l);
+                flood_fill(&mut l, &mut g, (10, 10), 2, &rule);
+                black_box(g.finish(&l))
+            },
+            BatchSize::LargeInput,
+        );
+    });
+    let mut filled = walled.clone();
+    let mut g = Gesture::new(&filled);
+    flood_fill(&mut filled, &mut g, (10, 10), 2, &rule);
+    let edit = g.finish(&filled).unwrap();
+    c.bench_function("undo of half-frame fill", |b| {
+        let mut l = filled.clone();
+        b.iter(|| {
+            edit.undo(&mut l);
+            edit.redo(&mut l);
+            black_box(&l);
+        });
+    });
+
+    c.bench_function("full overlay composite", |b| {
+        let mut out = base.clone();
+        b.iter(|| composite_labels(&base, &frame.labels, &colors, &style, PixelRect::full(W, H), black_box(&mut out)));
+    });
+    let outline = OverlayStyle { outline_only: true, ..style };
+    c.bench_function("full overlay composite, outline", |b| {
+        let mut out = base.clone();
+        b.iter(|| {
+            composite_labels(&base, &frame.labels, &colors, &outline, PixelRect::full(W, H), black_box(&mut out))
+        });
+    });
+
+    c.bench_function("16-bit percentile stretch + palette", |b| {
+        let mut out = vec![0u8; (W * H * 4) as usize];
+        let style = ThermalStyle { palette: Palette::Ironbow, ..Default::default() };
+        b.iter(|| {
+            let window = percentile_window(&frame.thermal_raw, 1.0, 99.0).unwrap();
+            render_gray16(&frame.thermal_raw, window, &style, &mut out);
+            black_box(&out);
+        });
+    });
+}
+
+fn io(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    generate(&root, &SynthOptions { frames: 1, width: W, height: H, seed: 1 }).unwrap();
+    let dataset = Dataset::open(&root).unwrap();
+    let entry = dataset.frames()[0].clone();
+    let mut group = c.benchmark_group("open frame");
+    group.sample_size(30);
+    group.bench_function("rgb+thermal+raw+depth+labels, parallel decode", |b| {
+        b.iter(|| black_box(dataset.load_frame(0).unwrap()))
+    });
+    group.bench_function("rgb+thermal+raw+labels, sequential PNG decode only", |b| {
+        b.iter(|| {
+            black_box(raster::read_rgb8(entry.rgb.as_ref().unwrap()).unwrap());
+            black_box(raster::read_gray8(entry.thermal.as_ref().unwrap()).unwrap());
+            black_box(raster::read_gray16(entry.thermal_raw.as_ref().unwrap()).unwrap());
+            black_box(raster::read_labels(&entry.label_path, 4).unwrap());
+        })
+    });
+    group.bench_function("rgb PNG decode", |b| {
+        b.iter(|| black_box(raster::read_rgb8(entry.rgb.as_ref().unwrap()).unwrap()))
+    });
+    group.finish();
+
+    let big = dir.path().join("big");
+    make_index_only_dataset(&big, 10_000);
+    let mut group = c.benchmark_group("index");
+    group.sample_size(10);
+    group.bench_function("open 10,000-frame PST900 dataset", |b| b.iter(|| black_box(Dataset::open(&big).unwrap())));
+    group.finish();
+}
+
+/// 10,000 frames x 5 modalities of tiny valid PNGs: opening lists files and never decodes them.
+fn make_index_only_dataset(root: &Path, frames: usize) {
+    let tiny = root.join("tiny.png");
+    std::fs::create_dir_all(root).unwrap();
+    raster::save_gray8(&tiny, &Plane::filled(1, 1, 0)).unwrap();
+    let bytes = std::fs::read(&tiny).unwrap();
+    std::fs::remove_file(&tiny).unwrap();
+    for (split, n) in [("train", frames * 2 / 3), ("test", frames - frames * 2 / 3)] {
+        for folder in ["rgb", "thermal", "thermal_raw", "depth", "labels"] {
+            let d = root.join(split).join(folder);
+            std::fs::create_dir_all(&d).unwrap();
+            for i in 0..n {
+                std::fs::write(d.join(format!("31_bag1a_rect_rgb_frame{i:010}.png")), &bytes).unwrap();
+            }
+        }
+    }
+}
+
+criterion_group!(benches, painting, io);
+criterion_main!(benches);

@@ -618,7 +618,8 @@ pub fn load_entry(entry: &FrameEntry, format: Format, classes: &ClassSet) -> Res
     let thermal = thermal?.or(alpha_thermal);
     let (raw, depth, labels) = (raw?, depth?, labels?);
     let thermal_path = entry.thermal.as_ref().or(entry.rgb.as_ref());
-    let sized: [(Option<&PathBuf>, Option<(u32, u32)>); 5] = [
+    type Sized<'a> = (Option<&'a PathBuf>, Option<(u32, u32)>);
+    let sized: [Sized; 5] = [
         (entry.rgb.as_ref(), rgb.as_ref().map(Plane::size)),
         (thermal_path, thermal.as_ref().map(Plane::size)),
         (entry.thermal_raw.as_ref(), raw.as_ref().map(Plane::size)),

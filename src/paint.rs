@@ -269,7 +269,7 @@ pub fn brush_dab(
         let half = (r2 - dy2).sqrt();
         let xa = ((cx - half - 0.5).ceil().max(rect.x0 as f32)) as u32;
         let xb = ((cx + half - 0.5).floor().min(rect.x1 as f32 - 1.0)) as i64;
-        if (xb as i64) < xa as i64 {
+        if xb < xa as i64 {
             continue;
         }
         let row = &mut pixels[y as usize * stride..(y as usize + 1) * stride];

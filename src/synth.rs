@@ -223,7 +223,7 @@ impl Object {
 }
 
 fn place_objects(rng: &mut Rng, w: f32, h: f32) -> Vec<Object> {
-    let mut kinds = vec![Kind::Extinguisher, Kind::Backpack, Kind::Drill, Kind::Survivor];
+    let mut kinds = [Kind::Extinguisher, Kind::Backpack, Kind::Drill, Kind::Survivor];
     // Shuffle and keep 1..=4 of them; about one frame in seven shows none, as in PST900.
     for i in (1..kinds.len()).rev() {
         kinds.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);

@@ -48,6 +48,18 @@ fn label_at(h: &Harness<'_, WorkbenchApp>, x: i64, y: i64) -> u8 {
     h.state().workbench().unwrap().current().unwrap().labels().get(x, y).unwrap()
 }
 
+/// Every pixel of `class` lies inside the box (inclusive): nothing leaked to another pane's mapping.
+fn assert_painted_only_within(h: &Harness<'_, WorkbenchApp>, class: u8, min: (u32, u32), max: (u32, u32)) {
+    let labels = h.state().workbench().unwrap().current().unwrap().labels();
+    let w = labels.width();
+    for (i, &v) in labels.pixels().iter().enumerate() {
+        if v == class {
+            let (x, y) = (i as u32 % w, i as u32 / w);
+            assert!(x >= min.0 && x <= max.0 && y >= min.1 && y <= max.1, "class {class} painted at ({x}, {y})");
+        }
+    }
+}
+
 fn drag(h: &mut Harness<'_, WorkbenchApp>, points: &[Pos2]) {
     h.hover_at(points[0]);
     h.run_steps(1);
@@ -60,7 +72,6 @@ fn drag(h: &mut Harness<'_, WorkbenchApp>, points: &[Pos2]) {
     h.drop_at(*points.last().unwrap());
     h.run_steps(2);
 }
-
 
 /// Drags through image pixels in the named pane.
 fn drag_image(h: &mut Harness<'_, WorkbenchApp>, pane: &str, points: &[(f32, f32)]) {
@@ -102,6 +113,7 @@ fn drag_in_rgb_pane_paints_and_undo_restores() {
         assert_eq!(label_at(&h, x, 90), 2, "pixel ({x}, 90) painted");
     }
     assert_eq!(label_at(&h, 130, 10), 0, "far from the stroke stays background");
+    assert_painted_only_within(&h, 2, (60 - 9, 90 - 9), (200 + 9, 90 + 9));
     assert!(h.state().window_title().ends_with('●'), "{}", h.state().window_title());
     let session = h.state().workbench().unwrap().current().unwrap();
     let undo_steps = session.history().undo_len();
@@ -126,6 +138,7 @@ fn stroke_in_thermal_pane_lands_on_the_same_label_pixels() {
     drag(&mut h, &[a, b]);
     assert_eq!(label_at(&h, 40, 40), 4);
     assert_eq!(label_at(&h, 90, 40), 4);
+    assert_painted_only_within(&h, 4, (40 - 9, 40 - 9), (90 + 9, 40 + 9));
 }
 
 #[test]

@@ -117,7 +117,7 @@ fn info_on_a_real_pst900_frame() {
         fs::create_dir_all(split.join(folder)).unwrap();
         fs::copy(real.join("pst900").join(file), split.join(folder).join(name)).unwrap();
     }
-    let info = info_json(&split.parent().unwrap().to_path_buf(), &["--decode"]);
+    let info = info_json(split.parent().unwrap(), &["--decode"]);
     assert_eq!(info["format"], "pst900");
     assert_eq!(info["frames"], 1);
     assert_eq!(info["splits"]["test"], 1);

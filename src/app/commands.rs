@@ -198,7 +198,12 @@ impl Command {
             } else if s.modifiers.command {
                 parts.push("Ctrl".to_owned());
             }
-            parts.push(s.logical_key.name().to_owned());
+            parts.push(match s.logical_key {
+                Key::Escape => "Esc".to_owned(),
+                Key::OpenBracket => "[".to_owned(),
+                Key::CloseBracket => "]".to_owned(),
+                k => k.name().to_owned(),
+            });
             parts.join("+")
         })
     }
@@ -223,3 +228,20 @@ pub const HELD_KEYS: [(&str, &str); 5] = [
 /// Digit keys choose classes.
 pub const DIGIT_KEYS: [Key; 10] =
     [Key::Num0, Key::Num1, Key::Num2, Key::Num3, Key::Num4, Key::Num5, Key::Num6, Key::Num7, Key::Num8, Key::Num9];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shortcuts_are_unique_and_the_user_guide_lists_them() {
+        let guide = include_str!("../../docs/USER_GUIDE.md");
+        let mut seen = std::collections::HashSet::new();
+        for c in Command::ALL {
+            let s = c.shortcut().expect("every command has a shortcut");
+            assert!(seen.insert((s.modifiers.command, s.modifiers.shift, s.logical_key)), "{c:?} shares a shortcut");
+            let text = c.shortcut_text();
+            assert!(guide.contains(&text), "docs/USER_GUIDE.md does not mention {text} ({c:?})");
+        }
+    }
+}

@@ -19,6 +19,9 @@ use crate::session::{BrushParams, LeaveOutcome, Workbench, WorkbenchError};
 use crate::settings::{PaneContent, Settings, ThermalSource};
 use crate::thermal::{Palette, Window16};
 
+/// Frame index and the two percentiles' bits: what a cached stretch window depends on.
+type StretchKey = (usize, u32, u32);
+
 /// The active painting tool.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Tool {
@@ -46,7 +49,8 @@ enum Pending {
 /// Transient pointer state of a pane.
 #[derive(Clone, Copy, Debug, Default)]
 struct PointerState {
-    painting: bool,
+    /// Pane a brush stroke is in progress in.
+    painting: Option<usize>,
     panning: bool,
     windowing: Option<(Pos2, Window16)>,
 }
@@ -76,7 +80,7 @@ pub struct WorkbenchApp {
     title: String,
     hide_labels: bool,
     allow_close: bool,
-    last_pane_rect: Option<Rect>,
+    stretch_cache: std::cell::RefCell<Option<(StretchKey, Option<Window16>)>>,
 }
 
 impl WorkbenchApp {
@@ -109,7 +113,7 @@ impl WorkbenchApp {
             title: String::new(),
             hide_labels: false,
             allow_close: false,
-            last_pane_rect: None,
+            stretch_cache: std::cell::RefCell::new(None),
         };
         let from_args = dataset.is_some();
         let target = dataset
@@ -487,8 +491,8 @@ impl WorkbenchApp {
         self.menu_bar_ui(ui);
         self.status_bar_ui(ui);
         egui::Panel::left("frames").resizable(true).default_size(250.0).show(ui, |ui| self.frame_list_ui(ui));
-        egui::Panel::right("tools").resizable(false).exact_size(250.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| self.tools_ui(ui));
+        egui::Panel::right("tools").resizable(true).default_size(290.0).min_size(270.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().auto_shrink(false).show(ui, |ui| self.tools_ui(ui));
         });
         egui::CentralPanel::default().show(ui, |ui| self.panes_ui(ui));
         self.dialogs_ui(&ctx);
@@ -631,7 +635,8 @@ impl WorkbenchApp {
                         .horizontal(|ui| {
                             // Green dot: a label file exists; grey: unlabelled (starts as background).
                             let (dot, _) = ui.allocate_exact_size(Vec2::splat(10.0), Sense::hover());
-                            let color = if f.labelled { Color32::from_rgb(90, 200, 90) } else { Color32::from_gray(90) };
+                            let color =
+                                if f.labelled { Color32::from_rgb(90, 200, 90) } else { Color32::from_gray(90) };
                             ui.painter().circle_filled(dot.center(), 4.0, color);
                             ui.selectable_label(current == Some(i), format!("{dirty}{}  ({})", f.name, f.split))
                         })
@@ -736,7 +741,7 @@ impl WorkbenchApp {
             ui.label("Right-drag in a thermal pane: window / level");
         }
         ui.checkbox(&mut self.settings.fill_holes, "Fill holes (display only)");
-        ui.add(egui::Slider::new(&mut self.settings.thermal_blend, 0.0..=1.0).text("thermal over RGB"));
+        ui.add(egui::Slider::new(&mut self.settings.thermal_blend, 0.0..=1.0).text("blend over RGB"));
         ui.separator();
         ui.heading("Panes");
         ui.horizontal(|ui| {
@@ -767,12 +772,24 @@ impl WorkbenchApp {
         }
     }
 
+    /// The percentile window of the current frame's raw thermal, computed once per frame and
+    /// percentile pair (a 64 Ki-bin histogram is too much work to repeat every repaint).
     fn percentile_window(&self) -> Option<Window16> {
         if self.settings.thermal_source != ThermalSource::Raw16 {
             return None;
         }
-        let raw = self.workbench.as_ref()?.current()?.data().thermal_raw.as_ref()?;
-        crate::thermal::percentile_window(raw, self.settings.stretch_low_pct, self.settings.stretch_high_pct)
+        let session = self.workbench.as_ref()?.current()?;
+        let raw = session.data().thermal_raw.as_ref()?;
+        let key = (session.index(), self.settings.stretch_low_pct.to_bits(), self.settings.stretch_high_pct.to_bits());
+        let mut cache = self.stretch_cache.borrow_mut();
+        if let Some((k, w)) = *cache
+            && k == key
+        {
+            return w;
+        }
+        let w = crate::thermal::percentile_window(raw, self.settings.stretch_low_pct, self.settings.stretch_high_pct);
+        *cache = Some((key, w));
+        w
     }
 
     /// Brings the display layers up to date with the current frame and settings.
@@ -836,11 +853,14 @@ impl WorkbenchApp {
             let rect = Rect::from_min_max(Pos2::new(x0, full.top() + header), Pos2::new(x0 + pane_w, full.bottom()));
             let mut content = self.settings.panes[i];
             ui.scope_builder(egui::UiBuilder::new().max_rect(header_rect), |ui| {
-                egui::ComboBox::new(("pane", i), format!("pane {}", i + 1)).selected_text(content.label()).show_ui(ui, |ui| {
-                    for c in PaneContent::ALL {
-                        ui.selectable_value(&mut content, c, c.label());
-                    }
-                });
+                egui::ComboBox::new(("pane", i), format!("pane {}", i + 1)).selected_text(content.label()).show_ui(
+                    ui,
+                    |ui| {
+                        for c in PaneContent::ALL {
+                            ui.selectable_value(&mut content, c, c.label());
+                        }
+                    },
+                );
             });
             self.settings.panes[i] = content;
             pane_rects.push((rect, content));
@@ -851,7 +871,6 @@ impl WorkbenchApp {
             self.view = ViewTransform::fit(r.size(), image_size);
             self.fit_pending = false;
         }
-        self.last_pane_rect = pane_rects.first().map(|(r, _)| *r);
         let mut hover = None;
         for (i, &(rect, content)) in pane_rects.iter().enumerate() {
             let response = ui.interact(rect, ui.scope_id().with(("pane-area", i)), Sense::click_and_drag());
@@ -862,9 +881,9 @@ impl WorkbenchApp {
             if let Some(pos) = response.hover_pos() {
                 hover = Some(self.view.image_from_screen(rect, pos));
             }
-            self.pane_input(ui, &response, rect, content);
+            self.pane_input(ui, &response, i, rect, content);
         }
-        if hover.is_some() || !self.pointer.painting {
+        if hover.is_some() || self.pointer.painting.is_none() {
             self.hover_in_image = hover;
         }
         for &(rect, content) in &pane_rects {
@@ -872,7 +891,7 @@ impl WorkbenchApp {
         }
     }
 
-    fn pane_input(&mut self, ui: &egui::Ui, response: &egui::Response, rect: Rect, content: PaneContent) {
+    fn pane_input(&mut self, ui: &egui::Ui, response: &egui::Response, pane: usize, rect: Rect, content: PaneContent) {
         let (pressed, down, released, latest, scroll, space, middle_down, secondary_pressed, secondary_down, double) =
             ui.input(|i| {
                 (
@@ -939,23 +958,21 @@ impl WorkbenchApp {
             Tool::Brush | Tool::Eraser => {
                 let brush = self.brush();
                 let Some(session) = self.workbench.as_mut().and_then(Workbench::current_mut) else { return };
+                // A stroke belongs to the pane it started in; only that pane's transform maps it.
                 if pressed
                     && hovered
                     && let Some(pos) = ui.input(|i| i.pointer.press_origin())
                 {
                     session.begin_stroke(to_image(pos), &brush);
-                    self.pointer.painting = true;
-                } else if self.pointer.painting && down && response.is_pointer_button_down_on() {
+                    self.pointer.painting = Some(pane);
+                } else if self.pointer.painting == Some(pane) {
                     if let Some(pos) = latest {
                         session.continue_stroke(to_image(pos), &brush);
                     }
-                }
-                if self.pointer.painting && (released || !down) && !response.is_pointer_button_down_on() {
-                    if let Some(pos) = latest {
-                        session.continue_stroke(to_image(pos), &brush);
+                    if released || !down {
+                        session.end_stroke();
+                        self.pointer.painting = None;
                     }
-                    session.end_stroke();
-                    self.pointer.painting = false;
                 }
             }
             Tool::Fill => {
@@ -967,10 +984,9 @@ impl WorkbenchApp {
                     if let Some(session) = self.workbench.as_mut().and_then(Workbench::current_mut)
                         && x >= 0.0
                         && y >= 0.0
+                        && !session.fill((x as u32, y as u32), class, &rule)
                     {
-                        if !session.fill((x as u32, y as u32), class, &rule) {
-                            self.status = "Fill changed nothing (same class, protected, or Preserve mode)".into();
-                        }
+                        self.status = "Fill changed nothing (same class, protected, or Preserve mode)".into();
                     }
                 }
             }

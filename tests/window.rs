@@ -1,0 +1,112 @@
+//! Starts the real binary under Xvfb and checks that a window came up showing the dataset: the title
+//! names the dataset and frame, and a screenshot is not blank. The screenshot is kept at
+//! `target/window-test.png` for a person to look at.
+//!
+//! Needs `Xvfb`, ImageMagick's `import` and `xdotool` (`.ci/run` installs them). Where they are
+//! absent the test says so and passes, except under CI (`CI` set), where it fails.
+#![cfg(feature = "gui")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct KillOnDrop(Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn have(tool: &str) -> bool {
+    Command::new("sh")
+        .arg("-c")
+        .arg(format!("command -v {tool}"))
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+fn free_display() -> u32 {
+    (90..200).find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists()).expect("a free X display number")
+}
+
+#[test]
+fn window_comes_up_under_xvfb() {
+    let missing: Vec<&str> = ["Xvfb", "import", "xdotool"].into_iter().filter(|t| !have(t)).collect();
+    if !missing.is_empty() {
+        assert!(std::env::var_os("CI").is_none(), "CI must install {missing:?} (see .ci/run)");
+        println!("skipped: {missing:?} not installed");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let dataset = dir.path().join("window-ds");
+    rgbt_label::synth::generate(
+        &dataset,
+        &rgbt_label::synth::SynthOptions { frames: 2, width: 640, height: 360, seed: 3 },
+    )
+    .unwrap();
+    let display = format!(":{}", free_display());
+    let _xvfb = KillOnDrop(
+        Command::new("Xvfb")
+            .args([display.as_str(), "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_millis(800));
+    let log = dir.path().join("app.log");
+    let mut app = KillOnDrop(
+        Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
+            .args(["open", dataset.to_str().unwrap()])
+            .env("DISPLAY", &display)
+            .env("RGBT_LABEL_CONFIG_DIR", dir.path().join("config"))
+            .env("LIBGL_ALWAYS_SOFTWARE", "1")
+            .env_remove("WAYLAND_DISPLAY")
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    let shot: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/window-test.png");
+    let deadline = Instant::now() + Duration::from_secs(90);
+    let mut title = String::new();
+    loop {
+        if let Ok(Some(status)) = app.0.try_wait() {
+            panic!("the app exited early ({status}): {}", std::fs::read_to_string(&log).unwrap_or_default());
+        }
+        // Search by the ASCII part; the title itself (with an em dash) is read back per window.
+        let found =
+            Command::new("xdotool").args(["search", "--name", "rgbt-label"]).env("DISPLAY", &display).output().unwrap();
+        for id in String::from_utf8_lossy(&found.stdout).lines() {
+            let name = Command::new("xdotool").args(["getwindowname", id]).env("DISPLAY", &display).output().unwrap();
+            let candidate = String::from_utf8_lossy(&name.stdout).trim().to_owned();
+            if candidate.contains("window-ds") {
+                title = candidate;
+            }
+        }
+        if !title.is_empty() {
+            break;
+        }
+        assert!(Instant::now() < deadline, "no window titled after the dataset within 90 s; last title {title:?}");
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    assert!(title.contains("rgbt-label — window-ds — "), "{title}");
+    // Give the renderer a few frames, then look at the screen.
+    std::thread::sleep(Duration::from_secs(3));
+    let status = Command::new("import")
+        .args(["-window", "root", shot.to_str().unwrap()])
+        .env("DISPLAY", &display)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let img = image::open(&shot).unwrap().to_rgb8();
+    let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    colours.sort_unstable();
+    colours.dedup();
+    assert!(colours.len() > 500, "screenshot looks blank: {} distinct colours ({})", colours.len(), shot.display());
+    // The thermal pane uses the ironbow palette: bright orange pixels must be on screen.
+    let orange = img.pixels().filter(|p| p.0[0] > 200 && p.0[1] > 80 && p.0[1] < 200 && p.0[2] < 60).count();
+    assert!(orange > 1000, "no thermal pane visible ({orange} orange pixels)");
+}
