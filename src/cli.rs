@@ -6,7 +6,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use crate::dataset::{Dataset, DatasetInfo};
+use crate::review;
 use crate::synth::{self, SynthOptions};
+use crate::workflow::{self, Action, FrameState, Role};
 
 /// Build and audit RGB-thermal segmentation datasets (PST900, MFNet).
 #[derive(Debug, Parser)]
@@ -15,6 +17,9 @@ pub struct Cli {
     /// What to do; with none, the GUI opens on the last dataset or the bundled sample.
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// Your name in the workflow history (the GUI remembers it; `workflow` needs it).
+    #[arg(long, global = true)]
+    pub user: Option<String>,
 }
 
 /// Subcommands.
@@ -56,6 +61,45 @@ pub enum Command {
         #[arg(long)]
         decode: bool,
     },
+    /// Workflow progress: frames per state, per annotator and verifier, rejection rate, open issues.
+    Status {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Take a workflow action on one frame (exit status 0 when done, non-zero with the reason when refused).
+    Workflow {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Frame name (file stem), or split/name.
+        frame: String,
+        /// start, submit, resubmit, verify, reject or reopen.
+        action: Action,
+        /// Role: annotator or verifier (default: the role the action belongs to).
+        #[arg(long)]
+        role: Option<Role>,
+        /// Note for the history.
+        #[arg(long, default_value = "")]
+        note: String,
+        /// Issue to add, KIND@X,Y[,W,H][:CLASS][:COMMENT]; KIND is wrong_class, missed_artifact, boundary or other. Repeatable.
+        #[arg(long)]
+        issue: Vec<String>,
+        /// Take over someone else's expired lease on the frame.
+        #[arg(long)]
+        take_over: bool,
+    },
+    /// Copy the frames in one state (default: verified) into a clean dataset with a manifest.
+    Export {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Output folder (must not exist or be empty).
+        out: PathBuf,
+        /// Workflow state of the frames to copy.
+        #[arg(long, default_value = "verified")]
+        only: String,
+    },
 }
 
 /// What `main` should do after the CLI ran.
@@ -69,6 +113,8 @@ pub enum Outcome {
         dataset: Option<PathBuf>,
         /// Frame to select.
         frame: Option<String>,
+        /// User name given with `--user`.
+        user: Option<String>,
     },
 }
 
@@ -83,7 +129,7 @@ pub fn sample_dataset() -> Option<PathBuf> {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<Outcome> {
     match cli.command {
-        None => Ok(Outcome::Gui { dataset: None, frame: None }),
+        None => Ok(Outcome::Gui { dataset: None, frame: None, user: cli.user }),
         Some(Command::Open { path, frame }) => {
             // Fail here, with a clear message, rather than in a window.
             let dataset = Dataset::open(&path).with_context(|| format!("cannot open dataset {}", path.display()))?;
@@ -92,7 +138,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             {
                 bail!("dataset {} has no frame named {name}", path.display());
             }
-            Ok(Outcome::Gui { dataset: Some(path), frame })
+            Ok(Outcome::Gui { dataset: Some(path), frame, user: cli.user })
         }
         Some(Command::Synth { out, frames, width, height, seed }) => {
             if width < 16 || height < 16 {
@@ -111,6 +157,11 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             );
             Ok(Outcome::Done)
         }
+        Some(Command::Status { path, json }) => run_status(&path, json).map(|_| Outcome::Done),
+        Some(Command::Workflow { path, frame, action, role, note, issue, take_over }) => {
+            run_workflow(&path, &frame, action, cli.user, role, &note, &issue, take_over).map(|_| Outcome::Done)
+        }
+        Some(Command::Export { path, out, only }) => run_export(&path, &out, &only).map(|_| Outcome::Done),
         Some(Command::Info { path, json, decode }) => {
             let dataset = Dataset::open(&path).with_context(|| format!("cannot open dataset {}", path.display()))?;
             let mut info = DatasetInfo::gather(&dataset);
@@ -125,6 +176,90 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             Ok(Outcome::Done)
         }
     }
+}
+
+fn open(path: &Path) -> Result<Dataset> {
+    Dataset::open(path).with_context(|| format!("cannot open dataset {}", path.display()))
+}
+
+fn run_status(path: &Path, json: bool) -> Result<()> {
+    let dataset = open(path)?;
+    let dash = review::dashboard(&dataset);
+    if json {
+        let mut value = serde_json::to_value(&dash)?;
+        value["frames"] = dataset.frames().len().into();
+        println!("{}", serde_json::to_string_pretty(&value)?);
+        return Ok(());
+    }
+    println!("dataset   {} ({} frames)", dataset.root().display(), dataset.frames().len());
+    for state in FrameState::ALL {
+        let n = dash.states.get(state.name()).copied().unwrap_or(0);
+        println!("  {:<14} {n:>6}", state.name());
+    }
+    println!("open issues {}", dash.open_issues);
+    if dash.changed_after_verification > 0 {
+        println!("changed after verification {}", dash.changed_after_verification);
+    }
+    println!("rejection rate {:.1} %", dash.rejection_rate * 100.0);
+    for (user, n) in &dash.per_annotator {
+        println!("  annotator {user}: {n} frames submitted");
+    }
+    for (user, c) in &dash.per_verifier {
+        println!("  verifier {user}: {} verified, {} rejected", c.verified, c.rejected);
+    }
+    for d in &dash.damaged {
+        println!("  damaged: {d}");
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_workflow(
+    path: &Path,
+    frame: &str,
+    action: Action,
+    user: Option<String>,
+    role: Option<Role>,
+    note: &str,
+    issues: &[String],
+    take_over_expired: bool,
+) -> Result<()> {
+    let user = user.filter(|u| !u.trim().is_empty()).context("workflow needs --user NAME")?;
+    let dataset = open(path)?;
+    let index = review::find_frame(&dataset, frame)
+        .with_context(|| format!("dataset {} has no frame named {frame}", path.display()))?;
+    let issues = issues
+        .iter()
+        .map(|spec| workflow::parse_issue_spec(spec).map_err(anyhow::Error::msg))
+        .collect::<Result<Vec<_>>>()?;
+    let max = dataset.classes().max_id();
+    if let Some(class) = issues.iter().find_map(|i| i.2.filter(|&c| c > max)) {
+        bail!("issue names class {class}, but the class set only has ids 0..={max}");
+    }
+    let role = role.unwrap_or(action.role());
+    let state = review::act(
+        &dataset,
+        index,
+        review::ActionRequest { action, user: &user, role, note, issues, take_over_expired },
+    )?;
+    println!("{}: {action} by {user} ({role}) -> {state}", dataset.frames()[index].name);
+    Ok(())
+}
+
+fn run_export(path: &Path, out: &Path, only: &str) -> Result<()> {
+    let dataset = open(path)?;
+    let wanted = FrameState::ALL.into_iter().find(|s| s.name() == only).with_context(|| {
+        format!("unknown state {only:?}; one of {}", FrameState::ALL.map(FrameState::name).join(", "))
+    })?;
+    if out.exists()
+        && std::fs::read_dir(out).with_context(|| format!("cannot read {}", out.display()))?.next().is_some()
+    {
+        bail!("{} is not empty; export writes into a new folder", out.display());
+    }
+    let statuses = review::all_status(&dataset);
+    let report = crate::export::export(&dataset, &statuses, wanted, out)?;
+    println!("exported {} {only} frames to {} (manifest {})", report.frames, out.display(), report.manifest.display());
+    Ok(())
 }
 
 fn info_text(info: &DatasetInfo) -> String {

@@ -9,14 +9,18 @@ pub mod cache;
 pub mod classes;
 pub mod cli;
 pub mod dataset;
+pub mod export;
 pub mod history;
+pub mod lease;
 pub mod overlay;
 pub mod paint;
 pub mod raster;
+pub mod review;
 pub mod session;
 pub mod settings;
 pub mod synth;
 pub mod thermal;
+pub mod workflow;
 
 #[cfg(feature = "gui")]
 pub mod app;

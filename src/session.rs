@@ -12,6 +12,7 @@ use crate::dataset::{Dataset, DatasetError, FrameData};
 use crate::history::History;
 use crate::paint::{self, Gesture, PaintRule, PixelRect};
 use crate::raster::Labels;
+use crate::workflow::Role;
 
 /// Number of decoded frames kept in memory.
 pub const CACHE_FRAMES: usize = 12;
@@ -114,13 +115,7 @@ impl FrameSession {
     pub fn end_stroke(&mut self) -> bool {
         self.last_point = None;
         let Some(g) = self.gesture.take() else { return false };
-        match g.finish(&self.labels) {
-            Some(edit) => {
-                self.history.push(edit);
-                true
-            }
-            None => false,
-        }
+        self.commit(g)
     }
 
     /// Flood-fills (4-connected) from `seed`; one undo step.
@@ -177,6 +172,8 @@ pub enum LeaveOutcome {
     Saved(PathBuf),
     /// Saving failed; the edits are kept in memory (see [`Workbench::unsaved_frames`]).
     KeptInMemory(String),
+    /// The labels were saved but the review history could not be updated (damaged sidecar).
+    SavedWithoutHistory(String),
 }
 
 /// Errors of the workbench.
@@ -191,6 +188,9 @@ pub enum WorkbenchError {
     /// No frame is open.
     #[error("no frame is open")]
     NoFrame,
+    /// Labels were saved, but recording the save in the review sidecar failed.
+    #[error("labels saved, but the review history was not updated: {0}")]
+    History(String),
 }
 
 /// An open dataset with the frame being edited.
@@ -202,6 +202,8 @@ pub struct Workbench {
     parked: BTreeMap<usize, FrameSession>,
     /// Save automatically when leaving a frame with unsaved changes.
     pub autosave: bool,
+    /// Who is editing; when set, every label save is recorded in the frame's review history.
+    pub user: Option<(String, Role)>,
 }
 
 impl Workbench {
@@ -209,7 +211,15 @@ impl Workbench {
     pub fn open(path: &Path) -> Result<Self, DatasetError> {
         let dataset = Dataset::open(path)?;
         let cache = FrameCache::new(&dataset, CACHE_FRAMES);
-        Ok(Self { dataset, cache, current: None, current_error: None, parked: BTreeMap::new(), autosave: true })
+        Ok(Self {
+            dataset,
+            cache,
+            current: None,
+            current_error: None,
+            parked: BTreeMap::new(),
+            autosave: true,
+            user: None,
+        })
     }
 
     /// The dataset.
@@ -252,14 +262,30 @@ impl Workbench {
         !self.parked.is_empty() || self.current.as_ref().is_some_and(FrameSession::is_dirty)
     }
 
+    /// Writes labels of frame `index`, drops its cached decode, and records the save in the review
+    /// history when a user is set. A history failure does not undo the save; it is reported.
+    fn write_labels(&mut self, index: usize, labels: &Labels) -> Result<PathBuf, WorkbenchError> {
+        let path = self.dataset.save_labels(index, labels)?;
+        self.cache.invalidate(index);
+        if let (Some((user, role)), Ok(entry)) = (&self.user, self.dataset.frame(index)) {
+            crate::review::record_save(entry, user, *role).map_err(|e| WorkbenchError::History(e.to_string()))?;
+        }
+        Ok(path)
+    }
+
     /// Saves the current frame's labels.
     pub fn save_current(&mut self) -> Result<PathBuf, WorkbenchError> {
         let session = self.current.as_mut().ok_or(WorkbenchError::NoFrame)?;
         session.end_stroke();
-        let path = self.dataset.save_labels(session.index, &session.labels)?;
-        session.history.mark_saved();
-        self.cache.invalidate(session.index);
-        Ok(path)
+        let (index, labels) = (session.index, session.labels.clone());
+        let result = self.write_labels(index, &labels);
+        // A failed history update still means the labels are on disk.
+        if (result.is_ok() || matches!(result, Err(WorkbenchError::History(_))))
+            && let Some(s) = self.current.as_mut()
+        {
+            s.history.mark_saved();
+        }
+        result
     }
 
     /// Saves every frame with unsaved edits; returns the errors of those that failed.
@@ -273,8 +299,9 @@ impl Workbench {
         let parked: Vec<usize> = self.parked.keys().copied().collect();
         for index in parked {
             let Some(s) = self.parked.remove(&index) else { continue };
-            match self.dataset.save_labels(index, &s.labels) {
-                Ok(_) => self.cache.invalidate(index),
+            match self.write_labels(index, &s.labels) {
+                Ok(_) => {}
+                Err(e @ WorkbenchError::History(_)) => errors.push(e.to_string()),
                 Err(e) => {
                     errors.push(e.to_string());
                     self.parked.insert(index, s);
@@ -319,11 +346,9 @@ impl Workbench {
             return LeaveOutcome::Clean;
         }
         if save {
-            match self.dataset.save_labels(s.index, &s.labels) {
-                Ok(path) => {
-                    self.cache.invalidate(s.index);
-                    return LeaveOutcome::Saved(path);
-                }
+            match self.write_labels(s.index, &s.labels) {
+                Ok(path) => return LeaveOutcome::Saved(path),
+                Err(WorkbenchError::History(e)) => return LeaveOutcome::SavedWithoutHistory(e),
                 Err(e) => {
                     let msg = e.to_string();
                     self.parked.insert(s.index, s);

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::paint::PaintMode;
 use crate::thermal::Palette;
+use crate::workflow::Role;
 
 /// Which image a pane shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -91,6 +92,10 @@ pub struct Settings {
     pub paint_mode: PaintMode,
     /// Save automatically when leaving a frame with unsaved changes.
     pub autosave: bool,
+    /// Name recorded in the workflow history (asked on first run).
+    pub user_name: Option<String>,
+    /// Current workflow role.
+    pub role: Role,
 }
 
 impl Default for Settings {
@@ -111,6 +116,8 @@ impl Default for Settings {
             brush_radius: 8.0,
             paint_mode: PaintMode::Overwrite,
             autosave: true,
+            user_name: None,
+            role: Role::Annotator,
         }
     }
 }

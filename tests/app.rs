@@ -26,7 +26,7 @@ fn fixture() -> Fixture {
 }
 
 fn harness(f: &Fixture) -> Harness<'static, WorkbenchApp> {
-    let app = WorkbenchApp::new(f.config.clone(), Some(f.root.clone()), None);
+    let app = WorkbenchApp::new(f.config.clone(), Some(f.root.clone()), None, Some("tester".into()));
     let mut h = Harness::builder().with_size(Vec2::new(1500.0, 800.0)).build_ui_state(
         |ui, app: &mut WorkbenchApp| {
             app.logic(&ui.ctx().clone());
@@ -192,7 +192,7 @@ fn protected_class_is_not_painted_over() {
     h.key_press(Key::Num1);
     drag_image(&mut h, "RGB pane", &[(50.0, 50.0), (120.0, 50.0)]);
     assert_eq!(label_at(&h, 80, 50), 1);
-    h.key_press(Key::R); // protect class 1
+    h.key_press(Key::L); // protect class 1
     h.key_press(Key::Num3);
     h.run_steps(1);
     drag_image(&mut h, "RGB pane", &[(80.0, 30.0), (80.0, 70.0)]);
@@ -307,5 +307,147 @@ fn view_is_shared_and_wheel_zooms_around_the_cursor() {
     assert!((still - under).length() < 1.0, "point under the cursor stays: {under:?} vs {still:?}");
     h.key_press(Key::F);
     h.run_steps(2);
-    assert!((h.state().view().zoom - before.zoom).abs() < 1e-3, "fit restores");
+    let rect = h.get_by_label("RGB pane").rect();
+    let fit = (rect.width() / 320.0).min(rect.height() / 180.0);
+    assert!((h.state().view().zoom - fit).abs() < 1e-3, "fit: {} vs {fit}", h.state().view().zoom);
+    assert!((h.state().view().center_in_image - Vec2::new(160.0, 90.0)).length() < 1e-3);
+}
+
+#[test]
+fn last_dataset_frame_and_view_settings_persist_between_runs() {
+    let f = fixture();
+    let mut h = harness(&f);
+    h.key_press(Key::D);
+    h.key_press(Key::O); // outline only
+    h.key_press(Key::T); // raw 16-bit thermal
+    h.run_steps(2);
+    let frame = h.state().workbench().unwrap().dataset().frames()[1].name.clone();
+    h.state_mut().save_settings();
+    drop(h);
+    // A second run with no dataset argument reopens the same dataset, frame and view settings.
+    let again = WorkbenchApp::new(f.config.clone(), None, None, None);
+    let wb = again.workbench().unwrap();
+    assert_eq!(wb.dataset().root(), f.root.as_path());
+    assert_eq!(wb.dataset().frames()[wb.current_index().unwrap()].name, frame);
+    assert!(again.settings().outline_only);
+    assert_eq!(again.settings().thermal_source, rgbt_label::settings::ThermalSource::Raw16);
+}
+
+#[test]
+fn with_no_dataset_the_bundled_sample_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = WorkbenchApp::new(dir.path().join("settings.json"), None, None, None);
+    let wb = app.workbench().expect("the sample opened");
+    assert_eq!(wb.dataset().root(), rgbt_label::cli::sample_dataset().unwrap().as_path());
+    assert_eq!(wb.dataset().frames().len(), 4);
+    assert_eq!(wb.dataset().warnings().len(), 0);
+    assert!(wb.current().is_some(), "first frame decoded");
+    assert!(app.window_title().starts_with("rgbt-label — sample — "), "{}", app.window_title());
+}
+
+fn harness_as(f: &Fixture, user: &str, role: rgbt_label::workflow::Role) -> Harness<'static, WorkbenchApp> {
+    let mut app = WorkbenchApp::new(f.config.clone(), Some(f.root.clone()), None, Some(user.into()));
+    app.set_role(role);
+    let mut h = Harness::builder().with_size(Vec2::new(1500.0, 900.0)).build_ui_state(
+        |ui, app: &mut WorkbenchApp| {
+            app.logic(&ui.ctx().clone());
+            app.ui(ui);
+        },
+        app,
+    );
+    h.run_steps(3);
+    h.state_mut().wait_for_statuses();
+    h.run_steps(1);
+    h
+}
+
+use rgbt_label::workflow::{Action, FrameState, IssueRegion, Role};
+
+fn state_of(h: &Harness<'_, WorkbenchApp>) -> FrameState {
+    h.state().review_record().unwrap().state
+}
+
+#[test]
+fn verifier_verifies_by_clicking_and_the_sidecar_records_it() {
+    let f = fixture();
+    let mut h = harness_as(&f, "vera", Role::Verifier);
+    assert_eq!(state_of(&h), FrameState::Submitted, "ground truth waits for verification");
+    h.get_by_label("Verify (V)").click();
+    h.run_steps(2);
+    assert_eq!(state_of(&h), FrameState::Verified);
+    let entry = h.state().workbench().unwrap().dataset().frames()[0].clone();
+    let sidecar: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rgbt_label::review::sidecar_path(&entry)).unwrap()).unwrap();
+    assert_eq!(sidecar["history"][0]["user"], "vera");
+    assert_eq!(sidecar["history"][0]["action"], "verify");
+    assert!(sidecar["history"][0]["label_hash"].as_str().unwrap().len() == 64);
+}
+
+#[test]
+fn reject_with_the_issue_tool_pins_the_issue_where_clicked() {
+    let f = fixture();
+    let mut h = harness_as(&f, "vera", Role::Verifier);
+    // R with no issue switches to the issue tool instead of rejecting.
+    h.key_press(Key::R);
+    h.run_steps(2);
+    assert_eq!(state_of(&h), FrameState::Submitted);
+    assert_eq!(h.state().tool(), rgbt_label::app::Tool::Issue);
+    click_image(&mut h, "RGB pane", 120.0, 60.0);
+    h.get_by_label("Reject with this issue").click();
+    h.run_steps(2);
+    assert_eq!(state_of(&h), FrameState::NeedsRelabel);
+    let issue = h.state().review_record().unwrap().issues[0].clone();
+    match issue.region {
+        IssueRegion::Point { x, y } => assert!((x - 120.5).abs() < 1.0 && (y - 60.5).abs() < 1.0, "{x} {y}"),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(issue.author, "vera");
+}
+
+#[test]
+fn next_task_gives_an_annotator_their_rejected_frame_first() {
+    let f = fixture();
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    let req = |action, user, role, issues| rgbt_label::review::ActionRequest {
+        action,
+        user,
+        role,
+        note: "",
+        issues,
+        take_over_expired: false,
+    };
+    // ann submitted frame 2, ver rejected it; frame 1 has no label at all.
+    rgbt_label::review::act(&d, 2, req(Action::Start, "ann", Role::Annotator, vec![])).ok();
+    std::fs::remove_file(&d.frames()[1].label_path).unwrap();
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    let _ = std::fs::remove_file(rgbt_label::review::lease_path(&d.frames()[2]));
+    let issue =
+        (rgbt_label::workflow::IssueKind::Boundary, IssueRegion::Point { x: 1.0, y: 1.0 }, None, "edge".to_owned());
+    rgbt_label::review::act(&d, 2, req(Action::Reject, "ver", Role::Verifier, vec![issue])).unwrap();
+    let mut h = harness_as(&f, "ann", Role::Annotator);
+    h.key_press(Key::N);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(2), "own rejected frame first");
+    h.key_press(Key::N);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current_index(), Some(1), "then unlabeled");
+}
+
+#[test]
+fn a_frame_locked_by_someone_else_is_read_only() {
+    let f = fixture();
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    let lease =
+        rgbt_label::lease::Lease { user: "bob".into(), host: "other-host".into(), pid: 1, expires_unix: u64::MAX / 2 };
+    let path = rgbt_label::review::lease_path(&d.frames()[0]);
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(&path, serde_json::to_string(&lease).unwrap()).unwrap();
+    let mut h = harness_as(&f, "ann", Role::Annotator);
+    assert!(matches!(h.state().lock_state(), rgbt_label::app::review_ui::LockState::Held(l) if l.user == "bob"));
+    assert!(!h.state().can_edit());
+    let before = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    h.key_press(Key::Num3);
+    drag_image(&mut h, "RGB pane", &[(20.0, 20.0), (200.0, 150.0)]);
+    assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &before, "nothing painted");
+    assert!(h.state().status().contains("locked"), "{}", h.state().status());
 }

@@ -279,3 +279,150 @@ fn headless_build_refuses_gui_politely_or_gui_build_validates_open() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("is not a PST900 or MFNet dataset"), "{err}");
 }
+
+fn workflow(ds: &Path, frame: &str, action: &str, user: &str, extra: &[&str]) -> Output {
+    let mut args = vec!["workflow", ds.to_str().unwrap(), frame, action, "--user", user];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+fn frame_names(ds: &Path) -> Vec<String> {
+    let d = rgbt_label::dataset::Dataset::open(ds).unwrap();
+    d.frames().iter().map(|f| f.name.clone()).collect()
+}
+
+#[test]
+fn workflow_status_and_export_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    synth(&ds, 4, 64, 48, 6);
+    let names = frame_names(&ds);
+    let status = |ds: &Path| -> Value {
+        let out = run(&["status", ds.to_str().unwrap(), "--json"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let s = status(&ds);
+    assert_eq!(s["states"]["submitted"], 4, "labelled frames without review wait for verification");
+    assert_eq!(s["frames"], 4);
+
+    // A refused transition exits non-zero and says why.
+    let out = workflow(&ds, &names[0], "resubmit", "ann", &[]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot resubmit a frame that is submitted"));
+    let out = workflow(&ds, &names[0], "reject", "ver", &[]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("at least one open issue"));
+    let out = workflow(&ds, &names[0], "verify", "ann", &["--role", "annotator"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("a annotator cannot verify"));
+
+    assert!(workflow(&ds, &names[0], "verify", "ver", &["--note", "fine"]).status.success());
+    let spec = "missed_artifact@10,12,8,6:4:randy behind the pipe";
+    assert!(workflow(&ds, &format!("train/{}", names[1]), "reject", "ver", &["--issue", spec]).status.success());
+    assert!(workflow(&ds, &names[1], "resubmit", "ann", &[]).status.success());
+    assert!(workflow(&ds, &names[2], "verify", "ver", &[]).status.success());
+
+    let s = status(&ds);
+    assert_eq!(s["states"]["verified"], 2);
+    assert_eq!(s["states"]["relabeled"], 1);
+    assert_eq!(s["states"]["submitted"], 1);
+    assert_eq!(s["open_issues"], 1);
+    assert_eq!(s["per_verifier"]["ver"]["verified"], 2);
+    assert_eq!(s["per_verifier"]["ver"]["rejected"], 1);
+
+    // The sidecar is pretty, versioned and names the issue.
+    let sidecar = fs::read_to_string(ds.join(format!("train/review/{}.json", names[1]))).unwrap();
+    let v: Value = serde_json::from_str(&sidecar).unwrap();
+    assert_eq!(v["schema"], 1);
+    assert_eq!(v["issues"][0]["kind"], "missed_artifact");
+    assert_eq!(v["issues"][0]["class"], 4);
+    assert_eq!(v["issues"][0]["region"]["box"]["w"], 8.0);
+    assert_eq!(v["history"].as_array().unwrap().len(), 2);
+
+    // Changing a verified label downgrades it, never silently.
+    let label = ds.join(format!("train/labels/{}.png", names[0]));
+    rgbt_label::raster::save_gray8(&label, &rgbt_label::raster::Plane::filled(64, 48, 2)).unwrap();
+    let s = status(&ds);
+    assert_eq!(s["states"]["verified"], 1);
+    assert_eq!(s["changed_after_verification"], 1);
+
+    let out_dir = dir.path().join("clean");
+    let out = run(&["export", ds.to_str().unwrap(), out_dir.to_str().unwrap(), "--only", "verified"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let manifest: Value = serde_json::from_str(&fs::read_to_string(out_dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["frames"].as_array().unwrap().len(), 1);
+    assert_eq!(manifest["frames"][0]["name"], names[2].as_str());
+    assert_eq!(manifest["frames"][0]["files"].as_array().unwrap().len(), 5);
+    let exported = info_json(&out_dir, &["--decode"]);
+    assert_eq!(exported["frames"], 1);
+    assert_eq!(exported["problems"].as_array().unwrap().len(), 0);
+    // Export refuses to write into a non-empty folder.
+    assert!(!run(&["export", ds.to_str().unwrap(), out_dir.to_str().unwrap()]).status.success());
+}
+
+#[test]
+fn two_processes_racing_for_one_frame_exactly_one_wins() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    synth(&ds, 8, 32, 32, 7);
+    // Unlabelled frames, so `start` is allowed for both racers.
+    for f in walk(&ds.join("train/labels")).into_iter().chain(walk(&ds.join("test/labels"))) {
+        fs::remove_file(f).unwrap();
+    }
+    for name in frame_names(&ds) {
+        let spawn = |user: &str| {
+            bin()
+                .args(["workflow", ds.to_str().unwrap(), &name, "start", "--user", user])
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let (a, b) = (spawn("alice"), spawn("bob"));
+        let (ra, rb) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+        let wins = [ra.status.success(), rb.status.success()].iter().filter(|w| **w).count();
+        assert_eq!(
+            wins,
+            1,
+            "{name}: {} / {}",
+            String::from_utf8_lossy(&ra.stderr),
+            String::from_utf8_lossy(&rb.stderr)
+        );
+        let sidecar = ds.join(format!(
+            "{}/review/{name}.json",
+            if fs::metadata(ds.join(format!("train/rgb/{name}.png"))).is_ok() { "train" } else { "test" }
+        ));
+        let v: Value = serde_json::from_str(&fs::read_to_string(sidecar).unwrap()).unwrap();
+        assert_eq!(v["history"].as_array().unwrap().len(), 1, "one start recorded");
+        assert_eq!(v["state"], "in_progress");
+    }
+}
+
+#[test]
+fn killing_a_process_mid_write_never_leaves_a_broken_sidecar() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    synth(&ds, 1, 32, 32, 8);
+    let name = frame_names(&ds).remove(0);
+    let sidecar = ds.join(format!("train/review/{name}.json"));
+    let steps: [(&str, &str, &[&str]); 2] =
+        [("reject", "ver", &["--issue", "boundary@3,3::edge"]), ("resubmit", "ann", &[])];
+    for i in 0..40u64 {
+        let (action, user, extra) = steps[(i % 2) as usize];
+        let mut args = vec!["workflow", ds.to_str().unwrap(), name.as_str(), action, "--user", user];
+        args.extend_from_slice(extra);
+        let mut child =
+            bin().args(&args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        // Vary the moment of the kill across the process's life.
+        std::thread::sleep(std::time::Duration::from_micros(500 + (i * 977) % 9000));
+        let _ = child.kill();
+        let _ = child.wait();
+        if sidecar.exists() {
+            let text = fs::read_to_string(&sidecar).unwrap();
+            let parsed: Result<Value, _> = serde_json::from_str(&text);
+            assert!(parsed.is_ok(), "broken sidecar after kill {i}: {text:?}");
+        }
+        // A killed process may leave its lease; the next step takes it over as the lease expires
+        // only after minutes, so clear it the way a user would after confirming.
+        let _ = fs::remove_file(ds.join(format!("train/review/{name}.lock")));
+    }
+}

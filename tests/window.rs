@@ -59,7 +59,7 @@ fn window_comes_up_under_xvfb() {
     let log = dir.path().join("app.log");
     let mut app = KillOnDrop(
         Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
-            .args(["open", dataset.to_str().unwrap()])
+            .args(["open", dataset.to_str().unwrap(), "--user", "ci"])
             .env("DISPLAY", &display)
             .env("RGBT_LABEL_CONFIG_DIR", dir.path().join("config"))
             .env("LIBGL_ALWAYS_SOFTWARE", "1")

@@ -60,11 +60,25 @@ pub enum Command {
     RemoveVertex,
     /// Show the hotkey table.
     Help,
+    /// Submit (or resubmit after a rejection) the current frame.
+    Submit,
+    /// Verify the current frame.
+    Verify,
+    /// Reject (or reopen a verified frame) with an issue.
+    Reject,
+    /// Go to the next frame of your queue.
+    NextTask,
+    /// The issue tool.
+    IssueTool,
+    /// Show pixels changed since the last submitted or verified version.
+    ShowChanges,
+    /// Progress dashboard.
+    Dashboard,
 }
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 27] = [
+    pub const ALL: [Command; 34] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -92,6 +106,13 @@ impl Command {
         Command::CancelPolygon,
         Command::RemoveVertex,
         Command::Help,
+        Command::Submit,
+        Command::Verify,
+        Command::Reject,
+        Command::NextTask,
+        Command::IssueTool,
+        Command::ShowChanges,
+        Command::Dashboard,
     ];
 
     /// Short name for menus and buttons.
@@ -121,6 +142,13 @@ impl Command {
             Command::CancelPolygon => "Cancel polygon",
             Command::RemoveVertex => "Remove last vertex",
             Command::Help => "Hotkeys",
+            Command::Submit => "Submit",
+            Command::Verify => "Verify",
+            Command::Reject => "Reject",
+            Command::NextTask => "Next task",
+            Command::IssueTool => "Issue tool",
+            Command::ShowChanges => "Show changes",
+            Command::Dashboard => "Dashboard",
         }
     }
 
@@ -151,6 +179,13 @@ impl Command {
             Command::CancelPolygon => "Drop the polygon being drawn",
             Command::RemoveVertex => "Remove the polygon's last vertex",
             Command::Help => "Show this table",
+            Command::Submit => "Annotator: say the frame is done (resubmit after a rejection)",
+            Command::Verify => "Verifier: accept the frame's labels",
+            Command::Reject => "Verifier: send the frame back with the pinned issue (reopens a verified frame)",
+            Command::NextTask => "Go to the next frame of your queue (rejected frames first)",
+            Command::IssueTool => "Pin a review issue: click a point or drag a box",
+            Command::ShowChanges => "Overlay pixels changed since the last submitted or verified version",
+            Command::Dashboard => "Progress per state, annotator and verifier",
         }
     }
 
@@ -177,7 +212,7 @@ impl Command {
             Command::BrushSmaller => plain(Key::OpenBracket),
             Command::BrushLarger => plain(Key::CloseBracket),
             Command::TogglePaintMode => plain(Key::M),
-            Command::ToggleProtect => plain(Key::R),
+            Command::ToggleProtect => plain(Key::L),
             Command::Fit => plain(Key::F),
             Command::ActualSize => plain(Key::Z),
             Command::ToggleOutline => plain(Key::O),
@@ -186,6 +221,13 @@ impl Command {
             Command::CancelPolygon => plain(Key::Escape),
             Command::RemoveVertex => plain(Key::Backspace),
             Command::Help => plain(Key::F1),
+            Command::Submit => cmd(Key::Enter),
+            Command::Verify => plain(Key::V),
+            Command::Reject => plain(Key::R),
+            Command::NextTask => plain(Key::N),
+            Command::IssueTool => plain(Key::I),
+            Command::ShowChanges => plain(Key::C),
+            Command::Dashboard => plain(Key::F2),
         }
     }
 

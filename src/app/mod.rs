@@ -2,6 +2,7 @@
 //! return [`Command`]s or pointer gestures; `apply` turns them into core calls.
 
 pub mod commands;
+pub mod review_ui;
 pub mod view;
 
 use std::path::{Path, PathBuf};
@@ -33,6 +34,8 @@ pub enum Tool {
     Fill,
     /// Click vertices, Enter fills.
     Polygon,
+    /// Pin a review issue: click a point or drag a box.
+    Issue,
 }
 
 /// A choice waiting for the user in a modal dialog.
@@ -81,11 +84,12 @@ pub struct WorkbenchApp {
     hide_labels: bool,
     allow_close: bool,
     stretch_cache: std::cell::RefCell<Option<(StretchKey, Option<Window16>)>>,
+    review: review_ui::ReviewUi,
 }
 
 impl WorkbenchApp {
     /// Creates the app, opening `dataset` (or the last one, or the bundled sample) at `frame`.
-    pub fn new(settings_path: PathBuf, dataset: Option<PathBuf>, frame: Option<String>) -> Self {
+    pub fn new(settings_path: PathBuf, dataset: Option<PathBuf>, frame: Option<String>, user: Option<String>) -> Self {
         let (settings, settings_error) = match Settings::load(&settings_path) {
             Ok(s) => (s, None),
             Err(e) => (Settings::default(), Some(format!("{e:#}; using defaults"))),
@@ -114,7 +118,11 @@ impl WorkbenchApp {
             hide_labels: false,
             allow_close: false,
             stretch_cache: std::cell::RefCell::new(None),
+            review: review_ui::ReviewUi::default(),
         };
+        if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
+            app.settings.user_name = Some(user);
+        }
         let from_args = dataset.is_some();
         let target = dataset
             .or_else(|| app.settings.last_dataset.clone().filter(|p| p.is_dir()))
@@ -196,7 +204,10 @@ impl WorkbenchApp {
     fn open_dataset_now(&mut self, path: &Path, frame: Option<&str>) {
         match Workbench::open(path).with_context(|| format!("cannot open dataset {}", path.display())) {
             Ok(mut wb) => {
+                self.release_lease();
+                self.review = review_ui::ReviewUi::default();
                 wb.autosave = self.settings.autosave;
+                wb.user = self.user().map(|u| (u.to_owned(), self.settings.role));
                 let index = frame.and_then(|f| wb.dataset().find(f)).unwrap_or(0);
                 if !wb.dataset().frames().is_empty() {
                     let _ = wb.go_to(index);
@@ -257,6 +268,7 @@ impl WorkbenchApp {
             .enumerate()
             .filter(|(_, f)| self.filter_split.as_ref().is_none_or(|s| &f.split == s))
             .filter(|(_, f)| text.is_empty() || f.name.to_lowercase().contains(&text))
+            .filter(|(i, _)| self.passes_review_filter(*i))
             .map(|(i, _)| i)
             .collect()
     }
@@ -278,6 +290,9 @@ impl WorkbenchApp {
             LeaveOutcome::Saved(path) => self.status = format!("Saved {}", path.display()),
             LeaveOutcome::KeptInMemory(why) => {
                 self.error = Some(format!("Edits kept in memory, not saved: {why}"));
+            }
+            LeaveOutcome::SavedWithoutHistory(why) => {
+                self.error = Some(format!("Labels saved, but the review history was not updated: {why}"));
             }
         }
         self.polygon.clear();
@@ -327,8 +342,10 @@ impl WorkbenchApp {
                     self.error = None;
                 }
             }
+            Err(e @ WorkbenchError::History(_)) => self.error = Some(format!("{e:#}")),
             Err(e) => self.error = Some(format!("Save failed, edits kept in memory: {e:#}")),
         }
+        self.reload_review();
     }
 
     /// Carries out a command.
@@ -387,6 +404,33 @@ impl WorkbenchApp {
                 self.polygon.pop();
             }
             Command::Help => self.show_help = !self.show_help,
+            Command::Submit => {
+                let action = if self
+                    .review
+                    .record
+                    .as_ref()
+                    .is_some_and(|r| r.state == crate::workflow::FrameState::NeedsRelabel)
+                {
+                    crate::workflow::Action::Resubmit
+                } else {
+                    crate::workflow::Action::Submit
+                };
+                self.do_action(action);
+            }
+            Command::Verify => self.do_action(crate::workflow::Action::Verify),
+            Command::Reject => {
+                let action =
+                    if self.review.record.as_ref().is_some_and(|r| r.state == crate::workflow::FrameState::Verified) {
+                        crate::workflow::Action::Reopen
+                    } else {
+                        crate::workflow::Action::Reject
+                    };
+                self.do_action(action);
+            }
+            Command::NextTask => self.next_task(),
+            Command::IssueTool => self.tool = Tool::Issue,
+            Command::ShowChanges => self.review.show_changes = !self.review.show_changes,
+            Command::Dashboard => self.review.dashboard_open = !self.review.dashboard_open,
         }
     }
 
@@ -445,9 +489,10 @@ impl WorkbenchApp {
 
     /// Per-frame logic before layout: keys, dropped folders, title, close requests.
     pub fn logic(&mut self, ctx: &egui::Context) {
-        if self.pending.is_none() {
+        if self.pending.is_none() && self.user().is_some() {
             self.handle_keys(ctx);
         }
+        self.review_logic(ctx);
         let dropped: Option<PathBuf> =
             ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_owned()).find(|p| !p.as_os_str().is_empty()));
         if let Some(path) = dropped {
@@ -468,6 +513,7 @@ impl WorkbenchApp {
     }
 
     fn on_close_requested(&mut self, ctx: &egui::Context) {
+        self.release_lease();
         let unsaved = self.workbench.as_ref().is_some_and(Workbench::has_unsaved);
         if unsaved && self.settings.autosave {
             let errors = self.workbench.as_mut().map(Workbench::save_all).unwrap_or_default();
@@ -608,6 +654,7 @@ impl WorkbenchApp {
                 });
             ui.add(egui::TextEdit::singleline(&mut self.filter_text).hint_text("filter names").desired_width(110.0));
         });
+        self.review_filters_ui(ui);
         if !warnings.is_empty() {
             ui.collapsing(format!("{} warnings", warnings.len()), |ui| {
                 egui::ScrollArea::vertical().id_salt("warnings").max_height(120.0).show(ui, |ui| {
@@ -638,7 +685,10 @@ impl WorkbenchApp {
                             let color =
                                 if f.labelled { Color32::from_rgb(90, 200, 90) } else { Color32::from_gray(90) };
                             ui.painter().circle_filled(dot.center(), 4.0, color);
-                            ui.selectable_label(current == Some(i), format!("{dirty}{}  ({})", f.name, f.split))
+                            ui.selectable_label(
+                                current == Some(i),
+                                format!("{dirty}{}  ({}){}", f.name, f.split, self.frame_tag(i)),
+                            )
                         })
                         .inner;
                     if current == Some(i) && self.fit_pending {
@@ -656,6 +706,8 @@ impl WorkbenchApp {
     }
 
     fn tools_ui(&mut self, ui: &mut egui::Ui) {
+        self.review_panel_ui(ui);
+        ui.separator();
         let mut fired = Vec::new();
         ui.heading("Tool");
         ui.horizontal_wrapped(|ui| {
@@ -706,7 +758,7 @@ impl WorkbenchApp {
                     }
                     let lock = &mut self.protected[c.id as usize];
                     ui.toggle_value(lock, "protect")
-                        .on_hover_text(format!("Protect {}: never painted over or erased (R)", c.name));
+                        .on_hover_text(format!("Protect {}: never painted over or erased (L)", c.name));
                 });
             }
         }
@@ -886,6 +938,7 @@ impl WorkbenchApp {
         if hover.is_some() || self.pointer.painting.is_none() {
             self.hover_in_image = hover;
         }
+        self.refresh_changes(&ctx);
         for &(rect, content) in &pane_rects {
             self.paint_pane(ui, rect, content);
         }
@@ -954,7 +1007,20 @@ impl WorkbenchApp {
             let v = self.view.image_from_screen(rect, p);
             (v.x, v.y)
         };
+        if self.tool != Tool::Issue && !self.can_edit() {
+            if pressed && hovered {
+                self.status = "Read-only: this frame is locked by someone else".into();
+            }
+            return;
+        }
         match self.tool {
+            Tool::Issue => {
+                let view = self.view;
+                self.issue_tool_input(response, move |p| {
+                    let v = view.image_from_screen(rect, p);
+                    (v.x, v.y)
+                });
+            }
             Tool::Brush | Tool::Eraser => {
                 let brush = self.brush();
                 let Some(session) = self.workbench.as_mut().and_then(Workbench::current_mut) else { return };
@@ -1023,6 +1089,7 @@ impl WorkbenchApp {
             Stroke::new(1.0, Color32::from_gray(70)),
             egui::StrokeKind::Outside,
         );
+        self.paint_issue_markers(&painter, rect);
         // Polygon in progress, in every pane.
         if !self.polygon.is_empty() {
             let pts: Vec<Pos2> =
@@ -1064,6 +1131,8 @@ impl WorkbenchApp {
     }
 
     fn dialogs_ui(&mut self, ctx: &egui::Context) {
+        self.user_prompt_ui(ctx);
+        self.dashboard_ui(ctx);
         if self.show_help {
             let mut open = true;
             egui::Window::new("Hotkeys").open(&mut open).resizable(false).show(ctx, |ui| {
@@ -1177,12 +1246,13 @@ impl eframe::App for WorkbenchApp {
     }
 
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+        self.release_lease();
         self.save_settings();
     }
 }
 
 /// Opens the window.
-pub fn run(dataset: Option<PathBuf>, frame: Option<String>) -> anyhow::Result<()> {
+pub fn run(dataset: Option<PathBuf>, frame: Option<String>, user: Option<String>) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1600.0, 900.0])
@@ -1195,7 +1265,7 @@ pub fn run(dataset: Option<PathBuf>, frame: Option<String>) -> anyhow::Result<()
     eframe::run_native(
         "rgbt-label",
         options,
-        Box::new(move |_cc| Ok(Box::new(WorkbenchApp::new(settings_path, dataset, frame)))),
+        Box::new(move |_cc| Ok(Box::new(WorkbenchApp::new(settings_path, dataset, frame, user)))),
     )
     .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }
