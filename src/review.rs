@@ -230,8 +230,13 @@ fn keep_version(entry: &FrameEntry, hash: &str) -> Result<(), ReviewError> {
 }
 
 /// Records a label save by `user` in the frame's history (and makes the sidecar if needed).
-pub fn record_save(entry: &FrameEntry, user: &str, role: Role) -> Result<(), ReviewError> {
-    let mut review = load(entry)?;
+/// `was_labelled` says whether a label file existed before this save: a frame someone just started
+/// labelling is `in_progress`, not "labelled elsewhere, waiting for verification".
+pub fn record_save(entry: &FrameEntry, was_labelled: bool, user: &str, role: Role) -> Result<(), ReviewError> {
+    let mut review = match workflow::read_sidecar(&sidecar_path(entry))? {
+        Some(r) => r,
+        None => Review::new(&entry.name, &entry.split, was_labelled),
+    };
     let hash = workflow::label_hash(&entry.label_path)
         .map_err(|source| ReviewError::Label { path: entry.label_path.clone(), source })?;
     if review.state == FrameState::Unlabeled {
@@ -430,6 +435,19 @@ mod tests {
         assert!(err.contains("locked by ann"), "{err}");
         act(&d, 3, req(Action::Submit, "ann", Role::Annotator)).unwrap();
         assert!(!lease_path(&d.frames()[3]).exists(), "released after submit");
+    }
+
+    #[test]
+    fn first_save_of_an_unlabelled_frame_is_in_progress() {
+        let (_dir, d) = ds();
+        let entry = &d.frames()[3];
+        crate::raster::save_labels(&entry.label_path, &crate::raster::Plane::filled(48, 32, 1)).unwrap();
+        record_save(entry, false, "ann", Role::Annotator).unwrap();
+        let r = load(entry).unwrap();
+        assert_eq!(r.state, FrameState::InProgress);
+        assert_eq!(r.history.len(), 1);
+        assert_eq!(r.history[0].action, Action::Save);
+        assert!(r.history[0].label_hash.is_some());
     }
 
     #[test]

@@ -265,10 +265,12 @@ impl Workbench {
     /// Writes labels of frame `index`, drops its cached decode, and records the save in the review
     /// history when a user is set. A history failure does not undo the save; it is reported.
     fn write_labels(&mut self, index: usize, labels: &Labels) -> Result<PathBuf, WorkbenchError> {
+        let was_labelled = self.dataset.frame(index)?.labelled;
         let path = self.dataset.save_labels(index, labels)?;
         self.cache.invalidate(index);
         if let (Some((user, role)), Ok(entry)) = (&self.user, self.dataset.frame(index)) {
-            crate::review::record_save(entry, user, *role).map_err(|e| WorkbenchError::History(e.to_string()))?;
+            crate::review::record_save(entry, was_labelled, user, *role)
+                .map_err(|e| WorkbenchError::History(e.to_string()))?;
         }
         Ok(path)
     }

@@ -451,3 +451,24 @@ fn a_frame_locked_by_someone_else_is_read_only() {
     assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &before, "nothing painted");
     assert!(h.state().status().contains("locked"), "{}", h.state().status());
 }
+
+#[test]
+fn show_changes_compares_with_the_submitted_version() {
+    let f = fixture();
+    // Frame 0 without a label file: unlabeled.
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    std::fs::remove_file(&d.frames()[0].label_path).unwrap();
+    let mut h = harness_as(&f, "ann", Role::Annotator);
+    assert_eq!(state_of(&h), FrameState::Unlabeled);
+    clear_labels(&mut h);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Enter);
+    h.run_steps(2);
+    assert_eq!(state_of(&h), FrameState::Submitted, "Ctrl+Enter submits (saving first)");
+    h.key_press(Key::Num2);
+    drag_image(&mut h, "RGB pane", &[(40.0, 40.0), (80.0, 40.0)]);
+    h.key_press(Key::C);
+    h.run_steps(3);
+    let summary = h.state().review_changes_summary().unwrap();
+    assert!(summary.starts_with("backpack: +") || summary.contains("backpack: +"), "{summary}");
+    assert!(summary.contains("background: +0 / -"), "{summary}");
+}

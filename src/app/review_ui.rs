@@ -93,6 +93,11 @@ impl WorkbenchApp {
         self.review.record.as_ref()
     }
 
+    /// The "show changes" summary, when the overlay is on and computed.
+    pub fn review_changes_summary(&self) -> Option<&str> {
+        self.review.changes.as_ref().filter(|_| self.review.show_changes).map(|c| c.summary.as_str())
+    }
+
     /// The current frame's lease state.
     pub fn lock_state(&self) -> &LockState {
         &self.review.lock
@@ -231,7 +236,11 @@ impl WorkbenchApp {
                 None => {}
             }
         }
-        if self.workbench.as_ref().and_then(|w| w.current()).is_some_and(|s| s.is_dirty()) {
+        let dirty = self.workbench.as_ref().and_then(|w| w.current()).is_some_and(|s| s.is_dirty());
+        // Submitting a frame that has no label file yet submits what is shown (all background):
+        // write it, so the submission has a file and a hash to bind to.
+        let no_file = self.current_entry().is_some_and(|e| !e.label_path.exists());
+        if dirty || (no_file && matches!(action, Action::Submit | Action::Resubmit)) {
             self.save();
         }
         let Some(wb) = &self.workbench else { return };
@@ -394,6 +403,20 @@ impl WorkbenchApp {
         }
         if let Some(err) = &self.review.record_error {
             ui.colored_label(Color32::from_rgb(255, 120, 100), format!("Review record damaged: {err}"));
+            if let Some(entry) = self.current_entry() {
+                // Show the raw file so the damage can be seen and fixed by hand; it is never overwritten.
+                ui.collapsing("Inspect the sidecar", |ui| {
+                    let path = review::sidecar_path(&entry);
+                    let mut text = std::fs::read_to_string(&path)
+                        .unwrap_or_else(|e| format!("cannot read {}: {e}", path.display()));
+                    ui.label(path.display().to_string());
+                    egui::ScrollArea::vertical().id_salt("sidecar-text").max_height(160.0).show(ui, |ui| {
+                        ui.add(
+                            egui::TextEdit::multiline(&mut text).code_editor().interactive(false).desired_width(240.0),
+                        );
+                    });
+                });
+            }
         }
         let status = self.review.index.and_then(|i| self.review.statuses.get(i).cloned().flatten());
         if let Some(s) = &status {
@@ -420,8 +443,17 @@ impl WorkbenchApp {
                     &[(Action::Verify, "Verify (V)"), (Action::Reject, "Reject (R)"), (Action::Reopen, "Reopen")]
                 }
             };
+            let state = status.as_ref().map(|s| s.state.state);
+            let open = status.as_ref().map_or(0, |s| s.open_issues);
             for &(action, text) in actions {
-                if ui.add_enabled(self.can_edit(), egui::Button::new(text)).clicked() {
+                // Enabled when the table allows it (a missing issue is fine: the button asks for one).
+                let allowed = state.is_some_and(|st| {
+                    matches!(
+                        crate::workflow::next_state(st, action, self.settings.role, open),
+                        Ok(_) | Err(crate::workflow::TransitionError::NeedsIssue { .. })
+                    )
+                });
+                if ui.add_enabled(self.can_edit() && allowed, egui::Button::new(text)).clicked() {
                     fired.push(Some(action));
                 }
             }
