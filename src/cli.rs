@@ -90,6 +90,58 @@ pub enum Command {
         #[arg(long)]
         take_over: bool,
     },
+    /// Evaluate predictions against labels (IoU by a named convention, as the papers compute it).
+    Eval {
+        /// Dataset whose labels are the reference (use with --pred-set), instead of --gt.
+        path: Option<PathBuf>,
+        /// Folder of prediction PNGs (class ids).
+        #[arg(long)]
+        pred: Option<PathBuf>,
+        /// Folder of label PNGs.
+        #[arg(long)]
+        gt: Option<PathBuf>,
+        /// Name of a prediction set stored in the dataset (`<split>/predictions/<NAME>/`).
+        #[arg(long)]
+        pred_set: Option<String>,
+        /// pst900, rtfnet or mfnet.
+        #[arg(long, default_value = "pst900")]
+        convention: crate::metrics::Convention,
+        /// Number of classes (default: the convention's, 5 or 9).
+        #[arg(long)]
+        classes: Option<usize>,
+        /// Label id to leave out (e.g. 255).
+        #[arg(long)]
+        ignore: Option<u8>,
+        /// Pair files by name or by sorted order.
+        #[arg(long, value_enum, default_value = "name")]
+        pair_by: PairByArg,
+        /// Compare at the prediction's size (labels resized by nearest) or the label's.
+        #[arg(long, value_enum, default_value = "prediction")]
+        at: EvalAtArg,
+        /// Also print per-frame IoU.
+        #[arg(long)]
+        per_frame: bool,
+        /// Skip unreadable or mismatched files (listed) instead of stopping.
+        #[arg(long)]
+        skip_bad: bool,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Dataset statistics (the PST900 paper's Table I) and ENet class weights.
+    Stats {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// `ini` prints the class weights in the PST900 toolkit's [ClassWeights] layout.
+        #[arg(long)]
+        format: Option<String>,
+        /// Smallest connected component (pixels) counted as an object.
+        #[arg(long, default_value_t = crate::stats::DEFAULT_MIN_AREA)]
+        min_area: u32,
+    },
     /// Copy the frames in one state (default: verified) into a clean dataset with a manifest.
     Export {
         /// Dataset folder.
@@ -100,6 +152,24 @@ pub enum Command {
         #[arg(long, default_value = "verified")]
         only: String,
     },
+}
+
+/// `--pair-by` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PairByArg {
+    /// Same file stem.
+    Name,
+    /// Sorted order.
+    Order,
+}
+
+/// `--at` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum EvalAtArg {
+    /// The prediction's size.
+    Prediction,
+    /// The label's size.
+    Label,
 }
 
 /// What `main` should do after the CLI ran.
@@ -162,6 +232,39 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             run_workflow(&path, &frame, action, cli.user, role, &note, &issue, take_over).map(|_| Outcome::Done)
         }
         Some(Command::Export { path, out, only }) => run_export(&path, &out, &only).map(|_| Outcome::Done),
+        Some(Command::Eval {
+            path,
+            pred,
+            gt,
+            pred_set,
+            convention,
+            classes,
+            ignore,
+            pair_by,
+            at,
+            per_frame,
+            skip_bad,
+            json,
+        }) => {
+            let options = crate::evaluate::EvalOptions {
+                convention,
+                classes: classes.unwrap_or(convention.default_classes()),
+                ignore,
+                pair_by: match pair_by {
+                    PairByArg::Name => crate::evaluate::PairBy::Name,
+                    PairByArg::Order => crate::evaluate::PairBy::Order,
+                },
+                size: match at {
+                    EvalAtArg::Prediction => crate::evaluate::EvalSize::Prediction,
+                    EvalAtArg::Label => crate::evaluate::EvalSize::Label,
+                },
+                skip_bad,
+            };
+            run_eval(path, pred, gt, pred_set, &options, per_frame, json).map(|_| Outcome::Done)
+        }
+        Some(Command::Stats { path, json, format, min_area }) => {
+            run_stats(&path, json, format.as_deref(), min_area).map(|_| Outcome::Done)
+        }
         Some(Command::Info { path, json, decode }) => {
             let dataset = Dataset::open(&path).with_context(|| format!("cannot open dataset {}", path.display()))?;
             let mut info = DatasetInfo::gather(&dataset);
@@ -259,6 +362,115 @@ fn run_export(path: &Path, out: &Path, only: &str) -> Result<()> {
     let statuses = review::all_status(&dataset);
     let report = crate::export::export(&dataset, &statuses, wanted, out)?;
     println!("exported {} {only} frames to {} (manifest {})", report.frames, out.display(), report.manifest.display());
+    Ok(())
+}
+
+fn run_eval(
+    dataset: Option<PathBuf>,
+    pred: Option<PathBuf>,
+    gt: Option<PathBuf>,
+    pred_set: Option<String>,
+    options: &crate::evaluate::EvalOptions,
+    per_frame: bool,
+    json: bool,
+) -> Result<()> {
+    let pairs = match (dataset, pred, gt, pred_set) {
+        (None, Some(pred), Some(gt), None) => crate::evaluate::pair(&pred, &gt, options.pair_by)?,
+        (Some(path), None, None, Some(name)) => {
+            let d = open(&path)?;
+            let mut pairs = Vec::new();
+            for f in d.frames().iter().filter(|f| f.labelled) {
+                let split_dir = f.label_path.parent().and_then(Path::parent).unwrap_or(Path::new("."));
+                let p = split_dir.join("predictions").join(&name).join(format!("{}.png", f.name));
+                if p.exists() {
+                    pairs.push((p, f.label_path.clone()));
+                }
+            }
+            if pairs.is_empty() {
+                bail!(
+                    "no predictions named {name} in {} (expected <split>/predictions/{name}/<frame>.png)",
+                    path.display()
+                );
+            }
+            pairs
+        }
+        _ => bail!("give either --pred DIR --gt DIR, or a dataset PATH with --pred-set NAME"),
+    };
+    let mut report = crate::evaluate::evaluate(&pairs, options)?;
+    if !per_frame {
+        report.per_frame.clear();
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    let fmt = |v: Option<f64>| v.map_or_else(|| "   NaN".to_owned(), |v| format!("{v:.4}"));
+    println!(
+        "convention {} | {} | {} frames | paired by {:?}",
+        report.convention.name(),
+        report.resolution,
+        report.frames,
+        report.pair_by
+    );
+    let header: Vec<String> = (0..report.per_class_iou.len()).map(|c| format!("{c:>6}")).collect();
+    println!("class   {}    mIoU", header.join(" "));
+    let ious: Vec<String> = report.per_class_iou.iter().map(|v| fmt(*v)).collect();
+    println!("IoU     {}  {}", ious.join(" "), fmt(report.miou));
+    if report.miou != report.miou_ignoring_nan {
+        println!("mIoU over classes present: {}", fmt(report.miou_ignoring_nan));
+    }
+    println!("pixel accuracy {:.4}", report.pixel_accuracy);
+    for f in &report.per_frame {
+        println!("{}  {:.4}", f.prediction, f.miou);
+    }
+    if !report.skipped.is_empty() {
+        println!("skipped {}:", report.skipped.len());
+        for s in &report.skipped {
+            println!("  {s}");
+        }
+    }
+    Ok(())
+}
+
+fn run_stats(path: &Path, json: bool, format: Option<&str>, min_area: u32) -> Result<()> {
+    let d = open(path)?;
+    let stats = crate::stats::dataset_stats(&d, min_area);
+    match format {
+        Some("ini") => {
+            print!("{}", crate::stats::weights_ini(&stats, d.classes().name == "pst900"));
+            return Ok(());
+        }
+        Some(other) => bail!("unknown --format {other:?} (ini)"),
+        None => {}
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+        return Ok(());
+    }
+    for (split, g) in &stats.groups {
+        println!(
+            "{split}: {} labelled frames, {} without objects, {:.2} objects per frame",
+            g.frames, g.frames_without_objects, g.objects_per_frame
+        );
+        println!(
+            "  {:<20} {:>9} {:>10} {:>8}  objects (min / median / max px)",
+            "class", "pixels %", "frames %", "weight"
+        );
+        for (i, name) in stats.classes.iter().enumerate() {
+            let sizes = g
+                .object_sizes
+                .get(i)
+                .and_then(Option::as_ref)
+                .map_or(String::new(), |s| format!("{} ({} / {} / {})", s.count, s.min, s.median, s.max));
+            println!(
+                "  {:<20} {:>9.3} {:>10.1} {:>8.3}  {sizes}",
+                name, g.pixel_share[i], g.instance_share[i], g.class_weights[i]
+            );
+        }
+    }
+    for p in &stats.problems {
+        println!("problem: {p}");
+    }
     Ok(())
 }
 

@@ -426,3 +426,118 @@ fn killing_a_process_mid_write_never_leaves_a_broken_sidecar() {
         let _ = fs::remove_file(ds.join(format!("train/review/{name}.lock")));
     }
 }
+
+#[test]
+fn eval_reproduces_the_published_convention_values_on_real_predictions() {
+    let Some(real) = realdata() else { return };
+    let rgb = real.join("pst900/pred_pstnet_rgb");
+    let rgbt = real.join("pst900/pred_pstnet_rgbt");
+    // Worked example C of the evaluation reference: RGB-T as rows, RGB as columns, 288 frames.
+    let out =
+        run(&["eval", "--pred", rgb.to_str().unwrap(), "--gt", rgbt.to_str().unwrap(), "--pair-by", "order", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 288);
+    assert_eq!(v["confusion"][0][0], 64727386);
+    assert_eq!(v["confusion"][3][4], 1093);
+    let iou: Vec<f64> = v["per_class_iou"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    for (got, want) in iou.iter().zip([0.9981, 0.9095, 0.9531, 0.8428, 0.8585]) {
+        assert!((got - want).abs() < 5e-5, "{iou:?}");
+    }
+    assert!((v["miou"].as_f64().unwrap() - 0.9124).abs() < 5e-5);
+    let out = run(&[
+        "eval",
+        "--pred",
+        rgb.to_str().unwrap(),
+        "--gt",
+        rgbt.to_str().unwrap(),
+        "--convention",
+        "mfnet",
+        "--classes",
+        "5",
+        "--json",
+    ]);
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((v["miou"].as_f64().unwrap() - 0.7915).abs() < 5e-5);
+
+    // Worked example D: the real label of test frame 140 (1280x720) against PSTNet RGB-T at 640x360.
+    let dir = tempfile::tempdir().unwrap();
+    let (p, g) = (dir.path().join("pred"), dir.path().join("gt"));
+    fs::create_dir_all(&p).unwrap();
+    fs::create_dir_all(&g).unwrap();
+    fs::copy(rgbt.join("inference_000140.png"), p.join("f140.png")).unwrap();
+    fs::copy(real.join("pst900/test140_label_index.png"), g.join("f140.png")).unwrap();
+    let out = run(&["eval", "--pred", p.to_str().unwrap(), "--gt", g.to_str().unwrap(), "--json"]);
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let iou: Vec<f64> = v["per_class_iou"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    for (got, want) in iou.iter().zip([0.9923, 0.7017, 0.8153, 0.7907, 0.0]) {
+        assert!((got - want).abs() < 5e-5, "{iou:?}");
+    }
+    assert!((v["miou"].as_f64().unwrap() - 0.6600).abs() < 5e-5);
+    assert!(v["resolution"].as_str().unwrap().contains("640x360"));
+}
+
+#[test]
+fn eval_names_bad_files_and_skip_bad_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let (p, g) = (dir.path().join("pred"), dir.path().join("gt"));
+    fs::create_dir_all(&p).unwrap();
+    fs::create_dir_all(&g).unwrap();
+    let plane = |v: u8| rgbt_label::raster::Plane::filled(8, 4, v);
+    for (name, pred, gt) in [("a", 1, 1), ("b", 2, 1), ("c", 9, 0)] {
+        rgbt_label::raster::save_gray8(&p.join(format!("{name}.png")), &plane(pred)).unwrap();
+        rgbt_label::raster::save_gray8(&g.join(format!("{name}.png")), &plane(gt)).unwrap();
+    }
+    let out = run(&["eval", "--pred", p.to_str().unwrap(), "--gt", g.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("c.png") && err.contains("prediction id 9"), "{err}");
+    let out = run(&[
+        "eval",
+        "--pred",
+        p.to_str().unwrap(),
+        "--gt",
+        g.to_str().unwrap(),
+        "--skip-bad",
+        "--json",
+        "--per-frame",
+    ]);
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 2);
+    assert_eq!(v["skipped"].as_array().unwrap().len(), 1);
+    assert_eq!(v["per_frame"][0]["miou"], 1.0);
+    assert_eq!(v["per_frame"][1]["miou"], 0.0);
+    // Name pairing refuses predictions without labels.
+    fs::remove_file(g.join("a.png")).unwrap();
+    let out = run(&["eval", "--pred", p.to_str().unwrap(), "--gt", g.to_str().unwrap(), "--skip-bad"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no label of the same name"));
+}
+
+#[test]
+fn stats_prints_table_one_and_class_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    synth(&ds, 8, 160, 90, 12);
+    let out = run(&["stats", ds.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["pixel_share", "instance_share", "class_weights"] {
+        for group in ["train", "test", "all"] {
+            assert_eq!(v[key][group].as_array().unwrap().len(), 5, "{key} {group}");
+        }
+    }
+    let share: f64 = v["pixel_share"]["all"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).sum();
+    assert!((share - 100.0).abs() < 1e-9);
+    let bg = v["pixel_share"]["all"][0].as_f64().unwrap();
+    assert!(bg > 90.0, "background dominates: {bg}");
+    let w0 = v["class_weights"]["all"][0].as_f64().unwrap();
+    assert!((w0 - 1.0 / (1.02 + bg / 100.0).ln()).abs() < 1e-9);
+    let ini = String::from_utf8(run(&["stats", ds.to_str().unwrap(), "--format", "ini"]).stdout).unwrap();
+    assert!(
+        ini.starts_with("[ClassWeights]\nbackground = ")
+            && ini.contains("rescue_randy = ")
+            && ini.contains("num_images = 8"),
+        "{ini}"
+    );
+}
