@@ -177,6 +177,7 @@ pub fn evaluate(pairs: &[(PathBuf, PathBuf)], options: &EvalOptions) -> Result<E
             let pred = raster::read_labels(pred_path, max_id).map_err(|e| e.to_string())?;
             let gt = raster::read_labels(gt_path, max_id).map_err(|e| e.to_string())?;
             let (pred, gt) = match options.size {
+                _ if pred.size() == gt.size() => (pred, gt),
                 EvalSize::Prediction => {
                     let gt = metrics::resize_nearest(&gt, pred.width(), pred.height());
                     (pred, gt)

@@ -110,19 +110,50 @@ impl Confusion {
     pub fn accumulate(&mut self, labels: &Labels, prediction: &Labels, ignore: Option<u8>) -> Result<(), OutOfRange> {
         debug_assert_eq!(labels.size(), prediction.size());
         let k = self.classes;
-        // Count into a 256x256 table first: no bounds or range checks in the hot loop.
-        let mut table = vec![0u64; 256 * 256];
-        for (&l, &p) in labels.pixels().iter().zip(prediction.pixels()) {
-            table[(l as usize) << 8 | p as usize] += 1;
-        }
-        if let Some(ig) = ignore {
-            for p in 0..256 {
-                table[(ig as usize) << 8 | p] = 0;
+        // Fast path: ids below 16 (every benchmark's class set) count into a 16x16 table that stays
+        // in L1; anything else falls back to a full 256x256 table.
+        // Four interleaved tables break the store-to-load chain of a single histogram.
+        let mut lanes = [[0u32; 256]; 4];
+        let mut any_wide = 0u8;
+        let (lp, pp) = (labels.pixels(), prediction.pixels());
+        let mut chunks = lp.chunks_exact(4).zip(pp.chunks_exact(4));
+        for (l4, p4) in &mut chunks {
+            for j in 0..4 {
+                let (l, p) = (l4[j], p4[j]);
+                any_wide |= (l | p) & 0xF0;
+                lanes[j][(((l & 15) as usize) << 4) | (p & 15) as usize] += 1;
             }
         }
-        for l in 0..256 {
-            for p in 0..256 {
-                if table[l << 8 | p] != 0 && (l >= k || p >= k) {
+        let tail = lp.len() - lp.len() % 4;
+        for (&l, &p) in lp[tail..].iter().zip(&pp[tail..]) {
+            any_wide |= (l | p) & 0xF0;
+            lanes[0][(((l & 15) as usize) << 4) | (p & 15) as usize] += 1;
+        }
+        let wide = any_wide != 0;
+        let mut small = [0u32; 256];
+        for lane in &lanes {
+            for (s, v) in small.iter_mut().zip(lane) {
+                *s += v;
+            }
+        }
+        // `side` x `side` table of counts indexed by (label, prediction).
+        let (side, mut table): (usize, Vec<u64>) = if wide {
+            let mut t = vec![0u64; 256 * 256];
+            for (&l, &p) in labels.pixels().iter().zip(prediction.pixels()) {
+                t[(l as usize) << 8 | p as usize] += 1;
+            }
+            (256, t)
+        } else {
+            (16, small.iter().map(|&c| c as u64).collect())
+        };
+        if let Some(ig) = ignore
+            && (ig as usize) < side
+        {
+            table[ig as usize * side..(ig as usize + 1) * side].fill(0);
+        }
+        for l in 0..side {
+            for p in 0..side {
+                if table[l * side + p] != 0 && (l >= k || p >= k) {
                     let which = if l >= k { "label" } else { "prediction" };
                     let id = if l >= k { l } else { p } as u8;
                     let plane = if l >= k { labels } else { prediction };
@@ -132,9 +163,9 @@ impl Confusion {
                 }
             }
         }
-        for l in 0..k {
-            for p in 0..k {
-                self.counts[l * k + p] += table[l << 8 | p];
+        for l in 0..k.min(side) {
+            for p in 0..k.min(side) {
+                self.counts[l * k + p] += table[l * side + p];
             }
         }
         Ok(())

@@ -170,6 +170,25 @@ fn plane<T: Copy>(path: &Path, w: u32, h: u32, pixels: Vec<T>) -> Result<Plane<T
     })
 }
 
+fn read_gray8_direct(path: &Path) -> Result<Option<Gray8>, RasterError> {
+    let bytes = std::fs::read(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    let decode_err = |e: png::DecodingError| RasterError::Decode { path: path.to_owned(), message: e.to_string() };
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes[..]));
+    decoder.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = decoder.read_info().map_err(decode_err)?;
+    let info = reader.info();
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+        return Ok(None);
+    }
+    let (w, h) = (info.width, info.height);
+    let mut buf = vec![0u8; w as usize * h as usize];
+    let frame = reader.next_frame(&mut buf).map_err(decode_err)?;
+    if frame.line_size != w as usize {
+        return Ok(None);
+    }
+    plane(path, w, h, buf).map(Some)
+}
+
 /// Reads only the PNG header: `(width, height, colour type)`.
 pub fn read_png_header(path: &Path) -> Result<(u32, u32, ColorType), RasterError> {
     let file = File::open(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
@@ -202,8 +221,13 @@ pub fn read_rgb8(path: &Path) -> Result<Rgb8, RasterError> {
     plane(path, w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect())
 }
 
-/// Reads an 8-bit grey image (thermal AGC or labels).
+/// Reads an 8-bit grey image (thermal AGC or labels). Label maps are the most-read files (review,
+/// evaluation), so grey 8-bit PNGs are decoded straight into their buffer with the `png` crate;
+/// anything else goes through `image` for a precise error.
 pub fn read_gray8(path: &Path) -> Result<Gray8, RasterError> {
+    if let Some(plane) = read_gray8_direct(path)? {
+        return Ok(plane);
+    }
     match decode(path)? {
         DynamicImage::ImageLuma8(buf) => {
             let (w, h) = buf.dimensions();
@@ -250,6 +274,9 @@ pub fn read_rgbt(path: &Path) -> Result<(Rgb8, Gray8), RasterError> {
 /// Reads a label map and checks every id is at most `max_class_id`.
 pub fn read_labels(path: &Path, max_class_id: u8) -> Result<Labels, RasterError> {
     let labels = read_gray8(path)?;
+    if max_class_id == u8::MAX {
+        return Ok(labels);
+    }
     if let Some(i) = labels.pixels().iter().position(|&id| id > max_class_id) {
         let w = labels.width() as usize;
         return Err(RasterError::UnknownClass {
