@@ -16,6 +16,7 @@ pub mod lease;
 pub mod metrics;
 pub mod overlay;
 pub mod paint;
+pub mod predictions;
 pub mod raster;
 pub mod review;
 pub mod session;

@@ -24,16 +24,25 @@ pub enum PaneContent {
     LabelsOverThermal,
     /// Thermal blended over colour with the blend slider.
     ThermalOverRgb,
+    /// Prediction A's classes over the colour image (model review).
+    PredictionOverRgb,
+    /// Prediction A against the labels: true positives, false positives, false negatives.
+    Errors,
+    /// Where predictions A and B disagree.
+    Disagreement,
 }
 
 impl PaneContent {
     /// Every choice, in menu order.
-    pub const ALL: [PaneContent; 5] = [
+    pub const ALL: [PaneContent; 8] = [
         PaneContent::Rgb,
         PaneContent::Thermal,
         PaneContent::LabelsOverRgb,
         PaneContent::LabelsOverThermal,
         PaneContent::ThermalOverRgb,
+        PaneContent::PredictionOverRgb,
+        PaneContent::Errors,
+        PaneContent::Disagreement,
     ];
 
     /// Menu label.
@@ -44,6 +53,9 @@ impl PaneContent {
             PaneContent::LabelsOverRgb => "Labels over RGB",
             PaneContent::LabelsOverThermal => "Labels over thermal",
             PaneContent::ThermalOverRgb => "Thermal over RGB",
+            PaneContent::PredictionOverRgb => "Prediction over RGB",
+            PaneContent::Errors => "Prediction errors",
+            PaneContent::Disagreement => "Prediction A vs B",
         }
     }
 }

@@ -472,3 +472,67 @@ fn show_changes_compares_with_the_submitted_version() {
     assert!(summary.starts_with("backpack: +") || summary.contains("backpack: +"), "{summary}");
     assert!(summary.contains("background: +0 / -"), "{summary}");
 }
+
+/// Stores a prediction set `model` in the fixture: frame i's labels shifted right by 4*i pixels, so
+/// frame 0 is perfect and later frames are worse.
+fn store_predictions(f: &Fixture) {
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    for (i, frame) in d.frames().iter().enumerate() {
+        let labels = raster::read_gray8(&frame.label_path).unwrap();
+        let (w, hgt) = labels.size();
+        let shift = 4 * i as u32;
+        let px: Vec<u8> = (0..hgt)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| if x >= shift { labels.get((x - shift) as i64, y as i64).unwrap() } else { 0 })
+            .collect();
+        let dir = frame.label_path.parent().unwrap().parent().unwrap().join("predictions/model");
+        std::fs::create_dir_all(&dir).unwrap();
+        raster::save_gray8(
+            &dir.join(format!("{}.png", frame.name)),
+            &rgbt_label::raster::Plane::from_pixels(w, hgt, px).unwrap(),
+        )
+        .unwrap();
+    }
+}
+
+#[test]
+fn model_review_sorts_worst_first_filters_by_confusion_cell_and_sends_back() {
+    let f = fixture();
+    store_predictions(&f);
+    let mut h = harness_as(&f, "vera", Role::Verifier);
+    h.state_mut().wait_for_model_review();
+    h.run_steps(2);
+    let review = h.state().model_review();
+    assert_eq!(review.sets.len(), 1);
+    assert_eq!(review.sets[0].count(), 3);
+    let ious: Vec<f64> = review.errors.iter().map(|e| e.as_ref().unwrap().as_ref().unwrap().miou).collect();
+    assert!((ious[0] - 1.0).abs() < 1e-12, "{ious:?}");
+    assert!(ious[2] < ious[1] && ious[1] < 1.0, "{ious:?}");
+    h.key_press(Key::F3);
+    h.run_steps(2);
+    h.get_by_label("worst IoU").click();
+    h.run_steps(2);
+    assert_eq!(h.state().visible_frames(), vec![2, 1, 0], "worst first");
+    // Pixels labelled background but predicted as the first object's class exist on frames 1 and 2 only.
+    let e = h.state().model_review().errors[2].as_ref().unwrap().as_ref().unwrap().clone();
+    let class = (1..5u8).find(|&c| e.confusion.get(0, c as usize) > 0).expect("a false positive class");
+    h.state_mut().select_confusion_cell(0, class);
+    h.run_steps(2);
+    let visible = h.state().visible_frames();
+    assert!(!visible.contains(&0) && visible.contains(&2), "{visible:?}");
+    assert!(h.state().settings().panes.contains(&rgbt_label::settings::PaneContent::Errors));
+    // Go to the worst frame and send it back with an issue at the error region.
+    h.state_mut().navigate(2);
+    h.run_steps(3);
+    assert!(h.state().inspector_text() == "—" || !h.state().inspector_text().is_empty());
+    h.key_press(Key::X);
+    h.run_steps(2);
+    let record = h.state().review_record().unwrap();
+    assert_eq!(record.state, FrameState::NeedsRelabel, "{:?}", h.state().error());
+    match record.issues[0].region {
+        IssueRegion::Box { w, h, .. } => assert!(w >= 1.0 && h >= 1.0 && w < 100.0, "a region around the shifted edge: {w}x{h}"),
+        ref other => panic!("{other:?}"),
+    }
+    assert_eq!(record.issues[0].class, Some(class));
+    assert_eq!(record.issues[0].kind, rgbt_label::workflow::IssueKind::MissedArtifact);
+}

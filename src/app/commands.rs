@@ -74,11 +74,17 @@ pub enum Command {
     ShowChanges,
     /// Progress dashboard.
     Dashboard,
+    /// Model review window.
+    ModelReview,
+    /// Statistics window.
+    Statistics,
+    /// Send the frame back for relabel with an issue at the selected error region.
+    SendBack,
 }
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 34] = [
+    pub const ALL: [Command; 37] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -113,6 +119,9 @@ impl Command {
         Command::IssueTool,
         Command::ShowChanges,
         Command::Dashboard,
+        Command::ModelReview,
+        Command::Statistics,
+        Command::SendBack,
     ];
 
     /// Short name for menus and buttons.
@@ -149,6 +158,9 @@ impl Command {
             Command::IssueTool => "Issue tool",
             Command::ShowChanges => "Show changes",
             Command::Dashboard => "Dashboard",
+            Command::ModelReview => "Model review",
+            Command::Statistics => "Statistics",
+            Command::SendBack => "Send back at error region",
         }
     }
 
@@ -186,6 +198,9 @@ impl Command {
             Command::IssueTool => "Pin a review issue: click a point or drag a box",
             Command::ShowChanges => "Overlay pixels changed since the last submitted or verified version",
             Command::Dashboard => "Progress per state, annotator and verifier",
+            Command::ModelReview => "Prediction sets, errors, worst-first sorting, confusion matrix, A vs B",
+            Command::Statistics => "Class shares, per-class IoU and frames per state as bar charts",
+            Command::SendBack => "Verifier: reject with an issue pinned to the largest selected error region",
         }
     }
 
@@ -228,6 +243,9 @@ impl Command {
             Command::IssueTool => plain(Key::I),
             Command::ShowChanges => plain(Key::C),
             Command::Dashboard => plain(Key::F2),
+            Command::ModelReview => plain(Key::F3),
+            Command::Statistics => plain(Key::F4),
+            Command::SendBack => plain(Key::X),
         }
     }
 

@@ -2,6 +2,7 @@
 //! return [`Command`]s or pointer gestures; `apply` turns them into core calls.
 
 pub mod commands;
+pub mod eval_ui;
 pub mod review_ui;
 pub mod view;
 
@@ -85,6 +86,9 @@ pub struct WorkbenchApp {
     allow_close: bool,
     stretch_cache: std::cell::RefCell<Option<(StretchKey, Option<Window16>)>>,
     review: review_ui::ReviewUi,
+    eval: eval_ui::EvalUi,
+    /// The egui context, for background jobs to request a repaint when they finish.
+    ctx: Option<egui::Context>,
 }
 
 impl WorkbenchApp {
@@ -119,6 +123,8 @@ impl WorkbenchApp {
             allow_close: false,
             stretch_cache: std::cell::RefCell::new(None),
             review: review_ui::ReviewUi::default(),
+            eval: eval_ui::EvalUi::default(),
+            ctx: None,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
             app.settings.user_name = Some(user);
@@ -206,6 +212,7 @@ impl WorkbenchApp {
             Ok(mut wb) => {
                 self.release_lease();
                 self.review = review_ui::ReviewUi::default();
+                self.eval = eval_ui::EvalUi::default();
                 wb.autosave = self.settings.autosave;
                 wb.user = self.user().map(|u| (u.to_owned(), self.settings.role));
                 let index = frame.and_then(|f| wb.dataset().find(f)).unwrap_or(0);
@@ -262,7 +269,8 @@ impl WorkbenchApp {
     pub fn visible_frames(&self) -> Vec<usize> {
         let Some(wb) = &self.workbench else { return Vec::new() };
         let text = self.filter_text.to_lowercase();
-        wb.dataset()
+        let mut frames = wb
+            .dataset()
             .frames()
             .iter()
             .enumerate()
@@ -270,7 +278,9 @@ impl WorkbenchApp {
             .filter(|(_, f)| text.is_empty() || f.name.to_lowercase().contains(&text))
             .filter(|(i, _)| self.passes_review_filter(*i))
             .map(|(i, _)| i)
-            .collect()
+            .collect::<Vec<_>>();
+        self.eval_order(&mut frames);
+        frames
     }
 
     /// Moves to frame `index`, saving or asking first when the current frame has unsaved changes.
@@ -431,6 +441,9 @@ impl WorkbenchApp {
             Command::IssueTool => self.tool = Tool::Issue,
             Command::ShowChanges => self.review.show_changes = !self.review.show_changes,
             Command::Dashboard => self.review.dashboard_open = !self.review.dashboard_open,
+            Command::ModelReview => self.eval.open = !self.eval.open,
+            Command::Statistics => self.eval.stats_open = !self.eval.stats_open,
+            Command::SendBack => self.send_back_error_region(),
         }
     }
 
@@ -492,7 +505,9 @@ impl WorkbenchApp {
         if self.pending.is_none() && self.user().is_some() {
             self.handle_keys(ctx);
         }
+        self.ctx = Some(ctx.clone());
         self.review_logic(ctx);
+        self.eval_logic();
         let dropped: Option<PathBuf> =
             ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_owned()).find(|p| !p.as_os_str().is_empty()));
         if let Some(path) = dropped {
@@ -574,6 +589,12 @@ impl WorkbenchApp {
                     item(ui, Command::FirstFrame);
                     item(ui, Command::LastFrame);
                 });
+                ui.menu_button("Review", |ui| {
+                    item(ui, Command::NextTask);
+                    item(ui, Command::Dashboard);
+                    item(ui, Command::ModelReview);
+                    item(ui, Command::Statistics);
+                });
                 ui.menu_button("Help", |ui| item(ui, Command::Help));
                 if let Some(c) = fired {
                     self.apply(c);
@@ -631,6 +652,9 @@ impl WorkbenchApp {
         if let Some(l) = s.labels().get(x, y) {
             parts.push(format!("label {l} {}", wb.dataset().classes().name_of(l)));
         }
+        if let Some(p) = self.eval.current_prediction.as_ref().and_then(|p| p.get(x, y)) {
+            parts.push(format!("prediction {p} {}", wb.dataset().classes().name_of(p)));
+        }
         parts.join("  ")
     }
 
@@ -687,7 +711,7 @@ impl WorkbenchApp {
                             ui.painter().circle_filled(dot.center(), 4.0, color);
                             ui.selectable_label(
                                 current == Some(i),
-                                format!("{dirty}{}  ({}){}", f.name, f.split, self.frame_tag(i)),
+                                format!("{dirty}{}  ({}){}{}", f.name, f.split, self.frame_tag(i), self.eval_tag(i)),
                             )
                         })
                         .inner;
@@ -939,6 +963,7 @@ impl WorkbenchApp {
             self.hover_in_image = hover;
         }
         self.refresh_changes(&ctx);
+        self.refresh_eval_overlay(&ctx);
         for &(rect, content) in &pane_rects {
             self.paint_pane(ui, rect, content);
         }
@@ -1075,12 +1100,24 @@ impl WorkbenchApp {
         let size = layers.size();
         let min = self.view.screen_from_image(rect, Vec2::ZERO);
         let max = self.view.screen_from_image(rect, size);
+        let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
         if let Some(tex) = layers.texture(content) {
-            painter.image(
-                tex.id(),
-                Rect::from_min_max(min, max),
-                Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
-                Color32::WHITE,
+            painter.image(tex.id(), Rect::from_min_max(min, max), uv, Color32::WHITE);
+        }
+        if let Some(tex) = self.eval_texture(content) {
+            painter.image(tex.id(), Rect::from_min_max(min, max), uv, Color32::WHITE);
+        } else if matches!(content, PaneContent::PredictionOverRgb | PaneContent::Errors | PaneContent::Disagreement) {
+            let why = if content == PaneContent::Disagreement {
+                "Choose prediction sets A and B (Model review, F3)"
+            } else {
+                "No prediction for this frame (Model review, F3)"
+            };
+            painter.text(
+                rect.center_top() + Vec2::new(0.0, 16.0),
+                egui::Align2::CENTER_TOP,
+                why,
+                egui::FontId::proportional(14.0),
+                Color32::LIGHT_GRAY,
             );
         }
         painter.rect_stroke(
@@ -1133,6 +1170,8 @@ impl WorkbenchApp {
     fn dialogs_ui(&mut self, ctx: &egui::Context) {
         self.user_prompt_ui(ctx);
         self.dashboard_ui(ctx);
+        self.eval_window_ui(ctx);
+        self.stats_window_ui(ctx);
         if self.show_help {
             let mut open = true;
             egui::Window::new("Hotkeys").open(&mut open).resizable(false).show(ctx, |ui| {

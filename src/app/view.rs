@@ -97,6 +97,8 @@ fn slot(content: PaneContent) -> usize {
         PaneContent::LabelsOverRgb => 2,
         PaneContent::LabelsOverThermal => 3,
         PaneContent::ThermalOverRgb => 4,
+        // Model-review panes draw the colour image with an overlay of their own on top.
+        PaneContent::PredictionOverRgb | PaneContent::Errors | PaneContent::Disagreement => 0,
     }
 }
 
