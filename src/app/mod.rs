@@ -230,10 +230,9 @@ impl WorkbenchApp {
                         format!(", {} warnings", wb.dataset().warnings().len())
                     }
                 );
-                self.error = wb
-                    .dataset()
-                    .is_read_only()
-                    .then(|| "This dataset is read-only: you can view and paint, but saving will fail.".to_owned());
+                if wb.dataset().is_read_only() {
+                    self.error = Some("This dataset is read-only: you can view and paint, but saving will fail.".to_owned());
+                }
                 if self.class > wb.dataset().classes().max_id() {
                     self.class = 1.min(wb.dataset().classes().max_id());
                 }
