@@ -176,6 +176,20 @@ pub fn evaluate(pairs: &[(PathBuf, PathBuf)], options: &EvalOptions) -> Result<E
         .map(|(pred_path, gt_path)| {
             let pred = raster::read_labels(pred_path, max_id).map_err(|e| e.to_string())?;
             let gt = raster::read_labels(gt_path, max_id).map_err(|e| e.to_string())?;
+            // Different resolutions are expected (PSTNet predicts at 640x360 for 1280x720 labels);
+            // a different shape means the files do not belong together.
+            let aspect = |(w, h): (u32, u32)| w as f64 / h.max(1) as f64;
+            if (aspect(pred.size()) / aspect(gt.size()) - 1.0).abs() > 0.01 {
+                return Err(format!(
+                    "{} is {}x{} but {} is {}x{}: different shapes, not just resolutions",
+                    pred_path.display(),
+                    pred.width(),
+                    pred.height(),
+                    gt_path.display(),
+                    gt.width(),
+                    gt.height()
+                ));
+            }
             let (pred, gt) = match options.size {
                 _ if pred.size() == gt.size() => (pred, gt),
                 EvalSize::Prediction => {

@@ -530,7 +530,9 @@ fn model_review_sorts_worst_first_filters_by_confusion_cell_and_sends_back() {
     let record = h.state().review_record().unwrap();
     assert_eq!(record.state, FrameState::NeedsRelabel, "{:?}", h.state().error());
     match record.issues[0].region {
-        IssueRegion::Box { w, h, .. } => assert!(w >= 1.0 && h >= 1.0 && w < 100.0, "a region around the shifted edge: {w}x{h}"),
+        IssueRegion::Box { w, h, .. } => {
+            assert!(w >= 1.0 && h >= 1.0 && w < 100.0, "a region around the shifted edge: {w}x{h}")
+        }
         ref other => panic!("{other:?}"),
     }
     assert_eq!(record.issues[0].class, Some(class));

@@ -541,3 +541,39 @@ fn stats_prints_table_one_and_class_weights() {
         "{ini}"
     );
 }
+
+#[test]
+fn eval_of_a_stored_prediction_set_and_shape_mismatch() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    synth(&ds, 4, 64, 48, 13);
+    // A perfect set stored at half resolution, as PSTNet predicts at 640x360 for 1280x720 labels.
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    for f in d.frames() {
+        let labels = rgbt_label::raster::read_gray8(&f.label_path).unwrap();
+        let small = rgbt_label::metrics::resize_nearest(&labels, 32, 24);
+        let out = f.label_path.parent().unwrap().parent().unwrap().join("predictions/half");
+        fs::create_dir_all(&out).unwrap();
+        rgbt_label::raster::save_gray8(&out.join(format!("{}.png", f.name)), &small).unwrap();
+    }
+    let out = run(&["eval", ds.to_str().unwrap(), "--pred-set", "half", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 4);
+    assert!((v["pixel_accuracy"].as_f64().unwrap() - 1.0).abs() < 1e-12, "downscaled labels equal the prediction");
+    assert!(v["resolution"].as_str().unwrap().contains("32x24"));
+    // A prediction of another shape is refused with both names.
+    let victim = d.frames()[0]
+        .label_path
+        .parent()
+        .unwrap()
+        .parent()
+        .unwrap()
+        .join(format!("predictions/half/{}.png", d.frames()[0].name));
+    rgbt_label::raster::save_gray8(&victim, &rgbt_label::raster::Plane::filled(30, 30, 0)).unwrap();
+    let out = run(&["eval", ds.to_str().unwrap(), "--pred-set", "half"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("different shapes") && err.contains(&d.frames()[0].name), "{err}");
+    assert!(!run(&["eval", ds.to_str().unwrap(), "--pred-set", "nope"]).status.success());
+}

@@ -411,6 +411,19 @@ impl WorkbenchApp {
                 });
             self.eval.sort = sort;
         });
+        ui.horizontal(|ui| {
+            let text = match self.eval.filter {
+                DiffFilter::All => "all classes".to_owned(),
+                DiffFilter::Class(c) => classes.name_of(c),
+                DiffFilter::Cell(a, b) => format!("{} as {}", classes.name_of(a), classes.name_of(b)),
+            };
+            egui::ComboBox::new("error-filter", "errors shown").selected_text(text).show_ui(ui, |ui| {
+                ui.selectable_value(&mut self.eval.filter, DiffFilter::All, "all classes");
+                for c in classes.classes.iter().skip(1) {
+                    ui.selectable_value(&mut self.eval.filter, DiffFilter::Class(c.id), &c.name);
+                }
+            });
+        });
         if frames == 0 {
             return;
         }

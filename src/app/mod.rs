@@ -231,7 +231,8 @@ impl WorkbenchApp {
                     }
                 );
                 if wb.dataset().is_read_only() {
-                    self.error = Some("This dataset is read-only: you can view and paint, but saving will fail.".to_owned());
+                    self.error =
+                        Some("This dataset is read-only: you can view and paint, but saving will fail.".to_owned());
                 }
                 if self.class > wb.dataset().classes().max_id() {
                     self.class = 1.min(wb.dataset().classes().max_id());
