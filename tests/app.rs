@@ -516,8 +516,16 @@ fn model_review_sorts_worst_first_filters_by_confusion_cell_and_sends_back() {
     // Pixels labelled background but predicted as the first object's class exist on frames 1 and 2 only.
     let e = h.state().model_review().errors[2].as_ref().unwrap().as_ref().unwrap().clone();
     let class = (1..5u8).find(|&c| e.confusion.get(0, c as usize) > 0).expect("a false positive class");
-    h.state_mut().select_confusion_cell(0, class);
+    // Click the (background, class) cell of the heat map: 90 px of row names, then 34 px cells.
+    let matrix = h.get_by_label("confusion matrix").rect();
+    let cell = matrix.min + Vec2::new(90.0 + (class as f32 + 0.5) * 34.0, 0.5 * 34.0);
+    h.hover_at(cell);
+    h.run_steps(1);
+    h.drag_at(cell);
+    h.run_steps(1);
+    h.drop_at(cell);
     h.run_steps(2);
+    assert_eq!(h.state().model_review().filter, rgbt_label::predictions::DiffFilter::Cell(0, class));
     let visible = h.state().visible_frames();
     assert!(!visible.contains(&0) && visible.contains(&2), "{visible:?}");
     assert!(h.state().settings().panes.contains(&rgbt_label::settings::PaneContent::Errors));

@@ -483,6 +483,7 @@ impl WorkbenchApp {
         let cell = 34.0;
         let (rect, response) =
             ui.allocate_exact_size(Vec2::new(cell * k as f32 + 90.0, cell * k as f32 + 4.0), Sense::click());
+        response.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Table, true, "confusion matrix"));
         let painter = ui.painter_at(rect);
         let origin = rect.min + Vec2::new(90.0, 0.0);
         for g in 0..k {
