@@ -170,12 +170,14 @@ pub fn pair(pred_dir: &Path, gt_dir: &Path, by: PairBy) -> Result<Vec<(PathBuf, 
 
 /// Evaluates pairs in parallel.
 pub fn evaluate(pairs: &[(PathBuf, PathBuf)], options: &EvalOptions) -> Result<EvalReport, EvalError> {
-    let max_id = u8::MAX;
+    // Each worker keeps its file and pixel buffers from frame to frame.
+    type Buffers = (Vec<u8>, Vec<u8>, Vec<u8>);
     let results: Vec<Result<(FrameResult, String), String>> = pairs
         .par_iter()
-        .map(|(pred_path, gt_path)| {
-            let pred = raster::read_labels(pred_path, max_id).map_err(|e| e.to_string())?;
-            let gt = raster::read_labels(gt_path, max_id).map_err(|e| e.to_string())?;
+        .map_init(Buffers::default, |(file, pred_px, gt_px), (pred_path, gt_path)| {
+            let pred =
+                raster::read_gray8_reusing(pred_path, file, std::mem::take(pred_px)).map_err(|e| e.to_string())?;
+            let gt = raster::read_gray8_reusing(gt_path, file, std::mem::take(gt_px)).map_err(|e| e.to_string())?;
             // Different resolutions are expected (PSTNet predicts at 640x360 for 1280x720 labels);
             // a different shape means the files do not belong together.
             let aspect = |(w, h): (u32, u32)| w as f64 / h.max(1) as f64;
@@ -200,7 +202,10 @@ pub fn evaluate(pairs: &[(PathBuf, PathBuf)], options: &EvalOptions) -> Result<E
             };
             let size = format!("{}x{}", pred.width(), pred.height());
             let mut cf = Confusion::new(options.classes);
-            cf.accumulate(&gt, &pred, options.ignore).map_err(|e| {
+            let counted = cf.accumulate(&gt, &pred, options.ignore);
+            *pred_px = pred.into_pixels();
+            *gt_px = gt.into_pixels();
+            counted.map_err(|e| {
                 let file = if e.which == "label" { gt_path } else { pred_path };
                 format!("{}: {e}", file.display())
             })?;

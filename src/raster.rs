@@ -171,7 +171,25 @@ fn plane<T: Copy>(path: &Path, w: u32, h: u32, pixels: Vec<T>) -> Result<Plane<T
 }
 
 fn read_gray8_direct(path: &Path) -> Result<Option<Gray8>, RasterError> {
-    let bytes = std::fs::read(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    read_gray8_direct_into(path, &mut Vec::new(), Vec::new())
+}
+
+/// Reads an 8-bit grey PNG reusing `file_buffer` for the file's bytes and `pixels` for the decoded
+/// image, so a batch job (evaluation) does not allocate and page-fault two buffers per file. Falls
+/// back to [`read_gray8`] for anything that is not plain 8-bit grey.
+pub fn read_gray8_reusing(path: &Path, file_buffer: &mut Vec<u8>, pixels: Vec<u8>) -> Result<Gray8, RasterError> {
+    match read_gray8_direct_into(path, file_buffer, pixels)? {
+        Some(plane) => Ok(plane),
+        None => read_gray8(path),
+    }
+}
+
+fn read_gray8_direct_into(path: &Path, bytes: &mut Vec<u8>, mut buf: Vec<u8>) -> Result<Option<Gray8>, RasterError> {
+    use std::io::Read;
+    bytes.clear();
+    File::open(path)
+        .and_then(|mut f| f.read_to_end(bytes))
+        .map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
     let decode_err = |e: png::DecodingError| RasterError::Decode { path: path.to_owned(), message: e.to_string() };
     let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes[..]));
     decoder.set_transformations(png::Transformations::IDENTITY);
@@ -181,7 +199,7 @@ fn read_gray8_direct(path: &Path) -> Result<Option<Gray8>, RasterError> {
         return Ok(None);
     }
     let (w, h) = (info.width, info.height);
-    let mut buf = vec![0u8; w as usize * h as usize];
+    buf.resize(w as usize * h as usize, 0);
     let frame = reader.next_frame(&mut buf).map_err(decode_err)?;
     if frame.line_size != w as usize {
         return Ok(None);
