@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! rgbt-label: build and audit RGB-thermal semantic-segmentation datasets.
 //!
 //! Layers: the core modules below never import egui. [`app`] (feature `gui`) is a thin egui front
