@@ -529,6 +529,26 @@ fn model_review_sorts_worst_first_filters_by_confusion_cell_and_sends_back() {
     let visible = h.state().visible_frames();
     assert!(!visible.contains(&0) && visible.contains(&2), "{visible:?}");
     assert!(h.state().settings().panes.contains(&rgbt_label::settings::PaneContent::Errors));
+    // Set B: the labels themselves, loaded as a folder paired by name; A and B then agree on
+    // frame 0 only.
+    let perfect = f._dir.path().join("perfect");
+    std::fs::create_dir_all(&perfect).unwrap();
+    for frame in rgbt_label::dataset::Dataset::open(&f.root).unwrap().frames() {
+        std::fs::copy(&frame.label_path, perfect.join(format!("{}.png", frame.name))).unwrap();
+    }
+    h.state_mut().load_prediction_folder(&perfect, true);
+    h.state_mut().wait_for_model_review();
+    h.run_steps(2);
+    let d = h.state().model_review().disagreement.clone().unwrap();
+    assert_eq!(d[0], Some(0));
+    assert!(d[1].unwrap() > 0 && d[2].unwrap() > 0, "{d:?}");
+    h.get_by_label("A vs B").click();
+    h.run_steps(2);
+    // The selected confusion cell still filters the list; within it, most disagreement first.
+    let visible = h.state().visible_frames();
+    let counts: Vec<u64> = visible.iter().map(|&i| d[i].unwrap()).collect();
+    assert!(counts.windows(2).all(|w| w[0] >= w[1]), "most disagreement first: {visible:?} {counts:?}");
+    assert!(!visible.is_empty());
     // Go to the worst frame and send it back with an issue at the error region.
     h.state_mut().navigate(2);
     h.run_steps(3);
