@@ -475,10 +475,9 @@ impl Dataset {
         if path.exists() {
             let original = entry.original_label_path();
             if !original.exists() {
-                let odir = original.parent().unwrap_or(Path::new("."));
-                fs::create_dir_all(odir).map_err(|source| RasterError::Write { path: original.clone(), source })?;
                 let bytes = fs::read(&path).map_err(|source| RasterError::Io { path: path.clone(), source })?;
-                raster::write_atomic(&original, |out| std::io::Write::write_all(out, &bytes))?;
+                raster::write_file_atomic(&original, &bytes)
+                    .map_err(|source| RasterError::Write { path: original.clone(), source })?;
             }
         }
         raster::save_labels(&path, labels)?;

@@ -115,8 +115,8 @@ pub fn export(
     for (split, names) in split_lists {
         let path = out.join(format!("{split}.txt"));
         let text: String = names.iter().map(|n| format!("{n}\n")).collect();
-        crate::raster::write_atomic(&path, |o| std::io::Write::write_all(o, text.as_bytes()))
-            .map_err(|e| ExportError::Io { path: path.clone(), source: std::io::Error::other(e.to_string()) })?;
+        crate::raster::write_file_atomic(&path, text.as_bytes())
+            .map_err(|source| ExportError::Io { path: path.clone(), source })?;
     }
     let manifest_path = out.join("manifest.json");
     let manifest = Manifest {
@@ -130,7 +130,7 @@ pub fn export(
     std::fs::create_dir_all(out).map_err(|source| ExportError::Io { path: out.to_owned(), source })?;
     let text = serde_json::to_string_pretty(&manifest)
         .map_err(|e| ExportError::Io { path: manifest_path.clone(), source: std::io::Error::other(e) })?;
-    crate::raster::write_atomic(&manifest_path, |o| std::io::Write::write_all(o, text.as_bytes()))
-        .map_err(|e| ExportError::Io { path: manifest_path.clone(), source: std::io::Error::other(e.to_string()) })?;
+    crate::raster::write_file_atomic(&manifest_path, text.as_bytes())
+        .map_err(|source| ExportError::Io { path: manifest_path.clone(), source })?;
     Ok(ExportReport { frames, manifest: manifest_path })
 }

@@ -167,8 +167,8 @@ pub fn take_over(path: &Path, user: &str) -> Result<Acquire, LeaseError> {
 pub fn renew(path: &Path, user: &str) -> Result<(), LeaseError> {
     let text = serde_json::to_string_pretty(&Lease::mine(user))
         .map_err(|e| LeaseError::Io { path: path.to_owned(), source: std::io::Error::other(e) })?;
-    crate::raster::write_atomic(path, |out| out.write_all(text.as_bytes()))
-        .map_err(|e| LeaseError::Io { path: path.to_owned(), source: std::io::Error::other(e.to_string()) })
+    crate::raster::write_file_atomic(path, text.as_bytes())
+        .map_err(|source| LeaseError::Io { path: path.to_owned(), source })
 }
 
 /// Removes the lease if `user` on this machine holds it.

@@ -308,15 +308,15 @@ pub fn read_labels(path: &Path, max_class_id: u8) -> Result<Labels, RasterError>
     Ok(labels)
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder is written, flushed to
-/// disk and renamed over the destination, so a crash leaves either the old or the new file.
-pub fn write_atomic(
+/// Writes what `write` produces to `path` atomically: a temporary file in the same folder is
+/// written, flushed to disk and renamed over the destination, so a crash leaves either the old or
+/// the new file, never a partial one. Every file the project writes goes through here.
+pub fn write_file_atomic_with(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<&File>) -> std::io::Result<()>,
-) -> Result<(), RasterError> {
-    let err = |source| RasterError::Write { path: path.to_owned(), source };
+) -> std::io::Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let file_name = path.file_name().ok_or_else(|| err(std::io::Error::other("no file name")))?;
+    let file_name = path.file_name().ok_or_else(|| std::io::Error::other("no file name"))?;
     let tmp = dir.join(format!(".{}.{}.tmp", file_name.to_string_lossy(), std::process::id()));
     let result = (|| {
         let file = File::create(&tmp)?;
@@ -336,7 +336,23 @@ pub fn write_atomic(
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
     }
-    result.map_err(err)
+    result
+}
+
+/// Writes `bytes` to `path` atomically (see [`write_file_atomic_with`]), creating its folder.
+pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        fs::create_dir_all(dir)?;
+    }
+    write_file_atomic_with(path, |out| out.write_all(bytes))
+}
+
+/// [`write_file_atomic_with`] with the error naming the file as a [`RasterError`].
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<&File>) -> std::io::Result<()>,
+) -> Result<(), RasterError> {
+    write_file_atomic_with(path, write).map_err(|source| RasterError::Write { path: path.to_owned(), source })
 }
 
 fn encode_png(

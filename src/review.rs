@@ -221,12 +221,8 @@ fn keep_version(entry: &FrameEntry, hash: &str) -> Result<(), ReviewError> {
         return Ok(());
     }
     let err = |source| ReviewError::Label { path: entry.label_path.clone(), source };
-    if let Some(dir) = target.parent() {
-        std::fs::create_dir_all(dir).map_err(err)?;
-    }
     let bytes = std::fs::read(&entry.label_path).map_err(err)?;
-    crate::raster::write_atomic(&target, |out| std::io::Write::write_all(out, &bytes))
-        .map_err(|e| err(std::io::Error::other(e.to_string())))
+    crate::raster::write_file_atomic(&target, &bytes).map_err(err)
 }
 
 /// Records a label save by `user` in the frame's history (and makes the sidecar if needed).

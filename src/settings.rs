@@ -181,15 +181,9 @@ impl Settings {
     /// Saves settings atomically, creating the folder.
     pub fn save(&self, path: &Path) -> Result<(), SettingsError> {
         let io = |source| SettingsError::Io { path: path.to_owned(), source };
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(io)?;
-        }
         let text = serde_json::to_string_pretty(self)
             .map_err(|source| SettingsError::Json { path: path.to_owned(), source })?;
-        crate::raster::write_atomic(path, |out| std::io::Write::write_all(out, text.as_bytes())).map_err(|e| match e {
-            crate::raster::RasterError::Write { source, .. } => io(source),
-            other => io(std::io::Error::other(other.to_string())),
-        })
+        crate::raster::write_file_atomic(path, text.as_bytes()).map_err(io)
     }
 }
 

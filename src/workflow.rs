@@ -655,15 +655,9 @@ pub fn write_sidecar(path: &Path, review: &Review) -> Result<(), SidecarError> {
         return Err(SidecarError::NewerSchema { path: path.to_owned(), found: found as u32 });
     }
     let io = |source| SidecarError::Io { path: path.to_owned(), source };
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(io)?;
-    }
     let mut text = serde_json::to_string_pretty(review).map_err(|e| io(std::io::Error::other(e)))?;
     text.push('\n');
-    crate::raster::write_atomic(path, |out| std::io::Write::write_all(out, text.as_bytes())).map_err(|e| match e {
-        crate::raster::RasterError::Write { source, .. } => io(source),
-        other => io(std::io::Error::other(other.to_string())),
-    })
+    crate::raster::write_file_atomic(path, text.as_bytes()).map_err(io)
 }
 
 #[cfg(test)]

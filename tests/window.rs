@@ -14,6 +14,15 @@ struct KillOnDrop(Child);
 
 impl Drop for KillOnDrop {
     fn drop(&mut self) {
+        // SIGTERM first so Xvfb removes its lock file; SIGKILL if it lingers.
+        let _ = Command::new("kill").arg(self.0.id().to_string()).status();
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
@@ -26,10 +35,6 @@ fn have(tool: &str) -> bool {
         .stdout(Stdio::null())
         .status()
         .is_ok_and(|s| s.success())
-}
-
-fn free_display() -> u32 {
-    (90..200).find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists()).expect("a free X display number")
 }
 
 #[test]
@@ -47,15 +52,19 @@ fn window_comes_up_under_xvfb() {
         &rgbt_label::synth::SynthOptions { frames: 2, width: 640, height: 360, seed: 3 },
     )
     .unwrap();
-    let display = format!(":{}", free_display());
-    let _xvfb = KillOnDrop(
-        Command::new("Xvfb")
-            .args([display.as_str(), "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    std::thread::sleep(Duration::from_millis(800));
+    // `-displayfd` makes Xvfb pick a free display itself and print its number: no race with other
+    // X servers (another test run, a developer's session).
+    let mut xvfb = Command::new("Xvfb")
+        .args(["-displayfd", "1", "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut number = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(xvfb.stdout.take().unwrap()), &mut number).unwrap();
+    let _xvfb = KillOnDrop(xvfb);
+    let display = format!(":{}", number.trim());
+    assert!(number.trim().parse::<u32>().is_ok(), "Xvfb did not report a display: {number:?}");
     let log = dir.path().join("app.log");
     let mut app = KillOnDrop(
         Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
