@@ -419,6 +419,9 @@ fn run_eval(
     if report.miou != report.miou_ignoring_nan {
         println!("mIoU over classes present: {}", fmt(report.miou_ignoring_nan));
     }
+    let row = |values: &[Option<f64>]| values.iter().map(|v| fmt(*v)).collect::<Vec<_>>().join(" ");
+    println!("prec    {}", row(&report.precision));
+    println!("recall  {}", row(&report.recall));
     println!("pixel accuracy {:.4}", report.pixel_accuracy);
     for f in &report.per_frame {
         println!("{}  {:.4}", f.prediction, f.miou);

@@ -445,6 +445,11 @@ fn eval_reproduces_the_published_convention_values_on_real_predictions() {
         assert!((got - want).abs() < 5e-5, "{iou:?}");
     }
     assert!((v["miou"].as_f64().unwrap() - 0.9124).abs() < 5e-5);
+    let text =
+        run(&["eval", "--pred", rgb.to_str().unwrap(), "--gt", rgbt.to_str().unwrap(), "--pair-by", "order"]).stdout;
+    let text = String::from_utf8(text).unwrap();
+    assert!(text.contains("IoU     0.9981 0.9095 0.9531 0.8428 0.8585  0.9124"), "{text}");
+    assert!(text.contains("recall  0.9989 0.9753") && text.contains("convention pst900"), "{text}");
     let out = run(&[
         "eval",
         "--pred",
