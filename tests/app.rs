@@ -26,16 +26,7 @@ fn fixture() -> Fixture {
 }
 
 fn harness(f: &Fixture) -> Harness<'static, WorkbenchApp> {
-    let app = WorkbenchApp::new(f.config.clone(), Some(f.root.clone()), None, Some("tester".into()));
-    let mut h = Harness::builder().with_size(Vec2::new(1500.0, 800.0)).build_ui_state(
-        |ui, app: &mut WorkbenchApp| {
-            app.logic(&ui.ctx().clone());
-            app.ui(ui);
-        },
-        app,
-    );
-    h.run_steps(3);
-    h
+    harness_as(f, "tester", rgbt_label::workflow::Role::Annotator)
 }
 
 /// Screen position of image pixel `(x, y)` (its centre) in the pane with this label.
