@@ -306,6 +306,55 @@ pub fn brush_segment(
     dirty
 }
 
+/// Writes `new_class(pixel_index)` wherever it returns a class and the rule allows it, inside
+/// `bounds`. Only tiles with a changing pixel are snapshotted, so accepting a sparse prediction over
+/// a whole frame stays a small undo step. Returns the area that changed.
+pub fn paint_pixels(
+    labels: &mut Labels,
+    gesture: &mut Gesture,
+    bounds: PixelRect,
+    rule: &PaintRule,
+    new_class: impl Fn(usize) -> Option<u8>,
+) -> Option<PixelRect> {
+    let (w, h) = labels.size();
+    let bounds = PixelRect { x0: bounds.x0, y0: bounds.y0, x1: bounds.x1.min(w), y1: bounds.y1.min(h) };
+    if bounds.is_empty() {
+        return None;
+    }
+    let stride = w as usize;
+    let mut dirty = None;
+    for ty in bounds.y0 / TILE..=(bounds.y1 - 1) / TILE {
+        for tx in bounds.x0 / TILE..=(bounds.x1 - 1) / TILE {
+            let r = PixelRect {
+                x0: (tx * TILE).max(bounds.x0),
+                y0: (ty * TILE).max(bounds.y0),
+                x1: ((tx + 1) * TILE).min(bounds.x1),
+                y1: ((ty + 1) * TILE).min(bounds.y1),
+            };
+            let changes = |labels: &Labels, i: usize| {
+                let old = labels.pixels()[i];
+                new_class(i).filter(|&c| c != old && rule.allows(old, c))
+            };
+            let touched =
+                (r.y0..r.y1).any(|y| (r.x0..r.x1).any(|x| changes(labels, y as usize * stride + x as usize).is_some()));
+            if !touched {
+                continue;
+            }
+            gesture.touch(labels, r);
+            for y in r.y0..r.y1 {
+                for x in r.x0..r.x1 {
+                    let i = y as usize * stride + x as usize;
+                    if let Some(c) = changes(labels, i) {
+                        labels.pixels_mut()[i] = c;
+                    }
+                }
+            }
+            dirty = PixelRect::union_opt(dirty, Some(r));
+        }
+    }
+    dirty
+}
+
 /// Fills the 4-connected region of equal class around `seed` with `class`, honouring the rule.
 /// Returns the area that changed, or `None` when the seed is outside or not allowed to change.
 pub fn flood_fill(

@@ -1,0 +1,76 @@
+//! The pixel forest on the real PST900 frame (scribble protocol of docs/PERFORMANCE.md) and on
+//! generated frames: quality goals as assertions.
+
+use std::path::{Path, PathBuf};
+
+use rgbt_label::dataset::FrameData;
+use rgbt_label::jobs::Cancel;
+use rgbt_label::learn::{self, Classifier, FeatureConfig, ForestParams, Modalities, Samples, features};
+use rgbt_label::metrics::{Confusion, Convention};
+use rgbt_label::raster::{self, Labels};
+
+fn realdata() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/pst900");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        println!("skipped: ../shared/realdata is absent");
+        None
+    }
+}
+
+/// mIoU over classes present in the label or the prediction (background included).
+fn miou(labels: &Labels, prediction: &Labels, classes: usize) -> (f64, Vec<f64>) {
+    let mut c = Confusion::new(classes);
+    c.accumulate(labels, prediction, None).unwrap();
+    let iou = c.iou(Convention::Rtfnet);
+    let present: Vec<f64> = iou.iter().copied().filter(|v| !v.is_nan()).collect();
+    (present.iter().sum::<f64>() / present.len() as f64, iou)
+}
+
+fn train_and_predict(frame: &FrameData, scribbles: &Labels, modalities: Modalities) -> Labels {
+    let cancel = Cancel::new();
+    let config = FeatureConfig { modalities, ..FeatureConfig::default() };
+    let (stack, q) = features::compute(frame, &config, None, &cancel).unwrap();
+    let mut samples = Samples::new(stack.features());
+    samples.add_map(&stack, scribbles, 5, learn::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+    let names = (0..5).map(|i| i.to_string()).collect();
+    let model = Classifier::train(config, q, &samples, names, 1, &ForestParams::default(), &cancel).unwrap();
+    model.predict_stack(&stack, 1, &cancel).unwrap().labels
+}
+
+#[test]
+fn real_pst900_frame_from_two_percent_scribbles() {
+    let Some(dir) = realdata() else { return };
+    let rgb = raster::read_rgb8(&dir.join("test140_rgb.png")).unwrap();
+    let thermal = raster::read_gray8(&dir.join("test140_thermal8_filled.png")).unwrap();
+    let labels = raster::read_labels(&dir.join("test140_label_index.png"), 4).unwrap();
+    let (w, h) = labels.size();
+    let frame = FrameData {
+        rgb: Some(rgb),
+        thermal: Some(thermal),
+        thermal_raw: None,
+        depth: None,
+        labels: labels.clone(),
+        width: w,
+        height: h,
+    };
+    let mut results = Vec::new();
+    for seed in 1..=3 {
+        let scribbles = learn::protocol_scribbles(&labels, 5, 0.02, seed);
+        let annotated = scribbles.pixels().iter().filter(|&&v| v != learn::NOT_ANNOTATED).count();
+        assert!(annotated as f64 <= 0.02 * (w * h) as f64);
+        let both = miou(&labels, &train_and_predict(&frame, &scribbles, Modalities::Both), 5);
+        let rgb = miou(&labels, &train_and_predict(&frame, &scribbles, Modalities::Rgb), 5);
+        println!(
+            "seed {seed}: {annotated} scribbled px, RGB+T mIoU {:.4} {:?}, RGB {:.4} {:?}",
+            both.0, both.1, rgb.0, rgb.1
+        );
+        results.push((both.0, rgb.0));
+    }
+    let mean_both = results.iter().map(|r| r.0).sum::<f64>() / results.len() as f64;
+    let mean_rgb = results.iter().map(|r| r.1).sum::<f64>() / results.len() as f64;
+    println!("mean over seeds: RGB+T {mean_both:.4}, RGB only {mean_rgb:.4}");
+    assert!(mean_both >= 0.70, "RGB+T mIoU {mean_both:.4} below the 0.70 goal");
+    assert!(mean_both > mean_rgb, "thermal should help: RGB+T {mean_both:.4} vs RGB {mean_rgb:.4}");
+}
