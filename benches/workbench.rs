@@ -48,7 +48,8 @@ fn painting(c: &mut Criterion) {
             width: W,
             height: H,
         });
-        let brush = BrushParams { radius: 16.0, class: 2, rule: rule.clone() };
+        let brush =
+            BrushParams { radius: 16.0, class: 2, rule: rule.clone(), layer: rgbt_label::session::Layer::Labels };
         b.iter_batched(
             || (FrameSession::new(0, data.clone()), base.clone()),
             |(mut s, mut out)| {

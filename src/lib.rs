@@ -6,6 +6,7 @@
 //! Errors are `thiserror` enums in the core, each naming the file involved; the app and CLI add
 //! context with `anyhow`.
 
+pub mod assist;
 pub mod cache;
 pub mod classes;
 pub mod cli;

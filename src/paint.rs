@@ -89,11 +89,14 @@ pub struct PaintRule {
     pub mode: PaintMode,
     /// Classes that no operation changes, indexed by id.
     pub protected: [bool; 256],
+    /// When set, only pixels whose entry is true may change (for example "thermal inside
+    /// [lo, hi]", see [`crate::assist::thermal_range_mask`]). Indexed like the label's pixels.
+    pub mask: Option<std::sync::Arc<Vec<bool>>>,
 }
 
 impl Default for PaintRule {
     fn default() -> Self {
-        Self { mode: PaintMode::Overwrite, protected: [false; 256] }
+        Self { mode: PaintMode::Overwrite, protected: [false; 256], mask: None }
     }
 }
 
@@ -106,6 +109,12 @@ impl PaintRule {
         }
         // Erasing writes background, so Preserve (which protects non-background) must not block it.
         new == 0 || self.mode == PaintMode::Overwrite || old == 0
+    }
+
+    /// [`PaintRule::allows`] plus the pixel mask, for the pixel at row-major `index`.
+    #[inline]
+    pub fn allows_at(&self, index: usize, old: u8, new: u8) -> bool {
+        self.mask.as_ref().is_none_or(|m| m.get(index).copied().unwrap_or(false)) && self.allows(old, new)
     }
 }
 
@@ -272,9 +281,9 @@ pub fn brush_dab(
         if xb < xa as i64 {
             continue;
         }
-        let row = &mut pixels[y as usize * stride..(y as usize + 1) * stride];
-        for px in &mut row[xa as usize..=xb as usize] {
-            if rule.allows(*px, class) {
+        let start = y as usize * stride;
+        for (i, px) in pixels.iter_mut().enumerate().take(start + xb as usize + 1).skip(start + xa as usize) {
+            if rule.allows_at(i, *px, class) {
                 *px = class;
             }
         }
@@ -333,7 +342,7 @@ pub fn paint_pixels(
             };
             let changes = |labels: &Labels, i: usize| {
                 let old = labels.pixels()[i];
-                new_class(i).filter(|&c| c != old && rule.allows(old, c))
+                new_class(i).filter(|&c| c != old && rule.allows_at(i, old, c))
             };
             let touched =
                 (r.y0..r.y1).any(|y| (r.x0..r.x1).any(|x| changes(labels, y as usize * stride + x as usize).is_some()));
@@ -428,7 +437,15 @@ pub fn flood_fill(
     let pixels = labels.pixels_mut();
     for &(y, x0, x1) in &spans {
         let row = y as usize * stride;
-        pixels[row + x0 as usize..row + x1 as usize].fill(class);
+        if rule.mask.is_some() {
+            for i in row + x0 as usize..row + x1 as usize {
+                if rule.allows_at(i, pixels[i], class) {
+                    pixels[i] = class;
+                }
+            }
+        } else {
+            pixels[row + x0 as usize..row + x1 as usize].fill(class);
+        }
     }
     Some(bounds)
 }
@@ -474,9 +491,9 @@ pub fn polygon_fill(
             // A centre exactly on the right edge is outside, so that adjacent polygons never overlap.
             let xb = ((pair[1] - 0.5).ceil() - 1.0).min(rect.x1 as f32 - 1.0) as i64;
             for x in xa..=xb {
-                let px = &mut pixels[y as usize * stride + x as usize];
-                if rule.allows(*px, class) {
-                    *px = class;
+                let i = y as usize * stride + x as usize;
+                if rule.allows_at(i, pixels[i], class) {
+                    pixels[i] = class;
                 }
             }
         }

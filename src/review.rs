@@ -228,13 +228,32 @@ fn keep_version(entry: &FrameEntry, hash: &str) -> Result<(), ReviewError> {
 /// Records a label save by `user` in the frame's history (and makes the sidecar if needed).
 /// `was_labelled` says whether a label file existed before this save: a frame someone just started
 /// labelling is `in_progress`, not "labelled elsewhere, waiting for verification".
-pub fn record_save(entry: &FrameEntry, was_labelled: bool, user: &str, role: Role) -> Result<(), ReviewError> {
+///
+/// `from_model` names the model whose prediction was accepted into these labels: an unlabelled frame
+/// then becomes `prelabeled` (recorded as a `prelabel` action) rather than `in_progress`.
+pub fn record_save(
+    entry: &FrameEntry,
+    was_labelled: bool,
+    user: &str,
+    role: Role,
+    from_model: Option<&str>,
+) -> Result<(), ReviewError> {
     let mut review = match workflow::read_sidecar(&sidecar_path(entry))? {
         Some(r) => r,
         None => Review::new(&entry.name, &entry.split, was_labelled),
     };
     let hash = workflow::label_hash(&entry.label_path)
         .map_err(|source| ReviewError::Label { path: entry.label_path.clone(), source })?;
+    if review.state == FrameState::Unlabeled
+        && let Some(model) = from_model
+        && role == Role::Annotator
+    {
+        let note = format!("accepted the prediction of {model}");
+        if review.apply(workflow::Action::Prelabel, user, role, &note, hash.clone(), Vec::new(), false).is_ok() {
+            workflow::write_sidecar(&sidecar_path(entry), &review)?;
+            return Ok(());
+        }
+    }
     if review.state == FrameState::Unlabeled {
         review.state = FrameState::InProgress;
     }
@@ -438,7 +457,7 @@ mod tests {
         let (_dir, d) = ds();
         let entry = &d.frames()[3];
         crate::raster::save_labels(&entry.label_path, &crate::raster::Plane::filled(48, 32, 1)).unwrap();
-        record_save(entry, false, "ann", Role::Annotator).unwrap();
+        record_save(entry, false, "ann", Role::Annotator, None).unwrap();
         let r = load(entry).unwrap();
         assert_eq!(r.state, FrameState::InProgress);
         assert_eq!(r.history.len(), 1);

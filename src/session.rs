@@ -19,16 +19,35 @@ pub const CACHE_FRAMES: usize = 12;
 /// Frames decoded ahead on each side of the current one.
 pub const PREFETCH_RADIUS: usize = 2;
 
-/// One frame being edited: decoded images, working labels, history and any gesture in progress.
+/// Which layer of a frame an edit changes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Layer {
+    /// The label map (what is saved as the frame's labels).
+    #[default]
+    Labels,
+    /// The training scribbles of the pixel classifier (255 = not annotated).
+    Scribbles,
+}
+
+/// One frame being edited: decoded images, working labels and scribbles, their histories and any
+/// gesture in progress.
 #[derive(Debug)]
 pub struct FrameSession {
     index: usize,
     data: Arc<FrameData>,
     labels: Labels,
     history: History,
-    gesture: Option<Gesture>,
+    scribbles: Labels,
+    scribble_history: History,
+    /// Layer of each undoable step, oldest first, so that undo follows the order of the gestures
+    /// whichever layer they changed.
+    undo_order: Vec<Layer>,
+    redo_order: Vec<Layer>,
+    gesture: Option<(Layer, Gesture)>,
     last_point: Option<(f32, f32)>,
     changed: Option<PixelRect>,
+    changed_scribbles: Option<PixelRect>,
+    accepted_from: Option<String>,
 }
 
 /// A brush or eraser stroke's parameters.
@@ -36,17 +55,129 @@ pub struct FrameSession {
 pub struct BrushParams {
     /// Radius in image pixels.
     pub radius: f32,
-    /// Class written (0 erases).
+    /// Class written (0 erases labels; [`crate::learn::NOT_ANNOTATED`] erases scribbles).
     pub class: u8,
     /// Mode and protected classes.
     pub rule: PaintRule,
+    /// Layer painted.
+    pub layer: Layer,
 }
 
 impl FrameSession {
     /// Starts editing frame `index` from its decoded data.
     pub fn new(index: usize, data: Arc<FrameData>) -> Self {
         let labels = data.labels.clone();
-        Self { index, data, labels, history: History::default(), gesture: None, last_point: None, changed: None }
+        let scribbles = Labels::filled(data.width, data.height, crate::learn::NOT_ANNOTATED);
+        Self {
+            index,
+            data,
+            labels,
+            history: History::default(),
+            scribbles,
+            scribble_history: History::default(),
+            undo_order: Vec::new(),
+            redo_order: Vec::new(),
+            gesture: None,
+            last_point: None,
+            changed: None,
+            changed_scribbles: None,
+            accepted_from: None,
+        }
+    }
+
+    /// Starts from saved scribbles (same size as the frame, else ignored).
+    pub fn with_scribbles(mut self, scribbles: Labels) -> Self {
+        if scribbles.size() == self.labels.size() {
+            self.scribbles = scribbles;
+        }
+        self
+    }
+
+    /// The training scribbles ([`crate::learn::NOT_ANNOTATED`] where nothing was drawn).
+    pub fn scribbles(&self) -> &Labels {
+        &self.scribbles
+    }
+
+    /// Undo history of the scribbles.
+    pub fn scribble_history(&self) -> &History {
+        &self.scribble_history
+    }
+
+    /// Name of the model whose prediction was accepted into the labels since the frame opened.
+    pub fn accepted_from(&self) -> Option<&str> {
+        self.accepted_from.as_deref()
+    }
+
+    /// True when the labels differ from the saved ones.
+    pub fn labels_dirty(&self) -> bool {
+        self.history.is_dirty() || self.gesture.as_ref().is_some_and(|(l, g)| *l == Layer::Labels && !g.is_empty())
+    }
+
+    /// True when the scribbles differ from the saved ones.
+    pub fn scribbles_dirty(&self) -> bool {
+        self.scribble_history.is_dirty()
+            || self.gesture.as_ref().is_some_and(|(l, g)| *l == Layer::Scribbles && !g.is_empty())
+    }
+
+    /// Takes the scribble area changed since the last call (for display updates).
+    pub fn take_changed_scribbles(&mut self) -> Option<PixelRect> {
+        self.changed_scribbles.take()
+    }
+
+    fn layer_mut(&mut self, layer: Layer) -> &mut Labels {
+        match layer {
+            Layer::Labels => &mut self.labels,
+            Layer::Scribbles => &mut self.scribbles,
+        }
+    }
+
+    fn note_layer(&mut self, layer: Layer, rect: Option<PixelRect>) {
+        match layer {
+            Layer::Labels => self.note(rect),
+            Layer::Scribbles => self.changed_scribbles = PixelRect::union_opt(self.changed_scribbles, rect),
+        }
+    }
+
+    /// Copies a prediction into the labels (see [`crate::prelabel::accept`]); one undo step.
+    /// `source` names the model, recorded when the frame is next saved.
+    pub fn accept_prediction(
+        &mut self,
+        prediction: &crate::prelabel::Prediction,
+        options: &crate::prelabel::AcceptOptions,
+        rule: &PaintRule,
+        source: &str,
+    ) -> bool {
+        self.end_stroke();
+        let mut g = Gesture::new(&self.labels);
+        let rect = crate::prelabel::accept(&mut self.labels, &mut g, prediction, options, rule);
+        self.note(rect);
+        let changed = self.commit(Layer::Labels, g);
+        if changed {
+            self.accepted_from = Some(source.to_owned());
+        }
+        changed
+    }
+
+    /// Commits a magic-wand region as `class`; one undo step.
+    pub fn wand(&mut self, costs: &crate::assist::WandCosts, tolerance: u16, class: u8, rule: &PaintRule) -> bool {
+        self.end_stroke();
+        let mut g = Gesture::new(&self.labels);
+        let rect = costs.commit(&mut self.labels, &mut g, tolerance, class, rule);
+        self.note(rect);
+        self.commit(Layer::Labels, g)
+    }
+
+    /// Removes every scribble; one undo step.
+    pub fn clear_scribbles(&mut self) -> bool {
+        self.end_stroke();
+        let mut g = Gesture::new(&self.scribbles);
+        let (w, h) = self.scribbles.size();
+        let rect =
+            paint::paint_pixels(&mut self.scribbles, &mut g, PixelRect::full(w, h), &PaintRule::default(), |_| {
+                Some(crate::learn::NOT_ANNOTATED)
+            });
+        self.note_layer(Layer::Scribbles, rect);
+        self.commit(Layer::Scribbles, g)
     }
 
     /// Frame index in the dataset.
@@ -69,9 +200,9 @@ impl FrameSession {
         &self.history
     }
 
-    /// True when the working labels differ from the saved ones.
+    /// True when the working labels or scribbles differ from the saved ones.
     pub fn is_dirty(&self) -> bool {
-        self.history.is_dirty() || self.gesture.as_ref().is_some_and(|g| !g.is_empty())
+        self.labels_dirty() || self.scribbles_dirty()
     }
 
     /// True while a stroke is in progress.
@@ -91,31 +222,37 @@ impl FrameSession {
     /// Starts a stroke with one dab at `pos` (image coordinates).
     pub fn begin_stroke(&mut self, pos: (f32, f32), brush: &BrushParams) {
         self.end_stroke();
-        let mut g = Gesture::new(&self.labels);
-        let rect = paint::brush_dab(&mut self.labels, &mut g, pos, brush.radius, brush.class, &brush.rule);
-        self.gesture = Some(g);
+        let target = self.layer_mut(brush.layer);
+        let mut g = Gesture::new(target);
+        let rect = paint::brush_dab(target, &mut g, pos, brush.radius, brush.class, &brush.rule);
+        self.gesture = Some((brush.layer, g));
         self.last_point = Some(pos);
-        self.note(rect);
+        self.note_layer(brush.layer, rect);
     }
 
     /// Extends the stroke to `pos`, painting the segment from the previous point.
     pub fn continue_stroke(&mut self, pos: (f32, f32), brush: &BrushParams) {
-        let (Some(g), Some(from)) = (self.gesture.as_mut(), self.last_point) else {
+        let (Some((layer, g)), Some(from)) = (self.gesture.as_mut(), self.last_point) else {
             return self.begin_stroke(pos, brush);
         };
         if from == pos {
             return;
         }
-        let rect = paint::brush_segment(&mut self.labels, g, from, pos, brush.radius, brush.class, &brush.rule);
+        let layer = *layer;
+        let target = match layer {
+            Layer::Labels => &mut self.labels,
+            Layer::Scribbles => &mut self.scribbles,
+        };
+        let rect = paint::brush_segment(target, g, from, pos, brush.radius, brush.class, &brush.rule);
         self.last_point = Some(pos);
-        self.note(rect);
+        self.note_layer(layer, rect);
     }
 
     /// Ends the stroke: one gesture becomes one undo step. Returns whether anything changed.
     pub fn end_stroke(&mut self) -> bool {
         self.last_point = None;
-        let Some(g) = self.gesture.take() else { return false };
-        self.commit(g)
+        let Some((layer, g)) = self.gesture.take() else { return false };
+        self.commit(layer, g)
     }
 
     /// Flood-fills (4-connected) from `seed`; one undo step.
@@ -124,7 +261,7 @@ impl FrameSession {
         let mut g = Gesture::new(&self.labels);
         let rect = paint::flood_fill(&mut self.labels, &mut g, seed, class, rule);
         self.note(rect);
-        self.commit(g)
+        self.commit(Layer::Labels, g)
     }
 
     /// Fills a polygon; one undo step.
@@ -133,33 +270,58 @@ impl FrameSession {
         let mut g = Gesture::new(&self.labels);
         let rect = paint::polygon_fill(&mut self.labels, &mut g, vertices, class, rule);
         self.note(rect);
-        self.commit(g)
+        self.commit(Layer::Labels, g)
     }
 
-    fn commit(&mut self, g: Gesture) -> bool {
-        match g.finish(&self.labels) {
+    fn commit(&mut self, layer: Layer, g: Gesture) -> bool {
+        let (target, history) = match layer {
+            Layer::Labels => (&self.labels, &mut self.history),
+            Layer::Scribbles => (&self.scribbles, &mut self.scribble_history),
+        };
+        match g.finish(target) {
             Some(edit) => {
-                self.history.push(edit);
+                history.push(edit);
+                self.undo_order.push(layer);
+                self.redo_order.clear();
                 true
             }
             None => false,
         }
     }
 
-    /// Undoes the last step.
+    fn step(&mut self, layer: Layer, undo: bool) -> Option<PixelRect> {
+        let (target, history) = match layer {
+            Layer::Labels => (&mut self.labels, &mut self.history),
+            Layer::Scribbles => (&mut self.scribbles, &mut self.scribble_history),
+        };
+        let rect = if undo { history.undo(target) } else { history.redo(target) };
+        self.note_layer(layer, rect);
+        rect
+    }
+
+    /// Undoes the last step, whichever layer it changed.
     pub fn undo(&mut self) -> bool {
         self.end_stroke();
-        let rect = self.history.undo(&mut self.labels);
-        self.note(rect);
-        rect.is_some()
+        // Steps dropped by a history's byte budget leave stale entries here: skip them.
+        while let Some(layer) = self.undo_order.pop() {
+            if self.step(layer, true).is_some() {
+                self.redo_order.push(layer);
+                return true;
+            }
+        }
+        false
     }
 
     /// Redoes the last undone step.
     pub fn redo(&mut self) -> bool {
         self.end_stroke();
-        let rect = self.history.redo(&mut self.labels);
-        self.note(rect);
-        rect.is_some()
+        while let Some(layer) = self.redo_order.pop() {
+            if self.step(layer, false).is_some() {
+                self.undo_order.push(layer);
+                return true;
+            }
+        }
+        false
     }
 }
 
@@ -191,6 +353,9 @@ pub enum WorkbenchError {
     /// Labels were saved, but recording the save in the review sidecar failed.
     #[error("labels saved, but the review history was not updated: {0}")]
     History(String),
+    /// The training scribbles could not be saved (the labels, if changed, were).
+    #[error("scribbles not saved: {0}")]
+    Scribbles(String),
 }
 
 /// An open dataset with the frame being edited.
@@ -204,6 +369,7 @@ pub struct Workbench {
     pub autosave: bool,
     /// Who is editing; when set, every label save is recorded in the frame's review history.
     pub user: Option<(String, Role)>,
+    scribble_warning: Option<String>,
 }
 
 impl Workbench {
@@ -219,6 +385,7 @@ impl Workbench {
             parked: BTreeMap::new(),
             autosave: true,
             user: None,
+            scribble_warning: None,
         })
     }
 
@@ -264,30 +431,67 @@ impl Workbench {
 
     /// Writes labels of frame `index`, drops its cached decode, and records the save in the review
     /// history when a user is set. A history failure does not undo the save; it is reported.
-    fn write_labels(&mut self, index: usize, labels: &Labels) -> Result<PathBuf, WorkbenchError> {
+    fn write_labels(
+        &mut self,
+        index: usize,
+        labels: &Labels,
+        from_model: Option<&str>,
+    ) -> Result<PathBuf, WorkbenchError> {
         let was_labelled = self.dataset.frame(index)?.labelled;
         let path = self.dataset.save_labels(index, labels)?;
         self.cache.invalidate(index);
         if let (Some((user, role)), Ok(entry)) = (&self.user, self.dataset.frame(index)) {
-            crate::review::record_save(entry, was_labelled, user, *role)
+            crate::review::record_save(entry, was_labelled, user, *role, from_model)
                 .map_err(|e| WorkbenchError::History(e.to_string()))?;
         }
         Ok(path)
     }
 
+    /// Writes what changed in `s` (labels and/or scribbles) and marks it saved. Returns the label
+    /// file when labels were written, else the scribble file. On a label write failure nothing is
+    /// marked saved; on a history failure the labels count as saved.
+    fn persist(&mut self, s: &mut FrameSession) -> Result<Option<PathBuf>, WorkbenchError> {
+        s.end_stroke();
+        let mut written = None;
+        let mut history_error = None;
+        if s.labels_dirty() {
+            match self.write_labels(s.index, &s.labels, s.accepted_from.as_deref()) {
+                Ok(path) => written = Some(path),
+                Err(WorkbenchError::History(e)) => {
+                    written = Some(self.dataset.frames()[s.index].label_path.clone());
+                    history_error = Some(e);
+                }
+                Err(e) => return Err(e),
+            }
+            s.history.mark_saved();
+            s.accepted_from = None;
+        }
+        if s.scribbles_dirty() {
+            let path = crate::learn::scribble_path(self.dataset.frame(s.index)?);
+            if self.dataset.is_read_only() {
+                return Err(WorkbenchError::Scribbles(format!("the dataset is read-only ({})", path.display())));
+            }
+            crate::learn::save_scribbles(&path, &s.scribbles).map_err(|e| WorkbenchError::Scribbles(e.to_string()))?;
+            s.scribble_history.mark_saved();
+            written.get_or_insert(path);
+        }
+        match history_error {
+            Some(e) => Err(WorkbenchError::History(e)),
+            None => Ok(written),
+        }
+    }
+
     /// Saves the current frame's labels.
     pub fn save_current(&mut self) -> Result<PathBuf, WorkbenchError> {
-        let session = self.current.as_mut().ok_or(WorkbenchError::NoFrame)?;
-        session.end_stroke();
-        let (index, labels) = (session.index, session.labels.clone());
-        let result = self.write_labels(index, &labels);
-        // A failed history update still means the labels are on disk.
-        if (result.is_ok() || matches!(result, Err(WorkbenchError::History(_))))
-            && let Some(s) = self.current.as_mut()
-        {
-            s.history.mark_saved();
+        let mut session = self.current.take().ok_or(WorkbenchError::NoFrame)?;
+        let result = self.persist(&mut session);
+        let index = session.index;
+        self.current = Some(session);
+        match result {
+            Ok(Some(path)) => Ok(path),
+            Ok(None) => Ok(self.dataset.frame(index)?.label_path.clone()),
+            Err(e) => Err(e),
         }
-        result
     }
 
     /// Saves every frame with unsaved edits; returns the errors of those that failed.
@@ -300,8 +504,8 @@ impl Workbench {
         }
         let parked: Vec<usize> = self.parked.keys().copied().collect();
         for index in parked {
-            let Some(s) = self.parked.remove(&index) else { continue };
-            match self.write_labels(index, &s.labels) {
+            let Some(mut s) = self.parked.remove(&index) else { continue };
+            match self.persist(&mut s) {
                 Ok(_) => {}
                 Err(e @ WorkbenchError::History(_)) => errors.push(e.to_string()),
                 Err(e) => {
@@ -348,8 +552,8 @@ impl Workbench {
             return LeaveOutcome::Clean;
         }
         if save {
-            match self.write_labels(s.index, &s.labels) {
-                Ok(path) => return LeaveOutcome::Saved(path),
+            match self.persist(&mut s) {
+                Ok(path) => return path.map_or(LeaveOutcome::Clean, LeaveOutcome::Saved),
                 Err(WorkbenchError::History(e)) => return LeaveOutcome::SavedWithoutHistory(e),
                 Err(e) => {
                     let msg = e.to_string();
@@ -367,9 +571,36 @@ impl Workbench {
         if let Some(s) = self.current.take() {
             let index = s.index;
             if let Ok(data) = self.cache.get(&self.dataset, index) {
-                self.current = Some(FrameSession::new(index, data));
+                let session = FrameSession::new(index, data);
+                self.current = Some(match self.read_scribbles(index, &session) {
+                    Some(scribbles) => session.with_scribbles(scribbles),
+                    None => session,
+                });
             }
         }
+    }
+
+    /// The frame's saved scribbles, if any; a damaged file is reported in
+    /// [`Workbench::take_scribble_warning`] and the frame opens with none.
+    fn read_scribbles(&mut self, index: usize, session: &FrameSession) -> Option<Labels> {
+        let entry = self.dataset.frame(index).ok()?;
+        let path = crate::learn::scribble_path(entry);
+        if !path.exists() {
+            return None;
+        }
+        let (w, h) = session.labels.size();
+        match crate::learn::read_scribbles(&path, w, h, self.dataset.classes().len()) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                self.scribble_warning = Some(format!("{e}; the frame opened without scribbles"));
+                None
+            }
+        }
+    }
+
+    /// A problem with the current frame's saved scribbles, if any (taken once).
+    pub fn take_scribble_warning(&mut self) -> Option<String> {
+        self.scribble_warning.take()
     }
 
     fn load(&mut self, index: usize) {
@@ -378,7 +609,13 @@ impl Workbench {
             self.current = Some(parked);
         } else {
             match self.cache.get(&self.dataset, index) {
-                Ok(data) => self.current = Some(FrameSession::new(index, data)),
+                Ok(data) => {
+                    let session = FrameSession::new(index, data);
+                    self.current = Some(match self.read_scribbles(index, &session) {
+                        Some(scribbles) => session.with_scribbles(scribbles),
+                        None => session,
+                    });
+                }
                 Err(e) => {
                     self.current = None;
                     self.current_error = Some((index, e.to_string()));
@@ -402,7 +639,7 @@ mod tests {
     }
 
     fn brush() -> BrushParams {
-        BrushParams { radius: 6.0, class: 3, rule: PaintRule::default() }
+        BrushParams { radius: 6.0, class: 3, rule: PaintRule::default(), layer: Layer::Labels }
     }
 
     #[test]
@@ -474,5 +711,73 @@ mod tests {
         assert!(s.redo());
         assert_eq!(s.labels(), &after);
         assert!(s.take_changed().is_some());
+    }
+
+    #[test]
+    fn scribbles_are_a_separate_layer_with_shared_undo_order_and_their_own_file() {
+        let (dir, mut wb) = bench();
+        wb.user = Some(("ann".into(), Role::Annotator));
+        wb.go_to(0).unwrap();
+        let labels_before = wb.current().unwrap().labels().clone();
+        let scribble = BrushParams { layer: Layer::Scribbles, class: 2, ..brush() };
+        let s = wb.current_mut().unwrap();
+        s.begin_stroke((10.0, 10.0), &scribble);
+        s.continue_stroke((30.0, 10.0), &scribble);
+        s.end_stroke();
+        assert_eq!(s.labels(), &labels_before, "scribbles never touch the labels");
+        assert_eq!(s.scribbles().get(20, 10), Some(2));
+        assert!(s.scribbles_dirty() && !s.labels_dirty() && s.is_dirty());
+        s.begin_stroke((50.0, 40.0), &brush());
+        s.end_stroke();
+        // Undo takes the label stroke first, then the scribble.
+        assert!(s.undo());
+        assert_eq!(s.labels(), &labels_before);
+        assert_eq!(s.scribbles().get(20, 10), Some(2));
+        assert!(s.undo());
+        assert_eq!(s.scribbles().get(20, 10), Some(crate::learn::NOT_ANNOTATED));
+        assert!(s.redo());
+        assert_eq!(s.scribbles().get(20, 10), Some(2));
+        // Saving a scribble-only change writes the scribble file, not the labels or the review record.
+        let entry = wb.dataset().frames()[0].clone();
+        let label_bytes = std::fs::read(&entry.label_path).ok();
+        let path = wb.save_current().unwrap();
+        assert_eq!(path, crate::learn::scribble_path(&entry));
+        assert_eq!(std::fs::read(&entry.label_path).ok(), label_bytes);
+        assert!(!crate::review::sidecar_path(&entry).exists());
+        // Coming back loads them.
+        wb.go_to(1).unwrap();
+        wb.go_to(0).unwrap();
+        assert_eq!(wb.current().unwrap().scribbles().get(20, 10), Some(2));
+        drop(dir);
+    }
+
+    #[test]
+    fn accepting_a_prediction_on_an_unlabelled_frame_makes_it_prelabeled() {
+        let dir = tempfile::tempdir().unwrap();
+        generate(dir.path(), &SynthOptions { frames: 3, width: 96, height: 64, seed: 5 }).unwrap();
+        // Make frame 0 unlabelled.
+        let ds = Dataset::open(dir.path()).unwrap();
+        std::fs::remove_file(&ds.frames()[0].label_path).unwrap();
+        let mut wb = Workbench::open(dir.path()).unwrap();
+        wb.user = Some(("ann".into(), Role::Annotator));
+        wb.go_to(0).unwrap();
+        let prediction = crate::prelabel::Prediction {
+            labels: Labels::filled(96, 64, 1),
+            confidence: Labels::filled(96, 64, 200),
+            margin: Labels::filled(96, 64, 100),
+        };
+        let s = wb.current_mut().unwrap();
+        let options = crate::prelabel::AcceptOptions::default();
+        assert!(s.accept_prediction(&prediction, &options, &PaintRule::default(), "forest"));
+        assert_eq!(s.accepted_from(), Some("forest"));
+        assert!(s.labels().pixels().iter().all(|&v| v == 1));
+        assert!(s.undo());
+        assert!(s.labels().pixels().iter().all(|&v| v == 0));
+        assert!(s.redo());
+        wb.save_current().unwrap();
+        let entry = wb.dataset().frames()[0].clone();
+        let review = crate::workflow::read_sidecar(&crate::review::sidecar_path(&entry)).unwrap().unwrap();
+        assert_eq!(review.state, crate::workflow::FrameState::Prelabeled);
+        assert_eq!(review.history.last().unwrap().action, crate::workflow::Action::Prelabel);
     }
 }

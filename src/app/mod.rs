@@ -331,7 +331,7 @@ impl WorkbenchApp {
     }
 
     fn rule(&self) -> PaintRule {
-        PaintRule { mode: self.settings.paint_mode, protected: self.protected }
+        PaintRule { mode: self.settings.paint_mode, protected: self.protected, mask: None }
     }
 
     fn brush(&self) -> BrushParams {
