@@ -5,6 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+mod learn;
+
+pub use learn::{Arch, InferArgs, LearnArgs, PrelabelArgs};
+
 use crate::dataset::{Dataset, DatasetInfo};
 use crate::review;
 use crate::synth::{self, SynthOptions};
@@ -152,6 +156,12 @@ pub enum Command {
         #[arg(long, default_value = "verified")]
         only: String,
     },
+    /// Train the RGB + thermal pixel forest from scribbles or labels and save it as a model file.
+    Learn(LearnArgs),
+    /// Predict frames of a dataset with a model and store the predictions (resumable).
+    Prelabel(PrelabelArgs),
+    /// Predict one frame given as image files.
+    Infer(InferArgs),
 }
 
 /// `--pair-by` values.
@@ -232,6 +242,9 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             run_workflow(&path, &frame, action, cli.user, role, &note, &issue, take_over).map(|_| Outcome::Done)
         }
         Some(Command::Export { path, out, only }) => run_export(&path, &out, &only).map(|_| Outcome::Done),
+        Some(Command::Learn(args)) => learn::run_learn(&args).map(|_| Outcome::Done),
+        Some(Command::Prelabel(args)) => learn::run_prelabel(&args).map(|_| Outcome::Done),
+        Some(Command::Infer(args)) => learn::run_infer(&args).map(|_| Outcome::Done),
         Some(Command::Eval {
             path,
             pred,

@@ -582,3 +582,162 @@ fn eval_of_a_stored_prediction_set_and_shape_mismatch() {
     assert!(err.contains("different shapes") && err.contains(&d.frames()[0].name), "{err}");
     assert!(!run(&["eval", ds.to_str().unwrap(), "--pred-set", "nope"]).status.success());
 }
+
+fn ok(out: &Output) -> String {
+    assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn fails_naming(out: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, got success: {err}");
+    assert!(err.contains(needle), "error should mention {needle:?}: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn learn_on_five_labelled_frames_prelabel_the_rest_resume_shard_and_infer() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    synth(&ds, 20, 320, 180, 3);
+    let names = frame_names(&ds);
+    let (train, rest) = names.split_at(5);
+    let model = dir.path().join("five.rgbtrf");
+    let s = ds.to_str().unwrap();
+    let m = model.to_str().unwrap();
+    let msg = ok(&run(&["learn", s, "--scribbles", "labels", "--frames", &train.join(","), "--out", m]));
+    assert!(msg.contains("from 5 frames"), "{msg}");
+    let rest_list = rest.join(",");
+    let msg = ok(&run(&["prelabel", s, "--arch", "forest", "--weights", m, "--frames", &rest_list]));
+    assert!(msg.contains("15 frames predicted, 0 already done"), "{msg}");
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    for f in d.frames() {
+        let (pred, conf) = rgbt_label::prelabel::stored_paths(f, "five");
+        assert_eq!(pred.exists(), rest.contains(&f.name), "{}", f.name);
+        assert_eq!(conf.exists(), rest.contains(&f.name));
+    }
+    // Resuming skips finished frames.
+    let msg = ok(&run(&["prelabel", s, "--arch", "forest", "--weights", m, "--frames", &rest_list]));
+    assert!(msg.contains("0 frames predicted, 15 already done"), "{msg}");
+    // A shard takes every N-th frame.
+    let msg = ok(&run(&[
+        "prelabel",
+        s,
+        "--arch",
+        "forest",
+        "--weights",
+        m,
+        "--frames",
+        &rest_list,
+        "--shard",
+        "0/2",
+        "--name",
+        "half",
+    ]));
+    assert!(msg.contains("8 frames predicted"), "{msg}");
+    // The stored predictions evaluate like any other set; far better than chance on unseen frames.
+    let out = run(&["eval", s, "--pred-set", "five", "--convention", "rtfnet", "--classes", "5", "--json"]);
+    ok(&out);
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let miou = v["miou_ignoring_nan"].as_f64().unwrap();
+    println!("generated frames: trained on 5, mIoU on 15 unseen = {miou:.4}");
+    assert!(miou > 0.4, "{miou}");
+    // infer on one frame's files gives the stored prediction exactly.
+    let f = d.frames().iter().find(|f| f.name == rest[0]).unwrap();
+    let out_png = dir.path().join("one.png");
+    ok(&run(&[
+        "infer",
+        "--arch",
+        "forest",
+        "--weights",
+        m,
+        "--rgb",
+        f.rgb.as_ref().unwrap().to_str().unwrap(),
+        "--thermal",
+        f.thermal.as_ref().unwrap().to_str().unwrap(),
+        "--out",
+        out_png.to_str().unwrap(),
+    ]));
+    let stored = rgbt_label::prelabel::stored_paths(f, "five").0;
+    assert_eq!(
+        rgbt_label::raster::read_labels(&out_png, 4).unwrap(),
+        rgbt_label::raster::read_labels(&stored, 4).unwrap()
+    );
+}
+
+#[test]
+fn learn_from_protocol_scribbles_on_the_real_pst900_frame() {
+    let Some(real) = realdata() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let split = dir.path().join("pst/test");
+    for (folder, file) in
+        [("rgb", "test140_rgb.png"), ("thermal", "test140_thermal8_filled.png"), ("labels", "test140_label_index.png")]
+    {
+        fs::create_dir_all(split.join(folder)).unwrap();
+        fs::copy(real.join("pst900").join(file), split.join(folder).join("f140.png")).unwrap();
+    }
+    let ds = dir.path().join("pst");
+    let model = dir.path().join("m.rgbtrf");
+    let (s, m) = (ds.to_str().unwrap(), model.to_str().unwrap());
+    ok(&run(&["learn", s, "--scribbles", "protocol:1", "--out", m]));
+    ok(&run(&["prelabel", s, "--arch", "forest", "--weights", m, "--name", "forest"]));
+    let out = run(&["eval", s, "--pred-set", "forest", "--convention", "rtfnet", "--classes", "5", "--json"]);
+    ok(&out);
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let miou = v["miou_ignoring_nan"].as_f64().unwrap();
+    assert!(miou >= 0.70, "mIoU {miou} from 2 % protocol scribbles");
+}
+
+#[test]
+fn learn_prelabel_and_infer_fail_clearly_on_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    synth(&ds, 3, 96, 64, 2);
+    let s = ds.to_str().unwrap();
+    let names = frame_names(&ds);
+    // A scribble folder with a wrong-size image and one with an id outside the class set.
+    let scribbles = dir.path().join("scribbles");
+    fs::create_dir_all(&scribbles).unwrap();
+    let small = rgbt_label::raster::Labels::filled(10, 10, 255);
+    rgbt_label::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &small).unwrap();
+    let model = dir.path().join("m.rgbtrf");
+    let m = model.to_str().unwrap();
+    fails_naming(&run(&["learn", s, "--scribbles", scribbles.to_str().unwrap(), "--out", m]), "10x10");
+    let mut one_class = rgbt_label::raster::Labels::filled(96, 64, 255);
+    one_class.pixels_mut()[10] = 1;
+    rgbt_label::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &one_class).unwrap();
+    fails_naming(&run(&["learn", s, "--scribbles", scribbles.to_str().unwrap(), "--out", m]), "two classes");
+    one_class.pixels_mut()[11] = 9;
+    rgbt_label::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &one_class).unwrap();
+    fails_naming(&run(&["learn", s, "--scribbles", scribbles.to_str().unwrap(), "--out", m]), "holds 9");
+    fails_naming(&run(&["learn", s, "--scribbles", "nowhere", "--out", m]), "nowhere");
+    assert!(!model.exists(), "no model file after failures");
+    // A damaged model file.
+    ok(&run(&["learn", s, "--scribbles", "labels", "--out", m]));
+    let bytes = fs::read(&model).unwrap();
+    let broken = dir.path().join("broken.rgbtrf");
+    fs::write(&broken, &bytes[..bytes.len() / 3]).unwrap();
+    fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", broken.to_str().unwrap()]), "broken.rgbtrf");
+    fs::write(&broken, b"PK\x03\x04 not a forest").unwrap();
+    fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", broken.to_str().unwrap()]), "not a model file");
+    // RGB + thermal model given only RGB.
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    let rgb = d.frames()[0].rgb.clone().unwrap();
+    let out_png = dir.path().join("p.png");
+    fails_naming(
+        &run(&[
+            "infer",
+            "--arch",
+            "forest",
+            "--weights",
+            m,
+            "--rgb",
+            rgb.to_str().unwrap(),
+            "--out",
+            out_png.to_str().unwrap(),
+        ]),
+        "thermal",
+    );
+    fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", m, "--shard", "3/2"]), "I < N");
+    fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", m, "--split", "nope"]), "no split nope");
+}

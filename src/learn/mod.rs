@@ -90,6 +90,11 @@ impl Samples {
         Self { features, x: Vec::new(), y: Vec::new() }
     }
 
+    /// Bytes per sample row.
+    pub fn features(&self) -> usize {
+        self.features
+    }
+
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.y.len()
@@ -421,6 +426,99 @@ impl<'a> Reader<'a> {
         let b = self.take(4)?;
         Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
     }
+}
+
+/// Where training annotations come from, per frame.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AnnotationSource {
+    /// `<folder>/<frame>.png` scribble images.
+    Folder(PathBuf),
+    /// The scribbles the GUI saved (`<split>/scribbles/<frame>.png`).
+    Stored,
+    /// The frames' labels, sampled per class.
+    Labels,
+    /// Scribbles drawn from the labels by [`protocol_scribbles`] (benchmarks).
+    Protocol {
+        /// Seed of the strokes.
+        seed: u64,
+        /// Pixel budget as a fraction of the frame.
+        fraction: f64,
+    },
+}
+
+impl AnnotationSource {
+    /// Parses `stored`, `labels`, `protocol[:SEED[:FRACTION]]` or a folder path.
+    pub fn parse(spec: &str) -> Result<Self, String> {
+        match spec {
+            "stored" => return Ok(Self::Stored),
+            "labels" => return Ok(Self::Labels),
+            _ => {}
+        }
+        if let Some(rest) = spec.strip_prefix("protocol") {
+            let mut parts = rest.split(':').skip(1);
+            let seed = parts.next().map_or(Ok(1), str::parse).map_err(|e| format!("protocol seed in {spec:?}: {e}"))?;
+            let fraction =
+                parts.next().map_or(Ok(0.02), str::parse).map_err(|e| format!("protocol fraction in {spec:?}: {e}"))?;
+            if !(0.0..=1.0).contains(&fraction) {
+                return Err(format!("protocol fraction must lie in 0..1, got {fraction}"));
+            }
+            return Ok(Self::Protocol { seed, fraction });
+        }
+        let dir = PathBuf::from(spec);
+        if !dir.is_dir() {
+            return Err(format!(
+                "{spec} is not a folder (expected a folder of <frame>.png, stored, labels or protocol)"
+            ));
+        }
+        Ok(Self::Folder(dir))
+    }
+
+    /// True when the source reads the frames' labels (so only labelled frames can contribute).
+    pub fn needs_labels(&self) -> bool {
+        matches!(self, Self::Labels | Self::Protocol { .. })
+    }
+
+    /// The annotation map of one frame, or `None` when this frame has none.
+    pub fn annotations(
+        &self,
+        entry: &FrameEntry,
+        data: &FrameData,
+        classes: usize,
+    ) -> Result<Option<Labels>, LearnError> {
+        let read = |path: PathBuf| -> Result<Option<Labels>, LearnError> {
+            if path.exists() { read_scribbles(&path, data.width, data.height, classes).map(Some) } else { Ok(None) }
+        };
+        match self {
+            Self::Folder(dir) => read(dir.join(format!("{}.png", entry.name))),
+            Self::Stored => read(scribble_path(entry)),
+            Self::Labels => Ok(entry.labelled.then(|| data.labels.clone())),
+            Self::Protocol { seed, fraction } => {
+                Ok(entry.labelled.then(|| protocol_scribbles(&data.labels, classes, *fraction, *seed)))
+            }
+        }
+    }
+}
+
+/// Adds the samples of one frame: computes its features (fitting the quantizer when `quantizer`
+/// is `None`) and samples `map`. Returns the quantizer used.
+#[allow(clippy::too_many_arguments)]
+pub fn add_frame_samples(
+    samples: &mut Samples,
+    data: &FrameData,
+    map: &Labels,
+    config: &FeatureConfig,
+    quantizer: Option<&Quantizer>,
+    classes: usize,
+    max_per_class: usize,
+    seed: u64,
+    cancel: &Cancel,
+) -> Result<Quantizer, LearnError> {
+    let (stack, q) = features::compute(data, config, quantizer, cancel)?;
+    if samples.is_empty() && samples.features != stack.features() {
+        *samples = Samples::new(stack.features());
+    }
+    samples.add_map(&stack, map, classes, max_per_class, seed)?;
+    Ok(q)
 }
 
 /// Where the GUI keeps a frame's scribbles.

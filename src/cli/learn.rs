@@ -1,0 +1,379 @@
+//! `learn`, `prelabel` and `infer`: the pixel classifier from the terminal, through the same core
+//! calls as the GUI's Learn panel.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+use crate::dataset::{Dataset, FrameData};
+use crate::jobs::{Cancel, Progress};
+use crate::learn::{
+    self, AnnotationSource, Classifier, FeatureConfig, ForestParams, Modalities, Samples, ThermalInput,
+};
+use crate::prelabel::{self, BatchOptions};
+use crate::raster;
+
+/// Model architectures `prelabel` and `infer` can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Arch {
+    /// The RGB + thermal pixel forest trained with `learn` (or saved from the GUI).
+    Forest,
+}
+
+/// `learn` arguments.
+#[derive(Debug, clap::Args)]
+pub struct LearnArgs {
+    /// Dataset folder.
+    pub path: PathBuf,
+    /// Training annotations: a folder of `<frame>.png` scribbles (255 = not annotated, else a class
+    /// id), `stored` (the GUI's scribbles), `labels` (the frames' labels, sampled per class), or
+    /// `protocol[:SEED[:FRACTION]]` (benchmark scribbles drawn inside the labels).
+    #[arg(long)]
+    pub scribbles: String,
+    /// Model file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Only frames of this split.
+    #[arg(long)]
+    pub split: Option<String>,
+    /// Only these frames (names, comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub frames: Vec<String>,
+    /// Feature sources: both, rgb or thermal.
+    #[arg(long, default_value = "both", value_parser = parse_modalities)]
+    pub features: Modalities,
+    /// Thermal input: agc8 (the 8-bit image) or raw16 (raw counts, stretched per frame).
+    #[arg(long, default_value = "agc8", value_parser = parse_thermal)]
+    pub thermal: ThermalInput,
+    /// Add Hessian eigenvalue features.
+    #[arg(long)]
+    pub hessian: bool,
+    /// Add structure-tensor eigenvalue features.
+    #[arg(long)]
+    pub structure_tensor: bool,
+    /// Number of trees.
+    #[arg(long, default_value_t = ForestParams::default().trees)]
+    pub trees: usize,
+    /// Deepest split level.
+    #[arg(long, default_value_t = ForestParams::default().max_depth)]
+    pub max_depth: u32,
+    /// Most samples per class and frame.
+    #[arg(long, default_value_t = learn::DEFAULT_MAX_PER_CLASS)]
+    pub per_class: usize,
+    /// Seed (sampling and forest).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// `prelabel` arguments.
+#[derive(Debug, clap::Args)]
+pub struct PrelabelArgs {
+    /// Dataset folder.
+    pub path: PathBuf,
+    /// Model architecture.
+    #[arg(long, value_enum)]
+    pub arch: Arch,
+    /// Model file.
+    #[arg(long)]
+    pub weights: PathBuf,
+    /// Only frames of this split.
+    #[arg(long)]
+    pub split: Option<String>,
+    /// Only these frames (names, comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub frames: Vec<String>,
+    /// Only frames without a label file.
+    #[arg(long)]
+    pub unlabelled: bool,
+    /// Only shard I of N (0-based, `I/N`), for cluster job arrays.
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Predict frames that already have a stored prediction again.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Name of the prediction set (`<split>/predictions/<NAME>/`); default: the weights file's stem.
+    #[arg(long)]
+    pub name: Option<String>,
+}
+
+/// `infer` arguments.
+#[derive(Debug, clap::Args)]
+pub struct InferArgs {
+    /// Model architecture.
+    #[arg(long, value_enum)]
+    pub arch: Arch,
+    /// Model file.
+    #[arg(long)]
+    pub weights: PathBuf,
+    /// Colour image (8-bit RGB PNG).
+    #[arg(long)]
+    pub rgb: Option<PathBuf>,
+    /// 8-bit thermal image.
+    #[arg(long)]
+    pub thermal: Option<PathBuf>,
+    /// Raw 16-bit thermal image.
+    #[arg(long)]
+    pub thermal_raw: Option<PathBuf>,
+    /// MFNet-style 4-channel PNG (RGB + thermal in alpha), instead of --rgb / --thermal.
+    #[arg(long)]
+    pub rgbt: Option<PathBuf>,
+    /// Prediction PNG to write (class ids).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Confidence PNG to write (top probability, 0..255).
+    #[arg(long)]
+    pub confidence: Option<PathBuf>,
+}
+
+fn parse_modalities(s: &str) -> Result<Modalities, String> {
+    Modalities::parse(s).ok_or_else(|| format!("{s:?}: expected both, rgb or thermal"))
+}
+
+fn parse_thermal(s: &str) -> Result<ThermalInput, String> {
+    match s {
+        "agc8" | "8" => Ok(ThermalInput::Agc8),
+        "raw16" | "16" => Ok(ThermalInput::Raw16),
+        _ => Err(format!("{s:?}: expected agc8 or raw16")),
+    }
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or_else(|| format!("{s:?}: expected I/N, e.g. 0/4"))?;
+    let (i, n): (usize, usize) =
+        (i.parse().map_err(|e| format!("{s:?}: {e}"))?, n.parse().map_err(|e| format!("{s:?}: {e}"))?);
+    if n == 0 || i >= n {
+        return Err(format!("{s:?}: need 0 <= I < N"));
+    }
+    Ok((i, n))
+}
+
+/// Dataset indices chosen by `--split`, `--frames` and `--unlabelled`.
+fn select(dataset: &Dataset, split: Option<&str>, frames: &[String], unlabelled: bool) -> Result<Vec<usize>> {
+    if let Some(s) = split
+        && !dataset.splits().iter().any(|x| x == s)
+    {
+        bail!("dataset {} has no split {s} (it has {})", dataset.root().display(), dataset.splits().join(", "));
+    }
+    for f in frames {
+        if crate::review::find_frame(dataset, f).is_none() {
+            bail!("dataset {} has no frame named {f}", dataset.root().display());
+        }
+    }
+    Ok((0..dataset.frames().len())
+        .filter(|&i| {
+            let f = &dataset.frames()[i];
+            split.is_none_or(|s| f.split == s)
+                && (frames.is_empty() || frames.iter().any(|n| crate::review::find_frame(dataset, n) == Some(i)))
+                && (!unlabelled || !f.labelled)
+        })
+        .collect())
+}
+
+/// Stops `cancel` on Ctrl+C so that a batch ends between frames, with no half-written file.
+fn cancel_on_ctrl_c() -> Cancel {
+    let cancel = Cancel::new();
+    let c = cancel.clone();
+    // A second handler cannot be installed in one process (tests call run() repeatedly); the first
+    // one keeps working for the process, so a failure here is not an error.
+    let _ = ctrlc::set_handler(move || c.cancel());
+    cancel
+}
+
+pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
+    let dataset = super::open(&args.path)?;
+    let source = AnnotationSource::parse(&args.scribbles).map_err(anyhow::Error::msg)?;
+    let frames = select(&dataset, args.split.as_deref(), &args.frames, false)?;
+    let config = FeatureConfig {
+        modalities: args.features,
+        thermal: args.thermal,
+        hessian: args.hessian,
+        structure_tensor: args.structure_tensor,
+        ..FeatureConfig::default()
+    };
+    config.validate()?;
+    let classes = dataset.classes().len();
+    let params = ForestParams {
+        trees: args.trees.max(1),
+        max_depth: args.max_depth,
+        seed: args.seed,
+        ..ForestParams::default()
+    };
+    let cancel = cancel_on_ctrl_c();
+    let started = Instant::now();
+    let mut samples = Samples::new(config.feature_count());
+    let mut quantizer = None;
+    let mut used = 0usize;
+    let mut skipped = Vec::new();
+    for &i in &frames {
+        if cancel.is_cancelled() {
+            bail!("cancelled; no model written");
+        }
+        let entry = &dataset.frames()[i];
+        if source.needs_labels() && !entry.labelled {
+            continue;
+        }
+        let data = dataset.load_frame(i).with_context(|| format!("cannot read frame {}", entry.name))?;
+        let Some(map) = source.annotations(entry, &data, classes).with_context(|| format!("frame {}", entry.name))?
+        else {
+            skipped.push(entry.name.clone());
+            continue;
+        };
+        let q = learn::add_frame_samples(
+            &mut samples,
+            &data,
+            &map,
+            &config,
+            quantizer.as_ref(),
+            classes,
+            args.per_class,
+            args.seed ^ i as u64,
+            &cancel,
+        )
+        .with_context(|| format!("frame {}", entry.name))?;
+        quantizer.get_or_insert(q);
+        used += 1;
+    }
+    let Some(quantizer) = quantizer else {
+        bail!("no frame has annotations from {:?} ({} frames looked at)", args.scribbles, frames.len());
+    };
+    let names = dataset.classes().classes.iter().map(|c| c.name.clone()).collect::<Vec<_>>();
+    let model = Classifier::train(config, quantizer, &samples, names.clone(), used, &params, &cancel)?;
+    model.save(&args.out).with_context(|| format!("cannot write model {}", args.out.display()))?;
+    let per_class = samples.per_class(classes);
+    let counts: Vec<String> =
+        names.iter().zip(&per_class).filter(|(_, n)| **n > 0).map(|(name, n)| format!("{name} {n}")).collect();
+    eprintln!(
+        "trained {} trees on {} samples from {used} frames ({}) in {:.2} s; wrote {}",
+        model.forest.trees.len(),
+        samples.len(),
+        counts.join(", "),
+        started.elapsed().as_secs_f32(),
+        args.out.display()
+    );
+    if !skipped.is_empty() && skipped.len() <= 10 {
+        eprintln!("frames without annotations: {}", skipped.join(", "));
+    } else if !skipped.is_empty() {
+        eprintln!("{} frames had no annotations", skipped.len());
+    }
+    Ok(())
+}
+
+fn load_model(arch: Arch, weights: &Path) -> Result<Classifier> {
+    match arch {
+        Arch::Forest => Classifier::load(weights).map_err(anyhow::Error::from),
+    }
+}
+
+pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
+    let dataset = super::open(&args.path)?;
+    let model = load_model(args.arch, &args.weights)?;
+    let names: Vec<String> = dataset.classes().classes.iter().map(|c| c.name.clone()).collect();
+    if model.class_names.len() != names.len() {
+        bail!(
+            "{} predicts {} classes, the dataset {} has {}",
+            args.weights.display(),
+            model.class_names.len(),
+            dataset.root().display(),
+            names.len()
+        );
+    }
+    let name = match &args.name {
+        Some(n) => n.clone(),
+        None => args.weights.file_stem().map_or("forest".into(), |s| s.to_string_lossy().into_owned()),
+    };
+    prelabel::check_model_name(&name).map_err(anyhow::Error::msg)?;
+    let frames = select(&dataset, args.split.as_deref(), &args.frames, args.unlabelled)?;
+    let options = BatchOptions { overwrite: args.overwrite, shard: args.shard };
+    let cancel = cancel_on_ctrl_c();
+    let progress = Progress::default();
+    let started = Instant::now();
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let report = std::thread::scope(|scope| {
+        let worker =
+            scope.spawn(|| prelabel::run_batch(&dataset, &frames, &name, &model, &options, &cancel, &progress));
+        while !worker.is_finished() {
+            let (done, total) = progress.get();
+            bar.set_length(total);
+            bar.set_position(done);
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        worker.join()
+    });
+    bar.finish_and_clear();
+    let report = report.map_err(|_| anyhow::anyhow!("the prelabel worker panicked"))?;
+    let secs = started.elapsed().as_secs_f64();
+    eprintln!(
+        "{} frames predicted, {} already done, {} failed in {secs:.1} s ({:.1} frames/min); predictions in <split>/predictions/{name}/",
+        report.done,
+        report.skipped,
+        report.failed.len(),
+        report.done as f64 / secs.max(1e-9) * 60.0,
+    );
+    for f in report.failed.iter().take(20) {
+        eprintln!("  {f}");
+    }
+    if report.cancelled {
+        bail!("cancelled after {} frames; run again to resume", report.done);
+    }
+    if !report.failed.is_empty() {
+        bail!("{} of {} frames failed", report.failed.len(), frames.len());
+    }
+    Ok(())
+}
+
+pub(super) fn run_infer(args: &InferArgs) -> Result<()> {
+    let model = load_model(args.arch, &args.weights)?;
+    let frame = read_inputs(args)?;
+    let prediction = model.predict_frame(&frame, &Cancel::new()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    raster::save_labels(&args.out, &prediction.labels)?;
+    if let Some(c) = &args.confidence {
+        raster::save_gray8(c, &prediction.confidence)?;
+    }
+    eprintln!("wrote {}", args.out.display());
+    Ok(())
+}
+
+fn read_inputs(args: &InferArgs) -> Result<FrameData> {
+    let (rgb, thermal) = match (&args.rgbt, &args.rgb) {
+        (Some(_), Some(_)) => bail!("give --rgbt or --rgb, not both"),
+        (Some(p), None) => {
+            let (rgb, t) = raster::read_rgbt(p)?;
+            (Some(rgb), Some(t))
+        }
+        (None, rgb) => {
+            let rgb = rgb.as_deref().map(raster::read_rgb8).transpose()?;
+            let t = args.thermal.as_deref().map(raster::read_gray8).transpose()?;
+            (rgb, t)
+        }
+    };
+    let raw = args.thermal_raw.as_deref().map(raster::read_gray16).transpose()?;
+    let sizes: Vec<(String, (u32, u32))> = [
+        rgb.as_ref().map(|i| ("RGB", i.size())),
+        thermal.as_ref().map(|i| ("thermal", i.size())),
+        raw.as_ref().map(|i| ("raw thermal", i.size())),
+    ]
+    .into_iter()
+    .flatten()
+    .map(|(n, s)| (n.to_owned(), s))
+    .collect();
+    let Some((_, (w, h))) = sizes.first().cloned() else {
+        bail!("give at least one input image (--rgb, --thermal, --rgbt)")
+    };
+    if let Some((name, (x, y))) = sizes.iter().find(|(_, s)| *s != (w, h)) {
+        bail!("the {name} image is {x}x{y}, the {} image {w}x{h}", sizes[0].0);
+    }
+    Ok(FrameData {
+        rgb,
+        thermal,
+        thermal_raw: raw,
+        depth: None,
+        labels: raster::Labels::filled(w, h, 0),
+        width: w,
+        height: h,
+    })
+}
