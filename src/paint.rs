@@ -438,9 +438,10 @@ pub fn flood_fill(
     for &(y, x0, x1) in &spans {
         let row = y as usize * stride;
         if rule.mask.is_some() {
-            for i in row + x0 as usize..row + x1 as usize {
-                if rule.allows_at(i, pixels[i], class) {
-                    pixels[i] = class;
+            let span = row + x0 as usize..row + x1 as usize;
+            for (i, px) in pixels[span.clone()].iter_mut().enumerate() {
+                if rule.allows_at(span.start + i, *px, class) {
+                    *px = class;
                 }
             }
         } else {

@@ -449,12 +449,13 @@ impl Workbench {
 
     /// Writes what changed in `s` (labels and/or scribbles) and marks it saved. Returns the label
     /// file when labels were written, else the scribble file. On a label write failure nothing is
-    /// marked saved; on a history failure the labels count as saved.
-    fn persist(&mut self, s: &mut FrameSession) -> Result<Option<PathBuf>, WorkbenchError> {
+    /// marked saved; on a history failure the labels count as saved. `force_labels` writes the labels
+    /// even when unchanged (an explicit save, or a submit of an untouched unlabelled frame).
+    fn persist(&mut self, s: &mut FrameSession, force_labels: bool) -> Result<Option<PathBuf>, WorkbenchError> {
         s.end_stroke();
         let mut written = None;
         let mut history_error = None;
-        if s.labels_dirty() {
+        if s.labels_dirty() || force_labels {
             match self.write_labels(s.index, &s.labels, s.accepted_from.as_deref()) {
                 Ok(path) => written = Some(path),
                 Err(WorkbenchError::History(e)) => {
@@ -484,7 +485,7 @@ impl Workbench {
     /// Saves the current frame's labels.
     pub fn save_current(&mut self) -> Result<PathBuf, WorkbenchError> {
         let mut session = self.current.take().ok_or(WorkbenchError::NoFrame)?;
-        let result = self.persist(&mut session);
+        let result = self.persist(&mut session, true);
         let index = session.index;
         self.current = Some(session);
         match result {
@@ -505,7 +506,7 @@ impl Workbench {
         let parked: Vec<usize> = self.parked.keys().copied().collect();
         for index in parked {
             let Some(mut s) = self.parked.remove(&index) else { continue };
-            match self.persist(&mut s) {
+            match self.persist(&mut s, false) {
                 Ok(_) => {}
                 Err(e @ WorkbenchError::History(_)) => errors.push(e.to_string()),
                 Err(e) => {
@@ -552,7 +553,7 @@ impl Workbench {
             return LeaveOutcome::Clean;
         }
         if save {
-            match self.persist(&mut s) {
+            match self.persist(&mut s, false) {
                 Ok(path) => return path.map_or(LeaveOutcome::Clean, LeaveOutcome::Saved),
                 Err(WorkbenchError::History(e)) => return LeaveOutcome::SavedWithoutHistory(e),
                 Err(e) => {
@@ -737,15 +738,13 @@ mod tests {
         assert_eq!(s.scribbles().get(20, 10), Some(crate::learn::NOT_ANNOTATED));
         assert!(s.redo());
         assert_eq!(s.scribbles().get(20, 10), Some(2));
-        // Saving a scribble-only change writes the scribble file, not the labels or the review record.
+        // Leaving with a scribble-only change writes the scribble file, not the labels or the review record.
         let entry = wb.dataset().frames()[0].clone();
         let label_bytes = std::fs::read(&entry.label_path).ok();
-        let path = wb.save_current().unwrap();
-        assert_eq!(path, crate::learn::scribble_path(&entry));
+        assert_eq!(wb.go_to(1).unwrap(), LeaveOutcome::Saved(crate::learn::scribble_path(&entry)));
         assert_eq!(std::fs::read(&entry.label_path).ok(), label_bytes);
         assert!(!crate::review::sidecar_path(&entry).exists());
         // Coming back loads them.
-        wb.go_to(1).unwrap();
         wb.go_to(0).unwrap();
         assert_eq!(wb.current().unwrap().scribbles().get(20, 10), Some(2));
         drop(dir);

@@ -30,11 +30,13 @@ pub enum PaneContent {
     Errors,
     /// Where predictions A and B disagree.
     Disagreement,
+    /// The live or stored prediction's uncertainty (1 - top probability) over the colour image.
+    Uncertainty,
 }
 
 impl PaneContent {
     /// Every choice, in menu order.
-    pub const ALL: [PaneContent; 8] = [
+    pub const ALL: [PaneContent; 9] = [
         PaneContent::Rgb,
         PaneContent::Thermal,
         PaneContent::LabelsOverRgb,
@@ -43,6 +45,7 @@ impl PaneContent {
         PaneContent::PredictionOverRgb,
         PaneContent::Errors,
         PaneContent::Disagreement,
+        PaneContent::Uncertainty,
     ];
 
     /// Menu label.
@@ -56,6 +59,7 @@ impl PaneContent {
             PaneContent::PredictionOverRgb => "Prediction over RGB",
             PaneContent::Errors => "Prediction errors",
             PaneContent::Disagreement => "Prediction A vs B",
+            PaneContent::Uncertainty => "Uncertainty",
         }
     }
 }
@@ -108,6 +112,55 @@ pub struct Settings {
     pub user_name: Option<String>,
     /// Current workflow role.
     pub role: Role,
+    /// Pixel-classifier settings (Learn panel).
+    pub learn: LearnSettings,
+    /// Magic wand source.
+    pub wand_source: crate::assist::WandSource,
+    /// Magic wand tolerance at the click (dragging changes it).
+    pub wand_tolerance: u16,
+}
+
+/// Preferences of the Learn panel.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LearnSettings {
+    /// Retrain after every scribble stroke.
+    pub live: bool,
+    /// Feature sources.
+    pub modalities: crate::learn::Modalities,
+    /// Thermal input of the features.
+    pub thermal: crate::learn::ThermalInput,
+    /// Also train on labels of submitted and verified frames.
+    pub include_reviewed: bool,
+    /// Trees in the forest.
+    pub trees: usize,
+    /// Draw the prediction over the label panes.
+    pub prediction_over_labels: bool,
+    /// Opacity of that prediction layer.
+    pub prediction_opacity: f32,
+    /// Confidence below which the uncertainty pane marks pixels.
+    pub low_confidence: f32,
+    /// Accept only pixels at least this confident.
+    pub accept_min_confidence: f32,
+    /// Accept only where the label is still background.
+    pub accept_only_background: bool,
+}
+
+impl Default for LearnSettings {
+    fn default() -> Self {
+        Self {
+            live: true,
+            modalities: crate::learn::Modalities::Both,
+            thermal: crate::learn::ThermalInput::Agc8,
+            include_reviewed: false,
+            trees: crate::learn::ForestParams::default().trees,
+            prediction_over_labels: false,
+            prediction_opacity: 0.6,
+            low_confidence: 0.6,
+            accept_min_confidence: 0.0,
+            accept_only_background: false,
+        }
+    }
 }
 
 impl Default for Settings {
@@ -130,6 +183,9 @@ impl Default for Settings {
             autosave: true,
             user_name: None,
             role: Role::Annotator,
+            learn: LearnSettings::default(),
+            wand_source: crate::assist::WandSource::Rgb,
+            wand_tolerance: 12,
         }
     }
 }

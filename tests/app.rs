@@ -557,3 +557,149 @@ fn model_review_sorts_worst_first_filters_by_confusion_cell_and_sends_back() {
     assert_eq!(record.issues[0].class, Some(class));
     assert_eq!(record.issues[0].kind, rgbt_label::workflow::IssueKind::MissedArtifact);
 }
+
+/// A pixel of `class` at least `margin` px inside its region (chessboard), if any.
+fn deep_pixel(labels: &raster::Labels, class: u8, margin: i64) -> Option<(i64, i64)> {
+    let (w, h) = (labels.width() as i64, labels.height() as i64);
+    (margin..h - margin).flat_map(|y| (margin..w - margin).map(move |x| (x, y))).find(|&(x, y)| {
+        (-margin..=margin).all(|dy| (-margin..=margin).all(|dx| labels.get(x + dx, y + dy) == Some(class)))
+    })
+}
+
+fn largest_object_class(labels: &raster::Labels) -> u8 {
+    let mut counts = [0usize; 256];
+    for &v in labels.pixels() {
+        counts[v as usize] += 1;
+    }
+    (1..=255u8).max_by_key(|&c| counts[c as usize]).unwrap()
+}
+
+#[test]
+fn scribbles_train_live_predict_accept_and_undo() {
+    let f = fixture();
+    let mut h = harness(&f);
+    let truth = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    clear_labels(&mut h);
+    let cleared = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    let object = largest_object_class(&truth);
+    let (ox, oy) = deep_pixel(&truth, object, 4).expect("an object with an inside");
+    let (bx, by) = deep_pixel(&truth, 0, 12).expect("background");
+    h.state_mut().settings_mut().brush_radius = 2.0;
+    h.key_press(Key::S);
+    h.run_steps(1);
+    assert_eq!(h.state().tool(), rgbt_label::app::Tool::Scribble);
+    h.key_press(Key::Num0);
+    drag_image(&mut h, "RGB pane", &[(bx as f32, by as f32), (bx as f32 + 8.0, by as f32)]);
+    h.key_press(match object {
+        1 => Key::Num1,
+        2 => Key::Num2,
+        3 => Key::Num3,
+        _ => Key::Num4,
+    });
+    drag_image(&mut h, "RGB pane", &[(ox as f32 - 2.0, oy as f32), (ox as f32 + 2.0, oy as f32)]);
+    let session = h.state().workbench().unwrap().current().unwrap();
+    assert_eq!(session.labels(), &cleared, "scribbles do not touch the label");
+    assert_eq!(session.scribbles().get(ox, oy), Some(object));
+    // Live mode trains after each stroke in the background; wait for it.
+    h.state_mut().wait_for_learning();
+    h.run_steps(2);
+    let learn = h.state().learn();
+    let p = learn.prediction.as_ref().expect("a live prediction");
+    assert!(p.full, "the full-resolution prediction follows the preview");
+    assert_eq!(p.prediction.labels.get(ox, oy), Some(object), "{}", learn.status);
+    assert_eq!(p.prediction.labels.get(bx, by), Some(0));
+    // Accept it: the label becomes the prediction, as one undo step.
+    h.get_by_label("Accept prediction (Q)").click();
+    h.run_steps(2);
+    let predicted = h.state().learn().prediction.as_ref().unwrap().prediction.labels.clone();
+    assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &predicted);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &cleared, "undo removes the accept");
+    // The next undo takes back the last scribble, not the label.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    let session = h.state().workbench().unwrap().current().unwrap();
+    assert_eq!(session.scribbles().get(ox, oy), Some(rgbt_label::learn::NOT_ANNOTATED));
+    assert_eq!(session.labels(), &cleared);
+}
+
+#[test]
+fn wand_grows_in_thermal_previews_and_commits_with_enter() {
+    let f = fixture();
+    let mut h = harness(&f);
+    let truth = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    clear_labels(&mut h);
+    let object = largest_object_class(&truth);
+    let (ox, oy) = deep_pixel(&truth, object, 3).unwrap();
+    h.state_mut().settings_mut().wand_source = rgbt_label::assist::WandSource::Thermal8;
+    h.state_mut().settings_mut().wand_tolerance = 10;
+    h.key_press(Key::W);
+    h.key_press(Key::Num3);
+    h.run_steps(1);
+    click_image(&mut h, "Thermal pane", ox as f32, oy as f32);
+    let wand = h.state().learn().wand.as_ref().expect("wand seeded by the click");
+    assert_eq!(wand.tolerance, 10);
+    let before = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    assert_eq!(before.get(ox, oy), Some(0), "nothing lands before Enter");
+    // Expected region, computed by the core on the same frame.
+    let data = h.state().workbench().unwrap().current().unwrap().data().clone();
+    let costs =
+        rgbt_label::assist::WandCosts::compute(&data, rgbt_label::assist::WandSource::Thermal8, (ox as u32, oy as u32))
+            .unwrap();
+    let region = costs.region(10);
+    assert!(region.iter().filter(|&&r| r).count() > 20);
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    let after = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    for (i, &inside) in region.iter().enumerate() {
+        assert_eq!(after.pixels()[i] == 3, inside, "pixel {i}");
+    }
+    assert!(h.state().learn().wand.is_none());
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &before, "one undo step");
+}
+
+#[test]
+fn thermal_range_picked_in_a_pane_limits_the_brush() {
+    let f = fixture();
+    let mut h = harness(&f);
+    clear_labels(&mut h);
+    let data = h.state().workbench().unwrap().current().unwrap().data().clone();
+    let thermal = data.thermal.clone().unwrap();
+    // Pick the low bound by clicking a pixel, set the high bound by value.
+    h.key_press(Key::K);
+    h.run_steps(2);
+    assert!(h.state().learn().range.enabled);
+    h.get_by_label("Pick low").click();
+    h.run_steps(1);
+    let y = 90;
+    let row: Vec<u8> = (0..320).map(|x| thermal.get(x, y).unwrap()).collect();
+    let (px, &pv) = row.iter().enumerate().skip(40).take(240).max_by_key(|(_, v)| **v).unwrap();
+    click_image(&mut h, "RGB pane", px as f32, y as f32);
+    assert_eq!(h.state().learn().range.lo, pv as u32);
+    assert_eq!(
+        h.state().workbench().unwrap().current().unwrap().labels().get(px as i64, y),
+        Some(0),
+        "picking does not paint"
+    );
+    h.state_mut().learn_mut().range.hi = 255;
+    h.state_mut().settings_mut().brush_radius = 2.0;
+    h.key_press(Key::B);
+    h.key_press(Key::Num2);
+    drag_image(&mut h, "RGB pane", &[(40.0, y as f32), (280.0, y as f32)]);
+    let labels = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    let mut painted = 0;
+    for x in 40..=280i64 {
+        let t = thermal.get(x, y).unwrap();
+        let l = labels.get(x, y).unwrap();
+        if t >= pv && t != 0 {
+            assert_eq!(l, 2, "in range at x {x}");
+            painted += 1;
+        } else {
+            assert_eq!(l, 0, "thermal {t} below {pv} at x {x} must stay background");
+        }
+    }
+    assert!((1..241).contains(&painted), "{painted}");
+}

@@ -80,11 +80,23 @@ pub enum Command {
     Statistics,
     /// Send the frame back for relabel with an issue at the selected error region.
     SendBack,
+    /// Training-scribble brush of the pixel classifier.
+    Scribble,
+    /// Magic wand (region grow on the chosen modality).
+    Wand,
+    /// Only paint where thermal is inside the chosen range.
+    ToggleThermalRange,
+    /// Train the pixel classifier now and predict the frame.
+    Train,
+    /// Retrain after every scribble stroke.
+    ToggleLive,
+    /// Copy the prediction into the labels.
+    AcceptPrediction,
 }
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 37] = [
+    pub const ALL: [Command; 43] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -122,6 +134,12 @@ impl Command {
         Command::ModelReview,
         Command::Statistics,
         Command::SendBack,
+        Command::Scribble,
+        Command::Wand,
+        Command::ToggleThermalRange,
+        Command::Train,
+        Command::ToggleLive,
+        Command::AcceptPrediction,
     ];
 
     /// Short name for menus and buttons.
@@ -147,8 +165,8 @@ impl Command {
             Command::ActualSize => "1:1",
             Command::ToggleOutline => "Outline only",
             Command::ToggleThermalSource => "Thermal 8-bit / raw 16-bit",
-            Command::FinishPolygon => "Fill polygon",
-            Command::CancelPolygon => "Cancel polygon",
+            Command::FinishPolygon => "Fill polygon / commit wand",
+            Command::CancelPolygon => "Cancel polygon / wand",
             Command::RemoveVertex => "Remove last vertex",
             Command::Help => "Hotkeys",
             Command::Submit => "Submit",
@@ -161,6 +179,12 @@ impl Command {
             Command::ModelReview => "Model review",
             Command::Statistics => "Statistics",
             Command::SendBack => "Send back at error region",
+            Command::Scribble => "Scribble",
+            Command::Wand => "Wand",
+            Command::ToggleThermalRange => "Thermal range only",
+            Command::Train => "Train now",
+            Command::ToggleLive => "Live training",
+            Command::AcceptPrediction => "Accept prediction",
         }
     }
 
@@ -187,8 +211,8 @@ impl Command {
             Command::ActualSize => "Zoom to one image pixel per screen pixel",
             Command::ToggleOutline => "Draw label borders only",
             Command::ToggleThermalSource => "Show the camera's 8-bit AGC image or the raw 16-bit counts",
-            Command::FinishPolygon => "Fill the polygon being drawn",
-            Command::CancelPolygon => "Drop the polygon being drawn",
+            Command::FinishPolygon => "Fill the polygon being drawn, or commit the wand region",
+            Command::CancelPolygon => "Drop the polygon being drawn, or the wand region",
             Command::RemoveVertex => "Remove the polygon's last vertex",
             Command::Help => "Show this table",
             Command::Submit => "Annotator: say the frame is done (resubmit after a rejection)",
@@ -201,6 +225,16 @@ impl Command {
             Command::ModelReview => "Prediction sets, errors, worst-first sorting, confusion matrix, A vs B",
             Command::Statistics => "Class shares, per-class IoU and frames per state as bar charts",
             Command::SendBack => "Verifier: reject with an issue pinned to the largest selected error region",
+            Command::Scribble => "Paint training scribbles for the pixel classifier (a layer apart from the label)",
+            Command::Wand => {
+                "Click to grow a region in the chosen modality, drag to change the tolerance, Enter commits"
+            }
+            Command::ToggleThermalRange => "Brush, fill, polygon and wand change only pixels whose thermal is in range",
+            Command::Train => "Train the pixel classifier on the scribbles and predict this frame",
+            Command::ToggleLive => "Retrain and predict in the background after every scribble stroke",
+            Command::AcceptPrediction => {
+                "Copy the prediction into the label (one undo step), with the Learn panel's filters"
+            }
         }
     }
 
@@ -246,6 +280,12 @@ impl Command {
             Command::ModelReview => plain(Key::F3),
             Command::Statistics => plain(Key::F4),
             Command::SendBack => plain(Key::X),
+            Command::Scribble => plain(Key::S),
+            Command::Wand => plain(Key::W),
+            Command::ToggleThermalRange => plain(Key::K),
+            Command::Train => plain(Key::U),
+            Command::ToggleLive => plain(Key::J),
+            Command::AcceptPrediction => plain(Key::Q),
         }
     }
 

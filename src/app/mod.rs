@@ -3,6 +3,7 @@
 
 pub mod commands;
 pub mod eval_ui;
+pub mod learn_ui;
 pub mod review_ui;
 pub mod view;
 
@@ -17,7 +18,7 @@ use view::{Layers, ThermalKey, ViewTransform};
 use crate::dataset::DEPTH_UNITS_PER_METRE;
 use crate::overlay::OverlayStyle;
 use crate::paint::{PaintMode, PaintRule};
-use crate::session::{BrushParams, LeaveOutcome, Workbench, WorkbenchError};
+use crate::session::{BrushParams, Layer, LeaveOutcome, Workbench, WorkbenchError};
 use crate::settings::{PaneContent, Settings, ThermalSource};
 use crate::thermal::{Palette, Window16};
 
@@ -37,6 +38,10 @@ pub enum Tool {
     Polygon,
     /// Pin a review issue: click a point or drag a box.
     Issue,
+    /// Training scribbles for the pixel classifier (Shift erases them).
+    Scribble,
+    /// Magic wand: region grow on the chosen modality.
+    Wand,
 }
 
 /// A choice waiting for the user in a modal dialog.
@@ -87,6 +92,7 @@ pub struct WorkbenchApp {
     stretch_cache: std::cell::RefCell<Option<(StretchKey, Option<Window16>)>>,
     review: review_ui::ReviewUi,
     eval: eval_ui::EvalUi,
+    learn: learn_ui::LearnUi,
     /// The egui context, for background jobs to request a repaint when they finish.
     ctx: Option<egui::Context>,
 }
@@ -124,6 +130,7 @@ impl WorkbenchApp {
             stretch_cache: std::cell::RefCell::new(None),
             review: review_ui::ReviewUi::default(),
             eval: eval_ui::EvalUi::default(),
+            learn: learn_ui::LearnUi::default(),
             ctx: None,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
@@ -213,6 +220,7 @@ impl WorkbenchApp {
                 self.release_lease();
                 self.review = review_ui::ReviewUi::default();
                 self.eval = eval_ui::EvalUi::default();
+                self.learn = learn_ui::LearnUi::default();
                 wb.autosave = self.settings.autosave;
                 wb.user = self.user().map(|u| (u.to_owned(), self.settings.role));
                 let index = frame.and_then(|f| wb.dataset().find(f)).unwrap_or(0);
@@ -307,8 +315,12 @@ impl WorkbenchApp {
         }
         self.polygon.clear();
         self.raw_window = None;
+        self.learn_frame_changed();
         if let Some(e) = self.workbench.as_ref().and_then(|w| w.current_error()) {
             self.error = Some(e.to_owned());
+        }
+        if let Some(w) = self.workbench.as_mut().and_then(Workbench::take_scribble_warning) {
+            self.error = Some(w);
         }
         self.save_settings();
     }
@@ -330,16 +342,19 @@ impl WorkbenchApp {
         }
     }
 
-    fn rule(&self) -> PaintRule {
-        PaintRule { mode: self.settings.paint_mode, protected: self.protected, mask: None }
+    fn rule(&mut self) -> PaintRule {
+        PaintRule { mode: self.settings.paint_mode, protected: self.protected, mask: self.thermal_range_mask() }
     }
 
-    fn brush(&self) -> BrushParams {
-        BrushParams {
-            radius: self.settings.brush_radius,
-            class: if self.tool == Tool::Eraser { 0 } else { self.class },
-            rule: self.rule(),
-        }
+    fn brush(&mut self, erase_scribbles: bool) -> BrushParams {
+        let (class, layer, rule) = match self.tool {
+            Tool::Scribble if erase_scribbles => (crate::learn::NOT_ANNOTATED, Layer::Scribbles, PaintRule::default()),
+            // Scribbles are training data, not labels: label protection and modes do not apply.
+            Tool::Scribble => (self.class, Layer::Scribbles, PaintRule::default()),
+            Tool::Eraser => (0, Layer::Labels, self.rule()),
+            _ => (self.class, Layer::Labels, self.rule()),
+        };
+        BrushParams { radius: self.settings.brush_radius, class, rule, layer }
     }
 
     /// Saves the current frame (Ctrl+S).
@@ -408,7 +423,9 @@ impl WorkbenchApp {
                     ThermalSource::Raw16 => ThermalSource::Agc8,
                 }
             }
+            Command::FinishPolygon if self.learn.wand.is_some() => self.commit_wand(),
             Command::FinishPolygon => self.finish_polygon(),
+            Command::CancelPolygon if self.learn.wand.is_some() => self.learn.wand = None,
             Command::CancelPolygon => self.polygon.clear(),
             Command::RemoveVertex => {
                 self.polygon.pop();
@@ -444,6 +461,30 @@ impl WorkbenchApp {
             Command::ModelReview => self.eval.open = !self.eval.open,
             Command::Statistics => self.eval.stats_open = !self.eval.stats_open,
             Command::SendBack => self.send_back_error_region(),
+            Command::Scribble => self.tool = Tool::Scribble,
+            Command::Wand => self.tool = Tool::Wand,
+            Command::ToggleThermalRange => {
+                self.learn.range.enabled = !self.learn.range.enabled;
+                self.status = if self.learn.range.enabled {
+                    "Painting only where thermal is in range (Learn panel sets it)".into()
+                } else {
+                    "Thermal range constraint off".into()
+                };
+            }
+            Command::Train => {
+                let has_scribbles = self
+                    .workbench
+                    .as_ref()
+                    .and_then(Workbench::current)
+                    .is_some_and(|s| s.scribbles().pixels().iter().any(|&v| v != crate::learn::NOT_ANNOTATED));
+                if has_scribbles || self.settings.learn.include_reviewed {
+                    self.request_training();
+                } else {
+                    self.status = "Paint scribbles first (S): background and each object class".into();
+                }
+            }
+            Command::ToggleLive => self.settings.learn.live = !self.settings.learn.live,
+            Command::AcceptPrediction => self.accept_prediction(),
         }
     }
 
@@ -472,7 +513,10 @@ impl WorkbenchApp {
                 // Enter, Esc and Backspace belong to the polygon only while one is being drawn.
                 let polygon_key =
                     matches!(command, Command::FinishPolygon | Command::CancelPolygon | Command::RemoveVertex);
-                if polygon_key && self.polygon.is_empty() {
+                if polygon_key
+                    && self.polygon.is_empty()
+                    && (self.learn.wand.is_none() || command == Command::RemoveVertex)
+                {
                     continue;
                 }
                 if i.consume_shortcut(&shortcut) {
@@ -508,6 +552,7 @@ impl WorkbenchApp {
         self.ctx = Some(ctx.clone());
         self.review_logic(ctx);
         self.eval_logic();
+        self.learn_logic();
         let dropped: Option<PathBuf> =
             ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_owned()).find(|p| !p.as_os_str().is_empty()));
         if let Some(path) = dropped {
@@ -740,6 +785,8 @@ impl WorkbenchApp {
                 (Tool::Eraser, Command::Eraser),
                 (Tool::Fill, Command::Fill),
                 (Tool::Polygon, Command::Polygon),
+                (Tool::Wand, Command::Wand),
+                (Tool::Scribble, Command::Scribble),
             ] {
                 let text = format!("{} ({})", command.text(), command.shortcut_text());
                 if ui.selectable_label(self.tool == tool, text).on_hover_text(command.help()).clicked() {
@@ -767,6 +814,9 @@ impl WorkbenchApp {
                 }
             });
         }
+        self.assist_tools_ui(ui);
+        ui.separator();
+        self.learn_panel_ui(ui);
         ui.separator();
         ui.heading("Class");
         if let Some(wb) = &self.workbench {
@@ -964,6 +1014,8 @@ impl WorkbenchApp {
         }
         self.refresh_changes(&ctx);
         self.refresh_eval_overlay(&ctx);
+        self.refresh_learn_textures(&ctx);
+        self.refresh_wand_texture(&ctx);
         for &(rect, content) in &pane_rects {
             self.paint_pane(ui, rect, content);
         }
@@ -1028,10 +1080,19 @@ impl WorkbenchApp {
         if space || self.pointer.panning {
             return;
         }
-        let to_image = |p: Pos2| {
-            let v = self.view.image_from_screen(rect, p);
+        let view = self.view;
+        let to_image = move |p: Pos2| {
+            let v = view.image_from_screen(rect, p);
             (v.x, v.y)
         };
+        if self.learn.range.picking.is_some() {
+            if response.clicked()
+                && let Some(pos) = response.interact_pointer_pos()
+            {
+                self.pick_range(to_image(pos));
+            }
+            return;
+        }
         if self.tool != Tool::Issue && !self.can_edit() {
             if pressed && hovered {
                 self.status = "Read-only: this frame is locked by someone else".into();
@@ -1046,8 +1107,17 @@ impl WorkbenchApp {
                     (v.x, v.y)
                 });
             }
-            Tool::Brush | Tool::Eraser => {
-                let brush = self.brush();
+            Tool::Wand => {
+                let view = self.view;
+                self.wand_input(response, move |p| {
+                    let v = view.image_from_screen(rect, p);
+                    (v.x, v.y)
+                });
+            }
+            Tool::Brush | Tool::Eraser | Tool::Scribble => {
+                let shift = ui.input(|i| i.modifiers.shift);
+                let brush = self.brush(shift);
+                let live_scribble = self.tool == Tool::Scribble && self.settings.learn.live;
                 let Some(session) = self.workbench.as_mut().and_then(Workbench::current_mut) else { return };
                 // A stroke belongs to the pane it started in; only that pane's transform maps it.
                 if pressed
@@ -1061,8 +1131,11 @@ impl WorkbenchApp {
                         session.continue_stroke(to_image(pos), &brush);
                     }
                     if released || !down {
-                        session.end_stroke();
+                        let changed = session.end_stroke();
                         self.pointer.painting = None;
+                        if changed && live_scribble {
+                            self.request_training();
+                        }
                     }
                 }
             }
@@ -1104,13 +1177,18 @@ impl WorkbenchApp {
         if let Some(tex) = layers.texture(content) {
             painter.image(tex.id(), Rect::from_min_max(min, max), uv, Color32::WHITE);
         }
-        if let Some(tex) = self.eval_texture(content) {
+        let drew_prediction = self.paint_learn_layers(&painter, Rect::from_min_max(min, max), content);
+        if drew_prediction {
+        } else if let Some(tex) = self.eval_texture(content) {
             painter.image(tex.id(), Rect::from_min_max(min, max), uv, Color32::WHITE);
-        } else if matches!(content, PaneContent::PredictionOverRgb | PaneContent::Errors | PaneContent::Disagreement) {
-            let why = if content == PaneContent::Disagreement {
-                "Choose prediction sets A and B (Model review, F3)"
-            } else {
-                "No prediction for this frame (Model review, F3)"
+        } else if matches!(
+            content,
+            PaneContent::PredictionOverRgb | PaneContent::Errors | PaneContent::Disagreement | PaneContent::Uncertainty
+        ) {
+            let why = match content {
+                PaneContent::Disagreement => "Choose prediction sets A and B (Model review, F3)",
+                PaneContent::Uncertainty => "Paint scribbles (S) and train (U) to see the classifier's uncertainty",
+                _ => "No prediction for this frame: scribble and train (S, U), or Model review (F3)",
             };
             painter.text(
                 rect.center_top() + Vec2::new(0.0, 16.0),
@@ -1154,7 +1232,7 @@ impl WorkbenchApp {
                 painter.line_segment([Pos2::new(c.x + 3.0, c.y), Pos2::new(c.x + 10.0, c.y)], cross);
                 painter.line_segment([Pos2::new(c.x, c.y - 10.0), Pos2::new(c.x, c.y - 3.0)], cross);
                 painter.line_segment([Pos2::new(c.x, c.y + 3.0), Pos2::new(c.x, c.y + 10.0)], cross);
-                if matches!(self.tool, Tool::Brush | Tool::Eraser) {
+                if matches!(self.tool, Tool::Brush | Tool::Eraser | Tool::Scribble) {
                     let r = self.settings.brush_radius * self.view.zoom;
                     painter.circle_stroke(c, r, Stroke::new(2.5, Color32::from_black_alpha(160)));
                     painter.circle_stroke(
