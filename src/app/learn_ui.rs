@@ -18,6 +18,9 @@ use crate::session::Workbench;
 use crate::settings::{PaneContent, ThermalSource};
 use crate::workflow::FrameState;
 
+/// Colour of background scribbles (the background class colour, black, would vanish on dark frames).
+pub const BACKGROUND_SCRIBBLE: [u8; 4] = [255, 220, 0, 255];
+
 /// Name of the prediction set the Learn panel writes.
 pub const FOREST_SET: &str = "forest";
 
@@ -266,10 +269,11 @@ impl WorkbenchApp {
                 Ok((model, preview, secs)) => {
                     let per_class = &model.info.samples_per_class;
                     self.learn.status = format!(
-                        "Trained {} trees on {} samples ({} frames) in {:.2} s",
+                        "Trained {} trees on {} samples ({} frame{}) in {:.2} s",
                         model.forest.trees.len(),
                         per_class.iter().sum::<usize>(),
                         model.info.frames,
+                        if model.info.frames == 1 { "" } else { "s" },
                         secs
                     );
                     self.learn.model = Some(Arc::new(model));
@@ -480,6 +484,9 @@ impl WorkbenchApp {
                 .flat_map(|&c| {
                     if c == learn::NOT_ANNOTATED {
                         [0, 0, 0, 0]
+                    } else if c == 0 {
+                        // Background is black in every class set: draw its scribbles in yellow to see them.
+                        BACKGROUND_SCRIBBLE
                     } else {
                         let k = colors[c as usize];
                         [k[0], k[1], k[2], 255]

@@ -816,8 +816,6 @@ impl WorkbenchApp {
         }
         self.assist_tools_ui(ui);
         ui.separator();
-        self.learn_panel_ui(ui);
-        ui.separator();
         ui.heading("Class");
         if let Some(wb) = &self.workbench {
             let classes = wb.dataset().classes().clone();
@@ -836,6 +834,8 @@ impl WorkbenchApp {
                 });
             }
         }
+        ui.separator();
+        self.learn_panel_ui(ui);
         ui.separator();
         ui.heading("Labels");
         ui.add(egui::Slider::new(&mut self.settings.label_opacity, 0.0..=1.0).text("opacity"));
@@ -1187,8 +1187,8 @@ impl WorkbenchApp {
         ) {
             let why = match content {
                 PaneContent::Disagreement => "Choose prediction sets A and B (Model review, F3)",
-                PaneContent::Uncertainty => "Paint scribbles (S) and train (U) to see the classifier's uncertainty",
-                _ => "No prediction for this frame: scribble and train (S, U), or Model review (F3)",
+                PaneContent::Uncertainty => "No uncertainty yet: scribble (S), train (U)",
+                _ => "No prediction: scribble (S), train (U), or F3",
             };
             painter.text(
                 rect.center_top() + Vec2::new(0.0, 16.0),

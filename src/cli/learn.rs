@@ -64,6 +64,10 @@ pub struct LearnArgs {
     /// Seed (sampling and forest).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also write the annotation map used for each frame as `<DIR>/<frame>.png` (to inspect the
+    /// protocol scribbles, or feed them to another tool).
+    #[arg(long)]
+    pub write_scribbles: Option<PathBuf>,
 }
 
 /// `prelabel` arguments.
@@ -219,6 +223,10 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
             skipped.push(entry.name.clone());
             continue;
         };
+        if let Some(dir) = &args.write_scribbles {
+            let path = dir.join(format!("{}.png", entry.name));
+            learn::save_scribbles(&path, &map).with_context(|| format!("cannot write {}", path.display()))?;
+        }
         let q = learn::add_frame_samples(
             &mut samples,
             &data,
