@@ -609,10 +609,12 @@ fn scribbles_train_live_predict_accept_and_undo() {
     assert_eq!(p.prediction.labels.get(ox, oy), Some(object), "{}", learn.status);
     assert_eq!(p.prediction.labels.get(bx, by), Some(0));
     // Accept it: the label becomes the prediction, as one undo step.
-    h.get_by_label("Accept prediction (Q)").click();
+    h.key_press(Key::Q);
     h.run_steps(2);
     let predicted = h.state().learn().prediction.as_ref().unwrap().prediction.labels.clone();
-    assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &predicted);
+    let labels = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    let differing = labels.pixels().iter().zip(predicted.pixels()).filter(|(a, b)| a != b).count();
+    assert_eq!(differing, 0, "accept copies the prediction: {}", h.state().status());
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(2);
     assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &cleared, "undo removes the accept");
