@@ -618,6 +618,21 @@ fn scribbles_train_live_predict_accept_and_undo() {
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(2);
     assert_eq!(h.state().workbench().unwrap().current().unwrap().labels(), &cleared, "undo removes the accept");
+    // Save the model, load it back, and apply it to the split: predictions land where model review reads them.
+    let model_path = f.root.parent().unwrap().join("model.rgbtrf");
+    h.state_mut().save_model_to(model_path.clone());
+    let trained = h.state().learn().model.clone().unwrap();
+    h.state_mut().load_model_from(model_path);
+    assert_eq!(h.state().learn().model.as_deref(), Some(trained.as_ref()), "{:?}", h.state().error());
+    h.state_mut().apply_to_frames(false);
+    h.state_mut().wait_for_learning();
+    h.run_steps(2);
+    assert!(h.state().learn().status.contains("predicted"), "{}", h.state().learn().status);
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    let split = d.frames()[0].split.clone();
+    for frame in d.frames().iter().filter(|fr| fr.split == split) {
+        assert!(rgbt_label::prelabel::stored_paths(frame, "forest").0.exists(), "{}", frame.name);
+    }
     // The next undo takes back the last scribble, not the label.
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(2);

@@ -567,6 +567,15 @@ mod tests {
     }
 
     #[test]
+    fn a_cancelled_computation_stops_with_cancelled() {
+        let cancel = crate::jobs::Cancel::new();
+        cancel.cancel();
+        let channels = vec![Plane::filled(8, 8, 0.5f32)];
+        let config = FeatureConfig { modalities: Modalities::Thermal, ..FeatureConfig::default() };
+        assert_eq!(compute_from_channels(&channels, &config, None, &cancel).unwrap_err(), FeatureError::Cancelled);
+    }
+
+    #[test]
     fn quantisation_uses_the_given_range() {
         let config = FeatureConfig { modalities: Modalities::Thermal, scales: vec![0.7], ..FeatureConfig::default() };
         let channels = vec![plane(2, 1, &[0.0, 1.0])];
