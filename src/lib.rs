@@ -18,6 +18,7 @@ pub mod jobs;
 pub mod learn;
 pub mod lease;
 pub mod metrics;
+pub mod model;
 pub mod overlay;
 pub mod paint;
 pub mod predictions;

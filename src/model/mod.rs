@@ -1,0 +1,3 @@
+//! Segmentation models: reading published checkpoints (and, with the network backends, running them).
+
+pub mod checkpoint;
