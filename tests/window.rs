@@ -65,6 +65,22 @@ fn window_comes_up_under_xvfb() {
     let _xvfb = KillOnDrop(xvfb);
     let display = format!(":{}", number.trim());
     assert!(number.trim().parse::<u32>().is_ok(), "Xvfb did not report a display: {number:?}");
+    // On a loaded machine the first client can still be refused right after -displayfd reports:
+    // wait until the server answers a request.
+    let ready = (0..100).any(|_| {
+        let ok = Command::new("xdotool")
+            .arg("getdisplaygeometry")
+            .env("DISPLAY", &display)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        ok
+    });
+    assert!(ready, "Xvfb on {display} never answered");
     let log = dir.path().join("app.log");
     let mut app = KillOnDrop(
         Command::new(env!("CARGO_BIN_EXE_rgbt-label"))

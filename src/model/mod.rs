@@ -1,3 +1,8 @@
-//! Segmentation models: reading published checkpoints (and, with the network backends, running them).
+//! Segmentation networks from published PyTorch checkpoints: checkpoint readers, graph builders
+//! (one ONNX graph per architecture, built from the state dict), and the tract backend.
 
 pub mod checkpoint;
+pub mod graph;
+pub mod mfnet;
+pub mod network;
+pub mod params;
