@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod learn;
 
-pub use learn::{Arch, InferArgs, LearnArgs, PrelabelArgs};
+pub use learn::{Arch, ExportOnnxArgs, InferArgs, LearnArgs, PrelabelArgs};
 
 use crate::dataset::{Dataset, DatasetInfo};
 use crate::review;
@@ -162,6 +162,8 @@ pub enum Command {
     Prelabel(PrelabelArgs),
     /// Predict one frame given as image files.
     Infer(InferArgs),
+    /// Write a network built from a checkpoint as an ONNX file (for ONNX Runtime, a Jetson, ...).
+    ExportOnnx(ExportOnnxArgs),
 }
 
 /// `--pair-by` values.
@@ -245,6 +247,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         Some(Command::Learn(args)) => learn::run_learn(&args).map(|_| Outcome::Done),
         Some(Command::Prelabel(args)) => learn::run_prelabel(&args).map(|_| Outcome::Done),
         Some(Command::Infer(args)) => learn::run_infer(&args).map(|_| Outcome::Done),
+        Some(Command::ExportOnnx(args)) => learn::run_export_onnx(&args).map(|_| Outcome::Done),
         Some(Command::Eval {
             path,
             pred,

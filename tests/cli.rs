@@ -741,3 +741,101 @@ fn learn_prelabel_and_infer_fail_clearly_on_bad_input() {
     fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", m, "--shard", "3/2"]), "I < N");
     fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", m, "--split", "nope"]), "no split nope");
 }
+
+#[test]
+fn mfnet_prelabel_infer_and_export_onnx_on_the_real_frames() {
+    let Some(real) = realdata() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("mf");
+    fs::create_dir_all(ds.join("images")).unwrap();
+    fs::create_dir_all(ds.join("labels")).unwrap();
+    let mut names = Vec::new();
+    for e in fs::read_dir(real.join("mfnet/images")).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_owned();
+        fs::copy(&p, ds.join("images").join(&name)).unwrap();
+        fs::copy(real.join("mfnet/labels").join(&name), ds.join("labels").join(&name)).unwrap();
+        names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
+    }
+    names.sort();
+    fs::write(ds.join("test.txt"), names.join("\n")).unwrap();
+    let weights = real.join("mfnet/licence_unclear/MFNet_final_legacy.pth");
+    let (s, w) = (ds.to_str().unwrap(), weights.to_str().unwrap());
+    let msg = ok(&run(&["prelabel", s, "--arch", "mfnet", "--weights", w, "--name", "mfnet"]));
+    assert!(msg.contains("4 frames predicted"), "{msg}");
+    let out = run(&["eval", s, "--pred-set", "mfnet", "--convention", "rtfnet", "--classes", "9", "--json"]);
+    ok(&out);
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["pixel_accuracy"].as_f64().unwrap() > 0.9, "{}", v["pixel_accuracy"]);
+    // infer: prediction equals the PyTorch argmax fixture; logits as .npy with the right header.
+    let pred = dir.path().join("p.png");
+    let npy = dir.path().join("l.npy");
+    let image = ds.join("images").join(format!("{}.png", names[0]));
+    ok(&run(&[
+        "infer",
+        "--arch",
+        "mfnet",
+        "--weights",
+        w,
+        "--rgbt",
+        image.to_str().unwrap(),
+        "--out",
+        pred.to_str().unwrap(),
+        "--logits",
+        npy.to_str().unwrap(),
+    ]));
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/fixtures/mfnet_argmax_{}.png", names[0]));
+    assert_eq!(
+        rgbt_label::raster::read_labels(&pred, 8).unwrap(),
+        rgbt_label::raster::read_labels(&fixture, 8).unwrap()
+    );
+    let bytes = fs::read(&npy).unwrap();
+    assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"));
+    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap();
+    assert!(header.contains("'descr': '<f4'") && header.contains("'shape': (9, 480, 640)"), "{header}");
+    assert_eq!((10 + header_len) % 64, 0);
+    assert_eq!(bytes.len(), 10 + header_len + 9 * 480 * 640 * 4);
+    // export-onnx writes a graph tract can load again.
+    let onnx = dir.path().join("mfnet.onnx");
+    let msg = ok(&run(&["export-onnx", "--arch", "mfnet", "--weights", w, "--out", onnx.to_str().unwrap()]));
+    assert!(msg.contains("9 classes"), "{msg}");
+    use tract_onnx::prelude::*;
+    let model = tract_onnx::onnx().model_for_path(&onnx).unwrap().into_optimized().unwrap();
+    let dims: Vec<usize> = model.output_fact(0).unwrap().shape.as_concrete().unwrap().to_vec();
+    assert_eq!(dims, vec![1, 9, 480, 640]);
+    // Bad input: wrong architecture for the file, RGB without thermal, forest given --logits.
+    let forest = dir.path().join("f.rgbtrf");
+    fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", w]), "MFNet_final_legacy.pth");
+    fails_naming(
+        &run(&[
+            "infer",
+            "--arch",
+            "mfnet",
+            "--weights",
+            forest.to_str().unwrap(),
+            "--rgbt",
+            image.to_str().unwrap(),
+            "--out",
+            pred.to_str().unwrap(),
+        ]),
+        "does not exist",
+    );
+    let rgb_only = dir.path().join("rgb.png");
+    let (rgb, _) = rgbt_label::raster::read_rgbt(&image).unwrap();
+    rgbt_label::raster::save_rgb8(&rgb_only, &rgb).unwrap();
+    fails_naming(
+        &run(&[
+            "infer",
+            "--arch",
+            "mfnet",
+            "--weights",
+            w,
+            "--rgb",
+            rgb_only.to_str().unwrap(),
+            "--out",
+            pred.to_str().unwrap(),
+        ]),
+        "thermal",
+    );
+}

@@ -63,6 +63,25 @@ fn mfnet_matches_pytorch_on_the_real_frames() {
 }
 
 #[test]
+fn a_state_dict_with_a_wrong_shape_or_extra_key_is_refused_listing_them() {
+    let Some(real) = realdata() else { return };
+    use rgbt_label::model::checkpoint;
+    let mut dict =
+        checkpoint::normalise_keys(checkpoint::read(&real.join("licence_unclear/MFNet_final_legacy.pth")).unwrap());
+    let t = dict.tensors.get_mut("conv1_rgb.conv.weight").unwrap();
+    t.shape = vec![16, 3, 1, 9];
+    let extra = checkpoint::Tensor { shape: vec![2], data: vec![0.0, 0.0], dtype: checkpoint::DType::F32 };
+    dict.order.push("extra.weight".into());
+    dict.tensors.insert("extra.weight".into(), extra);
+    dict.order.retain(|k| k != "conv5_inf.conv3_right.bn.bias");
+    dict.tensors.remove("conv5_inf.conv3_right.bn.bias");
+    let err = rgbt_label::model::mfnet::build(&dict).unwrap_err();
+    assert!(err.contains("missing (1): conv5_inf.conv3_right.bn.bias [18]"), "{err}");
+    assert!(err.contains("conv1_rgb.conv.weight: file [16, 3, 1, 9], model [16, 3, 3, 3]"), "{err}");
+    assert!(err.contains("unexpected (1): extra.weight [2]"), "{err}");
+}
+
+#[test]
 fn a_checkpoint_of_another_architecture_is_refused_with_the_names() {
     // The tiny torch-written file is no MFNet: the error says which architecture tensor is missing.
     let err = Network::load(Architecture::Mfnet, &fixtures().join("tiny_zip.pth")).unwrap_err().to_string();

@@ -19,6 +19,44 @@ use crate::raster;
 pub enum Arch {
     /// The RGB + thermal pixel forest trained with `learn` (or saved from the GUI).
     Forest,
+    /// MFNet (RGB + thermal, 480x640) from its PyTorch checkpoint (.pth legacy or zip, .safetensors).
+    Mfnet,
+}
+
+/// A loaded model of any architecture.
+enum Loaded {
+    Forest(Classifier),
+    Network(crate::model::network::Network),
+}
+
+impl Loaded {
+    fn classes(&self) -> usize {
+        match self {
+            Loaded::Forest(m) => m.class_names.len(),
+            Loaded::Network(n) => n.classes,
+        }
+    }
+
+    fn predictor(&self) -> &dyn prelabel::FramePredictor {
+        match self {
+            Loaded::Forest(m) => m,
+            Loaded::Network(n) => n,
+        }
+    }
+}
+
+/// `export-onnx` arguments.
+#[derive(Debug, clap::Args)]
+pub struct ExportOnnxArgs {
+    /// Network architecture.
+    #[arg(long, value_enum)]
+    pub arch: Arch,
+    /// Checkpoint (.pth legacy or zip, .safetensors).
+    #[arg(long)]
+    pub weights: PathBuf,
+    /// ONNX file to write.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// `learn` arguments.
@@ -128,6 +166,9 @@ pub struct InferArgs {
     /// Confidence PNG to write (top probability, 0..255).
     #[arg(long)]
     pub confidence: Option<PathBuf>,
+    /// Networks only: float32 C x H x W logits at the network's resolution, as a NumPy .npy file.
+    #[arg(long)]
+    pub logits: Option<PathBuf>,
 }
 
 fn parse_modalities(s: &str) -> Result<Modalities, String> {
@@ -267,21 +308,66 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
     Ok(())
 }
 
-fn load_model(arch: Arch, weights: &Path) -> Result<Classifier> {
-    match arch {
-        Arch::Forest => Classifier::load(weights).map_err(anyhow::Error::from),
+fn load_model(arch: Arch, weights: &Path) -> Result<Loaded> {
+    if !weights.exists() {
+        bail!("weights file {} does not exist", weights.display());
     }
+    match arch {
+        Arch::Forest => Ok(Loaded::Forest(Classifier::load(weights)?)),
+        Arch::Mfnet => {
+            crate::model::network::use_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let net = crate::model::network::Network::load(crate::model::network::Architecture::Mfnet, weights)?;
+            Ok(Loaded::Network(net))
+        }
+    }
+}
+
+pub(super) fn run_export_onnx(args: &ExportOnnxArgs) -> Result<()> {
+    let Loaded::Network(net) = load_model(args.arch, &args.weights)? else {
+        bail!("--arch forest is a pixel forest, not a network: there is no ONNX graph to export");
+    };
+    let bytes = prost::Message::encode_to_vec(&net.proto);
+    raster::write_file_atomic(&args.out, &bytes).with_context(|| format!("cannot write {}", args.out.display()))?;
+    eprintln!(
+        "wrote {} ({} classes, input 1x4x{}x{}, {:.1} MB)",
+        args.out.display(),
+        net.classes,
+        net.input_size.0,
+        net.input_size.1,
+        bytes.len() as f64 / 1e6
+    );
+    Ok(())
+}
+
+/// Writes a float32 array as a NumPy `.npy` file (format 1.0, little-endian, C order).
+fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
+    let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
+    let tuple = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {tuple}, }}");
+    // Magic (6) + version (2) + length (2) + header + newline, padded to a multiple of 64.
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = Vec::with_capacity(10 + header.len() + data.len() * 4);
+    bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    for v in data {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    raster::write_file_atomic(path, &bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
 pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     let dataset = super::open(&args.path)?;
     let model = load_model(args.arch, &args.weights)?;
     let names: Vec<String> = dataset.classes().classes.iter().map(|c| c.name.clone()).collect();
-    if model.class_names.len() != names.len() {
+    if model.classes() != names.len() {
         bail!(
             "{} predicts {} classes, the dataset {} has {}",
             args.weights.display(),
-            model.class_names.len(),
+            model.classes(),
             dataset.root().display(),
             names.len()
         );
@@ -302,8 +388,8 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let report = std::thread::scope(|scope| {
-        let worker =
-            scope.spawn(|| prelabel::run_batch(&dataset, &frames, &name, &model, &options, &cancel, &progress));
+        let worker = scope
+            .spawn(|| prelabel::run_batch(&dataset, &frames, &name, model.predictor(), &options, &cancel, &progress));
         while !worker.is_finished() {
             let (done, total) = progress.get();
             bar.set_length(total);
@@ -337,7 +423,26 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
 pub(super) fn run_infer(args: &InferArgs) -> Result<()> {
     let model = load_model(args.arch, &args.weights)?;
     let frame = read_inputs(args)?;
-    let prediction = model.predict_frame(&frame, &Cancel::new()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let prediction = match &model {
+        Loaded::Forest(m) => {
+            if args.logits.is_some() {
+                bail!("--logits is for networks; the forest has no logits (its confidence is --confidence)");
+            }
+            m.predict_frame(&frame, &Cancel::new())?
+        }
+        Loaded::Network(net) => {
+            let logits = net.run(net.input_of(&frame)?, 4)?;
+            if let Some(path) = &args.logits {
+                write_npy(path, &[net.classes, net.input_size.0, net.input_size.1], &logits)?;
+            }
+            crate::model::network::logits_to_prediction(
+                &logits,
+                net.classes,
+                net.input_size,
+                (frame.height as usize, frame.width as usize),
+            )
+        }
+    };
     raster::save_labels(&args.out, &prediction.labels)?;
     if let Some(c) = &args.confidence {
         raster::save_gray8(c, &prediction.confidence)?;
