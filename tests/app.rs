@@ -720,3 +720,51 @@ fn thermal_range_picked_in_a_pane_limits_the_brush() {
     }
     assert!((1..241).contains(&painted), "{painted}");
 }
+
+#[test]
+fn mfnet_from_its_checkpoint_predicts_the_frame_and_the_split_in_the_background() {
+    let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/mfnet");
+    if !real.is_dir() {
+        println!("skipped: ../shared/realdata is absent");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("mf");
+    std::fs::create_dir_all(root.join("images")).unwrap();
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(real.join("images")).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, root.join("images").join(p.file_name().unwrap())).unwrap();
+        names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
+    }
+    names.sort();
+    std::fs::write(root.join("test.txt"), names.join("\n")).unwrap();
+    let f = Fixture { root, config: dir.path().join("config/settings.json"), _dir: dir };
+    let mut h = harness(&f);
+    h.state_mut().load_network_from(
+        rgbt_label::model::network::Architecture::Mfnet,
+        real.join("licence_unclear/MFNet_final_legacy.pth"),
+    );
+    h.state_mut().wait_for_learning();
+    assert!(h.state().learn().network.is_some(), "{:?}", h.state().error());
+    h.state_mut().predict_with_network();
+    h.state_mut().wait_for_learning();
+    h.run_steps(2);
+    let p = h.state().learn().prediction.as_ref().expect("network prediction");
+    assert_eq!(p.source, "mfnet");
+    let frame = h.state().workbench().unwrap().current_index().unwrap();
+    let name = h.state().workbench().unwrap().dataset().frames()[frame].name.clone();
+    let fixture =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/fixtures/mfnet_argmax_{name}.png"));
+    assert_eq!(p.prediction.labels, raster::read_labels(&fixture, 8).unwrap(), "same argmax as PyTorch");
+    // Accept it as one undo step, then predict the split into predictions/mfnet/.
+    h.key_press(Key::Q);
+    h.run_steps(2);
+    assert!(h.state().status().contains("mfnet"), "{}", h.state().status());
+    h.state_mut().apply_network_to_frames(false);
+    h.state_mut().wait_for_learning();
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    for fr in d.frames() {
+        assert!(rgbt_label::prelabel::stored_paths(fr, "mfnet").0.exists(), "{}", fr.name);
+    }
+}

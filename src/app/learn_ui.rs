@@ -13,7 +13,8 @@ use crate::assist::{WandCosts, WandSource};
 use crate::dataset::Dataset;
 use crate::jobs::{Job, Waker};
 use crate::learn::{self, Classifier, FeatureConfig, FeatureStack, ForestParams, LearnError, Modalities, Quantizer};
-use crate::prelabel::{self, AcceptOptions, BatchOptions, BatchReport, Prediction};
+use crate::model::network::{Architecture, Network};
+use crate::prelabel::{self, AcceptOptions, BatchOptions, BatchReport, FramePredictor, Prediction};
 use crate::session::Workbench;
 use crate::settings::{PaneContent, ThermalSource};
 use crate::workflow::FrameState;
@@ -43,6 +44,8 @@ pub struct LivePrediction {
     pub prediction: Prediction,
     /// False for the reduced-resolution preview.
     pub full: bool,
+    /// Model that made it (recorded when it is accepted).
+    pub source: String,
     generation: u64,
 }
 
@@ -88,6 +91,10 @@ pub struct LearnUi {
     train_job: Option<(usize, u64, Job<TrainResult>)>,
     predict_job: Option<(usize, u64, Job<PredictResult>)>,
     apply_job: Option<Job<BatchReport>>,
+    network_job: Option<Job<Result<Network, String>>>,
+    /// The loaded network, if any.
+    pub network: Option<Arc<Network>>,
+    predict_source: String,
     want_train: bool,
     want_predict: bool,
     generation: u64,
@@ -105,6 +112,10 @@ pub struct LearnUi {
     pub wand: Option<WandState>,
     /// The thermal-range constraint.
     pub range: ThermalRange,
+}
+
+fn source_is_network(p: &Option<LivePrediction>) -> bool {
+    p.as_ref().is_some_and(|p| p.source != FOREST_SET)
 }
 
 impl WorkbenchApp {
@@ -250,6 +261,7 @@ impl WorkbenchApp {
     }
 
     fn start_prediction(&mut self, step: u32) {
+        self.learn.predict_source = FOREST_SET.into();
         let (Some(model), Some((frame, _, stack))) = (self.learn.model.clone(), &self.learn.features) else { return };
         let (frame, stack) = (*frame, stack.clone());
         let generation = self.learn.generation;
@@ -277,8 +289,13 @@ impl WorkbenchApp {
                         secs
                     );
                     self.learn.model = Some(Arc::new(model));
-                    self.learn.prediction =
-                        Some(LivePrediction { frame, prediction: preview, full: false, generation });
+                    self.learn.prediction = Some(LivePrediction {
+                        frame,
+                        prediction: preview,
+                        full: false,
+                        source: FOREST_SET.into(),
+                        generation,
+                    });
                     self.start_prediction(1);
                 }
                 Err(e) if e.is_cancelled() => {}
@@ -292,10 +309,30 @@ impl WorkbenchApp {
             self.learn.predict_job = None;
             match result {
                 Ok(prediction) => {
-                    self.learn.prediction = Some(LivePrediction { frame, prediction, full: true, generation });
+                    let source = self.learn.predict_source.clone();
+                    self.learn.prediction = Some(LivePrediction { frame, prediction, full: true, source, generation });
+                    if source_is_network(&self.learn.prediction) {
+                        self.learn.status = format!("{} prediction ready", self.learn.predict_source);
+                    }
                 }
                 Err(e) if e.is_cancelled() => {}
                 Err(e) => self.learn.status = format!("Prediction failed: {e}"),
+            }
+        }
+        if let Some(job) = &mut self.learn.network_job
+            && let Some(result) = job.poll()
+        {
+            self.learn.network_job = None;
+            match result {
+                Ok(net) => {
+                    self.learn.status = format!(
+                        "Loaded {} ({} classes); Predict runs it on this frame",
+                        net.architecture.name(),
+                        net.classes
+                    );
+                    self.learn.network = Some(Arc::new(net));
+                }
+                Err(e) => self.error = Some(format!("Network not loaded: {e}")),
             }
         }
         if let Some(job) = &mut self.learn.apply_job
@@ -324,6 +361,7 @@ impl WorkbenchApp {
         self.learn.features_job.is_some()
             || self.learn.train_job.is_some()
             || self.learn.predict_job.is_some()
+            || self.learn.network_job.is_some()
             || self.learn.want_train
             || self.learn.want_predict
     }
@@ -358,7 +396,7 @@ impl WorkbenchApp {
     pub fn current_prediction(&self) -> Option<(Prediction, String)> {
         let frame = self.workbench.as_ref()?.current_index()?;
         if let Some(p) = self.learn.prediction.as_ref().filter(|p| p.frame == frame) {
-            return Some((p.prediction.clone(), FOREST_SET.to_owned()));
+            return Some((p.prediction.clone(), p.source.clone()));
         }
         let labels = self.eval.current_prediction.clone()?;
         let (w, h) = labels.size();
@@ -396,10 +434,25 @@ impl WorkbenchApp {
 
     /// Runs the classifier over frames of the current split in the background.
     pub fn apply_to_frames(&mut self, only_unlabelled: bool) {
-        let (Some(wb), Some(model)) = (&self.workbench, self.learn.model.clone()) else {
+        let Some(model) = self.learn.model.clone() else {
             self.status = "Train or load a model first".into();
             return;
         };
+        self.start_apply(model, FOREST_SET.to_owned(), only_unlabelled);
+    }
+
+    /// Runs the loaded network over frames of the current split in the background.
+    pub fn apply_network_to_frames(&mut self, only_unlabelled: bool) {
+        let Some(net) = self.learn.network.clone() else {
+            self.status = "Load a network first (Learn panel, Network)".into();
+            return;
+        };
+        let name = net.architecture.name().to_owned();
+        self.start_apply(net, name, only_unlabelled);
+    }
+
+    fn start_apply(&mut self, predictor: Arc<dyn FramePredictor + Send + Sync>, name: String, only_unlabelled: bool) {
+        let Some(wb) = &self.workbench else { return };
         let split = wb.current_index().map(|i| wb.dataset().frames()[i].split.clone());
         let frames: Vec<usize> = (0..wb.dataset().frames().len())
             .filter(|&i| {
@@ -410,9 +463,43 @@ impl WorkbenchApp {
         let dataset: Dataset = wb.dataset().clone();
         let options = BatchOptions { overwrite: true, shard: None };
         match Job::spawn("learn-apply", self.waker(), move |cancel, progress| {
-            prelabel::run_batch(&dataset, &frames, FOREST_SET, model.as_ref(), &options, cancel, progress)
+            prelabel::run_batch(&dataset, &frames, &name, predictor.as_ref(), &options, cancel, progress)
         }) {
             Ok(job) => self.learn.apply_job = Some(job),
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// Loads a network checkpoint in the background (reading, building and optimising take a while).
+    pub fn load_network_from(&mut self, architecture: Architecture, path: PathBuf) {
+        self.learn.status = format!("Loading {} from {}...", architecture.name(), path.display());
+        match Job::spawn("network-load", self.waker(), move |_, _| {
+            crate::model::network::use_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
+            Network::load(architecture, &path).map_err(|e| e.to_string())
+        }) {
+            Ok(job) => self.learn.network_job = Some(job),
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// Predicts the current frame with the loaded network in the background; the result becomes
+    /// the prediction layer (accept, uncertainty) like the forest's.
+    pub fn predict_with_network(&mut self) {
+        let (Some(net), Some(session)) =
+            (self.learn.network.clone(), self.workbench.as_ref().and_then(Workbench::current))
+        else {
+            self.status = "Load a network first (Learn panel, Network)".into();
+            return;
+        };
+        let (frame, data) = (session.index(), session.data().clone());
+        self.learn.generation += 1;
+        let generation = self.learn.generation;
+        self.learn.status = format!("Running {}...", net.architecture.name());
+        self.learn.predict_source = net.architecture.name().into();
+        match Job::spawn("network-predict", self.waker(), move |_, _| {
+            net.predict(&data).map_err(|e| LearnError::Mismatch(e.to_string()))
+        }) {
+            Ok(job) => self.learn.predict_job = Some((frame, generation, job)),
             Err(e) => self.error = Some(e.to_string()),
         }
     }
@@ -907,6 +994,34 @@ impl WorkbenchApp {
                     });
                 });
             }
+            ui.separator();
+            ui.label("Network from a PyTorch checkpoint");
+            ui.horizontal(|ui| {
+                if ui
+                    .button("Load MFNet weights...")
+                    .on_hover_text("MFNet final.pth (legacy or zip .pth, or .safetensors)")
+                    .clicked()
+                    && let Some(path) =
+                        rfd::FileDialog::new().add_filter("checkpoint", &["pth", "pt", "safetensors"]).pick_file()
+                {
+                    self.load_network_from(Architecture::Mfnet, path);
+                }
+                let has_net = self.learn.network.is_some();
+                if ui.add_enabled(has_net, egui::Button::new("Predict frame")).clicked() {
+                    self.predict_with_network();
+                }
+            });
+            let has_net = self.learn.network.is_some() && self.learn.apply_job.is_none();
+            ui.add_enabled_ui(has_net, |ui| {
+                ui.horizontal(|ui| {
+                    if ui.button("Network: apply to split").clicked() {
+                        self.apply_network_to_frames(false);
+                    }
+                    if ui.button("to unlabelled").clicked() {
+                        self.apply_network_to_frames(true);
+                    }
+                });
+            });
             ui.horizontal(|ui| {
                 if ui.add_enabled(has_model, egui::Button::new("Save model...")).clicked()
                     && let Some(path) = rfd::FileDialog::new().set_file_name("forest.rgbtrf").save_file()

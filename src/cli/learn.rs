@@ -25,8 +25,8 @@ pub enum Arch {
 
 /// A loaded model of any architecture.
 enum Loaded {
-    Forest(Classifier),
-    Network(crate::model::network::Network),
+    Forest(Box<Classifier>),
+    Network(Box<crate::model::network::Network>),
 }
 
 impl Loaded {
@@ -39,8 +39,8 @@ impl Loaded {
 
     fn predictor(&self) -> &dyn prelabel::FramePredictor {
         match self {
-            Loaded::Forest(m) => m,
-            Loaded::Network(n) => n,
+            Loaded::Forest(m) => m.as_ref(),
+            Loaded::Network(n) => n.as_ref(),
         }
     }
 }
@@ -313,11 +313,11 @@ fn load_model(arch: Arch, weights: &Path) -> Result<Loaded> {
         bail!("weights file {} does not exist", weights.display());
     }
     match arch {
-        Arch::Forest => Ok(Loaded::Forest(Classifier::load(weights)?)),
+        Arch::Forest => Ok(Loaded::Forest(Box::new(Classifier::load(weights)?))),
         Arch::Mfnet => {
             crate::model::network::use_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
             let net = crate::model::network::Network::load(crate::model::network::Architecture::Mfnet, weights)?;
-            Ok(Loaded::Network(net))
+            Ok(Loaded::Network(Box::new(net)))
         }
     }
 }
