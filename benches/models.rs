@@ -1,32 +1,91 @@
-//! Network benchmarks (docs/PERFORMANCE.md): MFNet built from its real checkpoint, run with tract on
-//! 2 threads at 480x640, and the model load (read checkpoint, build graph, optimise). Skips with a
-//! message when `../shared/realdata` is absent. Baseline: benches/onnxruntime_baseline.py on the
-//! graph `rgbt-label export-onnx` writes.
+//! Network benchmarks (docs/PERFORMANCE.md), 2 threads, on tract and (where libonnxruntime.so is
+//! found) ONNX Runtime:
+//! - PSTNet RGB stream and full RGB-T at 360x640, with the deterministic weights of the parity
+//!   tests (speed does not depend on the values);
+//! - MFNet at 480x640 from its real checkpoint (skipped with a message when `../shared/realdata`
+//!   is absent), and the model load (read checkpoint, build graph, optimise).
+//!
+//! Baseline: benches/onnxruntime_baseline.py runs the same graphs (this bench writes the PSTNet ones
+//! to target/bench-graphs/; `rgbt-label export-onnx` writes MFNet's) with Python onnxruntime in the
+//! same session.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rgbt_label::model::network::{Architecture, Network, use_threads};
+use rgbt_label::model::checkpoint::normalise_keys;
+use rgbt_label::model::network::{Architecture, InputSpec, LoadOptions, Network};
+use rgbt_label::model::runtime::{self, BackendChoice};
 
-fn models(c: &mut Criterion) {
+fn backends() -> Vec<(BackendChoice, &'static str)> {
+    let mut out = vec![(BackendChoice::Tract, "tract")];
+    match runtime::ort_environment(None) {
+        Ok(_) => out.push((BackendChoice::Ort, "onnxruntime")),
+        Err(e) => eprintln!("ONNX Runtime benchmarks skipped: {e}"),
+    }
+    out
+}
+
+fn options(backend: BackendChoice) -> LoadOptions {
+    LoadOptions { backend, threads: 2, ort_library: None }
+}
+
+fn input(len: usize) -> Vec<f32> {
+    (0..len).map(|i| ((i * 7919) % 255) as f32 / 255.0).collect()
+}
+
+fn pstnet(c: &mut Criterion) {
+    let rgb = normalise_keys(common::pstnet_state_dict("pstnet_rgb"));
+    let fusion = normalise_keys(common::pstnet_state_dict("pstnet_fusion"));
+    let graphs = [
+        ("pstnet-rgb", Architecture::PstnetRgb, rgbt_label::model::pstnet::build_rgb(&rgb).unwrap().0, 3),
+        ("pstnet", Architecture::Pstnet, rgbt_label::model::pstnet::build_fusion(&fusion).unwrap().0, 4),
+    ];
+    // The graphs go to target/bench-graphs/ for the Python onnxruntime baseline.
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-graphs");
+    let _ = std::fs::create_dir_all(&out);
+    for (name, _, proto, _) in &graphs {
+        let _ = std::fs::write(out.join(format!("{name}.onnx")), prost::Message::encode_to_vec(proto));
+    }
+    let mut g = c.benchmark_group("pstnet 360x640");
+    g.sample_size(10);
+    for (name, arch, proto, channels) in graphs {
+        let spec = InputSpec { channels, size: (360, 640), inpaint_thermal: channels == 4 };
+        let x = input(channels * 360 * 640);
+        for (backend, label) in backends() {
+            let net = Network::from_proto(arch, proto.clone(), spec, &options(backend)).unwrap();
+            g.bench_function(format!("{name}, {label}, 2 threads"), |b| {
+                b.iter(|| black_box(net.run(x.clone()).unwrap()))
+            });
+        }
+    }
+    g.finish();
+}
+
+fn mfnet(c: &mut Criterion) {
     let weights =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/mfnet/licence_unclear/MFNet_final_legacy.pth");
     if !weights.exists() {
         eprintln!("skipped: {} is absent", weights.display());
         return;
     }
-    use_threads(2);
-    let net = Network::load(Architecture::Mfnet, &weights).unwrap();
-    let input: Vec<f32> = (0..4 * 480 * 640).map(|i| ((i * 7919) % 255) as f32 / 255.0).collect();
+    let x = input(4 * 480 * 640);
     let mut g = c.benchmark_group("mfnet 480x640");
     g.sample_size(10);
-    g.bench_function("load: read checkpoint + build + optimise", |b| {
-        b.iter(|| black_box(Network::load(Architecture::Mfnet, &weights).unwrap()))
-    });
-    g.bench_function("inference, tract, 2 threads", |b| b.iter(|| black_box(net.run(input.clone(), 4).unwrap())));
+    for (backend, label) in backends() {
+        let net = Network::load(Architecture::Mfnet, &weights, &options(backend)).unwrap();
+        g.bench_function(format!("load: read checkpoint + build + optimise, {label}"), |b| {
+            b.iter(|| black_box(Network::load(Architecture::Mfnet, &weights, &options(backend)).unwrap()))
+        });
+        g.bench_function(format!("inference, {label}, 2 threads"), |b| {
+            b.iter(|| black_box(net.run(x.clone()).unwrap()))
+        });
+    }
     g.finish();
 }
 
-criterion_group!(benches, models);
+criterion_group!(benches, pstnet, mfnet);
 criterion_main!(benches);

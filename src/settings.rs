@@ -144,6 +144,12 @@ pub struct LearnSettings {
     pub accept_min_confidence: f32,
     /// Accept only where the label is still background.
     pub accept_only_background: bool,
+    /// Network architecture the Load weights button reads.
+    pub network_architecture: crate::model::network::Architecture,
+    /// Network inference backend.
+    pub network_backend: crate::model::runtime::BackendChoice,
+    /// ONNX Runtime library to try first (else ORT_DYLIB_PATH, next to the program, a Python wheel).
+    pub ort_library: Option<std::path::PathBuf>,
 }
 
 impl Default for LearnSettings {
@@ -159,6 +165,9 @@ impl Default for LearnSettings {
             low_confidence: 0.6,
             accept_min_confidence: 0.0,
             accept_only_background: false,
+            network_architecture: crate::model::network::Architecture::Pstnet,
+            network_backend: crate::model::runtime::BackendChoice::Auto,
+            ort_library: None,
         }
     }
 }

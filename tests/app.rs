@@ -4,6 +4,8 @@
 
 use std::path::PathBuf;
 
+mod common;
+
 use egui::{Key, Modifiers, Pos2, Vec2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -767,4 +769,40 @@ fn mfnet_from_its_checkpoint_predicts_the_frame_and_the_split_in_the_background(
     for fr in d.frames() {
         assert!(rgbt_label::prelabel::stored_paths(fr, "mfnet").0.exists(), "{}", fr.name);
     }
+}
+
+#[test]
+fn pstnet_rgb_stream_chosen_in_the_panel_predicts_the_frame_at_its_size() {
+    let f = fixture();
+    let weights = f._dir.path().join("pstnet_rgb.safetensors");
+    common::write_safetensors(&weights, &common::pstnet_state_dict("pstnet_rgb"));
+    let mut h = harness(&f);
+    // The panel offers the architecture and backend choices.
+    h.get_by_label("Architecture");
+    h.get_by_label("Backend");
+    {
+        let learn = &mut h.state_mut().settings_mut().learn;
+        learn.network_architecture = rgbt_label::model::network::Architecture::PstnetRgb;
+        learn.network_backend = rgbt_label::model::runtime::BackendChoice::Tract;
+    }
+    // A checkpoint of another architecture is refused with its name.
+    h.state_mut().load_network_from(rgbt_label::model::network::Architecture::Pstnet, weights.clone());
+    h.state_mut().wait_for_learning();
+    h.run_steps(2);
+    assert!(h.state().learn().network.is_none());
+    let err = h.state().error().unwrap_or_default().to_owned();
+    assert!(err.contains("full PSTNet"), "{err}");
+    assert!(err.contains("pstnet-rgb"), "{err}");
+    let architecture = h.state().settings().learn.network_architecture;
+    h.state_mut().load_network_from(architecture, weights);
+    h.state_mut().wait_for_learning();
+    h.run_steps(2);
+    assert!(h.state().learn().network.is_some(), "{:?}", h.state().error());
+    h.get_by_label("pstnet-rgb: 5 classes, input 3x360x640, tract");
+    h.state_mut().predict_with_network();
+    h.state_mut().wait_for_learning();
+    h.run_steps(2);
+    let p = h.state().learn().prediction.as_ref().expect("network prediction");
+    assert_eq!(p.source, "pstnet-rgb");
+    assert_eq!(p.prediction.labels.size(), (320, 180), "upsampled from 640x360 to the frame");
 }

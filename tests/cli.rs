@@ -23,14 +23,10 @@ fn info_json(path: &Path, extra: &[&str]) -> Value {
     serde_json::from_slice(&out.stdout).expect("info --json prints one JSON object")
 }
 
+mod common;
+
 fn realdata() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!("skipped: ../shared/realdata is absent");
-        None
-    }
+    common::realdata("")
 }
 
 fn synth(dir: &Path, frames: usize, w: u32, h: u32, seed: u64) {
@@ -799,7 +795,7 @@ fn mfnet_prelabel_infer_and_export_onnx_on_the_real_frames() {
     // export-onnx writes a graph tract can load again.
     let onnx = dir.path().join("mfnet.onnx");
     let msg = ok(&run(&["export-onnx", "--arch", "mfnet", "--weights", w, "--out", onnx.to_str().unwrap()]));
-    assert!(msg.contains("9 classes"), "{msg}");
+    assert!(msg.contains("9 classes") && msg.contains("1x4x480x640"), "{msg}");
     use tract_onnx::prelude::*;
     let model = tract_onnx::onnx().model_for_path(&onnx).unwrap().into_optimized().unwrap();
     let dims: Vec<usize> = model.output_fact(0).unwrap().shape.as_concrete().unwrap().to_vec();
@@ -838,4 +834,92 @@ fn mfnet_prelabel_infer_and_export_onnx_on_the_real_frames() {
         ]),
         "thermal",
     );
+}
+
+/// Reads a float32 .npy file written by `infer --logits`: (shape, values).
+fn read_npy(path: &Path) -> (String, Vec<f32>) {
+    let bytes = fs::read(path).unwrap();
+    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap().to_owned();
+    let values =
+        bytes[10 + header_len..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    (header, values)
+}
+
+#[test]
+fn pstnet_infer_export_onnx_and_prelabel_from_a_dataparallel_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    // The deterministic fusion weights with the `module.` / `rgb_net.module.` names of the published file.
+    let weights = dir.path().join("pstnet_thermal.safetensors");
+    common::write_safetensors(&weights, &common::pstnet_state_dict("pstnet_fusion"));
+    let (rgb, thermal) = common::write_formula_pngs(dir.path(), 360, 640);
+    let (w, r, t) = (weights.to_str().unwrap(), rgb.to_str().unwrap(), thermal.to_str().unwrap());
+    let pred = dir.path().join("pred.png");
+    let npy = dir.path().join("logits.npy");
+    let p = pred.to_str().unwrap();
+    let args = ["infer", "--arch", "pstnet", "--weights", w, "--rgb", r, "--thermal", t, "--out", p];
+    let msg = ok(&run(&[&args[..], &["--logits", npy.to_str().unwrap(), "--backend", "tract"]].concat()));
+    assert!(msg.contains("backend tract") && msg.contains("input 4x360x640"), "{msg}");
+    // Same logits as PyTorch at the fixture's positions, same argmax map.
+    let (header, logits) = read_npy(&npy);
+    assert!(header.contains("'shape': (5, 360, 640)"), "{header}");
+    let expected = common::fixture_json("pstnet_parity.json");
+    let expected = &expected["pstnet_fusion"];
+    let mut worst = 0f32;
+    for (pos, want) in expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap()) {
+        let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
+        for (c, v) in want.as_array().unwrap().iter().enumerate() {
+            worst = worst.max((logits[c * 360 * 640 + y * 640 + x] - v.as_f64().unwrap() as f32).abs());
+        }
+    }
+    assert!(worst <= 1e-3, "logits differ from PyTorch by {worst}");
+    let reference = rgbt_label::raster::read_labels(&common::fixtures().join("pstnet_fusion_argmax.png"), 255).unwrap();
+    let ours = rgbt_label::raster::read_labels(&pred, 255).unwrap();
+    let agree = ours.pixels().iter().zip(reference.pixels()).filter(|(a, b)| a == b).count();
+    assert!(agree as f64 / reference.pixels().len() as f64 >= 0.9999, "{agree} pixels agree");
+
+    // export-onnx, then --arch onnx runs the exported graph (channels and classes read from it).
+    let onnx = dir.path().join("pstnet.onnx");
+    let msg = ok(&run(&["export-onnx", "--arch", "pstnet", "--weights", w, "--out", onnx.to_str().unwrap()]));
+    assert!(msg.contains("5 classes") && msg.contains("1x4x360x640"), "{msg}");
+    let pred2 = dir.path().join("pred2.png");
+    let args2 = ["infer", "--arch", "onnx", "--weights", onnx.to_str().unwrap(), "--rgb", r, "--thermal", t];
+    let msg = ok(&run(&[&args2[..], &["--out", pred2.to_str().unwrap(), "--backend", "tract"]].concat()));
+    assert!(msg.contains("onnx loaded") && msg.contains("5 classes"), "{msg}");
+    assert_eq!(rgbt_label::raster::read_labels(&pred2, 255).unwrap(), ours);
+
+    // Wrong architecture for the file, an RGB-only network given thermal, a missing native library,
+    // a corrupt ONNX file: clear errors, no panic.
+    fails_naming(&run(&["infer", "--arch", "pstnet-rgb", "--weights", w, "--rgb", r, "--out", p]), "--arch pstnet");
+    let rgb_weights = dir.path().join("pstnet_rgb.safetensors");
+    common::write_safetensors(&rgb_weights, &common::pstnet_state_dict("pstnet_rgb"));
+    let rw = rgb_weights.to_str().unwrap();
+    fails_naming(
+        &run(&["infer", "--arch", "pstnet-rgb", "--weights", rw, "--rgb", r, "--thermal", t, "--out", p]),
+        "RGB-only",
+    );
+    fails_naming(
+        &run(&[&args[..], &["--backend", "ort", "--ort-library", "/nonexistent/libonnxruntime.so"]].concat()),
+        "/nonexistent/libonnxruntime.so",
+    );
+    let broken = dir.path().join("broken.onnx");
+    fs::write(&broken, b"not a protobuf at all").unwrap();
+    fails_naming(
+        &run(&["infer", "--arch", "onnx", "--weights", broken.to_str().unwrap(), "--rgb", r, "--out", p]),
+        "broken.onnx",
+    );
+
+    // prelabel with the RGB stream on a generated 1280x720 dataset: resized to 640x360 and back.
+    let ds = dir.path().join("ds");
+    synth(&ds, 2, 1280, 720, 3);
+    let s = ds.to_str().unwrap();
+    let msg =
+        ok(&run(&["prelabel", s, "--arch", "pstnet-rgb", "--weights", rw, "--backend", "tract", "--name", "rgb"]));
+    assert!(msg.contains("2 frames predicted"), "{msg}");
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    for f in d.frames() {
+        let (labels, confidence) = rgbt_label::prelabel::stored_paths(f, "rgb");
+        assert_eq!(rgbt_label::raster::read_labels(&labels, 255).unwrap().size(), (1280, 720));
+        assert!(confidence.exists(), "{}", confidence.display());
+    }
 }

@@ -1,64 +1,93 @@
-//! Networks from published checkpoints against PyTorch: MFNet with its real checkpoint on the real
-//! MFNet frames (fixtures made once by tests/fixtures/mfnet_reference.py with PyTorch 2.5).
+//! Networks against PyTorch, on both backends: MFNet with its real checkpoint on the real MFNet
+//! frames (fixtures from tests/fixtures/mfnet_reference.py), PSTNet (RGB stream and RGB-T) with
+//! the deterministic weights and formula input of tests/fixtures/pstnet_reference.py (PyTorch 2.5).
+//! The ONNX Runtime runs skip, saying so, where libonnxruntime.so is not found; `.ci/run` installs it.
 
-use std::path::{Path, PathBuf};
+mod common;
 
+use common::{fixture_json, fixtures};
 use rgbt_label::dataset::FrameData;
-use rgbt_label::model::network::{Architecture, Network};
+use rgbt_label::model::network::{Architecture, InputSpec, LoadOptions, Network};
+use rgbt_label::model::runtime::{self, BackendChoice};
 use rgbt_label::raster;
 use serde_json::Value;
 
-fn realdata() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/mfnet");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!("skipped: ../shared/realdata is absent");
-        None
-    }
+fn realdata() -> Option<std::path::PathBuf> {
+    common::realdata("mfnet")
 }
 
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
+/// Tract, and ONNX Runtime where its library is found.
+fn backends() -> Vec<LoadOptions> {
+    let mut out = vec![LoadOptions { backend: BackendChoice::Tract, threads: 2, ort_library: None }];
+    match runtime::ort_environment(None) {
+        Ok(_) => out.push(LoadOptions { backend: BackendChoice::Ort, threads: 2, ort_library: None }),
+        Err(e) => println!("ONNX Runtime runs skipped: {e}"),
+    }
+    out
+}
+
+/// Largest |logit difference| at the fixture's positions, and the argmax agreement with its PNG.
+fn compare(logits: &[f32], size: (usize, usize), expected: &Value, argmax_png: &std::path::Path) -> (f32, f64) {
+    let (h, w) = size;
+    let mut worst = 0f32;
+    for (pos, want) in expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap()) {
+        let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
+        for (c, v) in want.as_array().unwrap().iter().enumerate() {
+            worst = worst.max((logits[c * h * w + y * w + x] - v.as_f64().unwrap() as f32).abs());
+        }
+    }
+    let classes = logits.len() / (h * w);
+    let reference = raster::read_labels(argmax_png, 255).unwrap();
+    let agree = (0..h * w)
+        .filter(|&i| {
+            let best = (0..classes).max_by(|&a, &b| logits[a * h * w + i].total_cmp(&logits[b * h * w + i])).unwrap();
+            best as u8 == reference.pixels()[i]
+        })
+        .count();
+    (worst, agree as f64 / (h * w) as f64)
 }
 
 #[test]
 fn mfnet_matches_pytorch_on_the_real_frames() {
     let Some(real) = realdata() else { return };
-    let net = Network::load(Architecture::Mfnet, &real.join("licence_unclear/MFNet_final_legacy.pth")).unwrap();
-    assert_eq!(net.classes, 9);
-    let fixture: Value =
-        serde_json::from_str(&std::fs::read_to_string(fixtures().join("mfnet_parity.json")).unwrap()).unwrap();
-    for (name, expected) in fixture["frames"].as_object().unwrap() {
-        let (rgb, thermal) = raster::read_rgbt(&real.join("images").join(name)).unwrap();
-        let (w, h) = rgb.size();
-        let frame = FrameData {
-            rgb: Some(rgb),
-            thermal: Some(thermal),
-            thermal_raw: None,
-            depth: None,
-            labels: raster::Labels::filled(w, h, 0),
-            width: w,
-            height: h,
-        };
-        let logits = net.run(net.input_of(&frame).unwrap(), 4).unwrap();
-        let (nh, nw) = net.input_size;
-        let mut worst = 0f32;
-        for (pos, want) in expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap())
-        {
-            let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
-            for (c, v) in want.as_array().unwrap().iter().enumerate() {
-                let got = logits[c * nh * nw + y * nw + x];
-                worst = worst.max((got - v.as_f64().unwrap() as f32).abs());
+    for options in backends() {
+        let net =
+            Network::load(Architecture::Mfnet, &real.join("licence_unclear/MFNet_final_legacy.pth"), &options).unwrap();
+        assert_eq!(net.classes, 9);
+        let fixture = fixture_json("mfnet_parity.json");
+        for (name, expected) in fixture["frames"].as_object().unwrap() {
+            let (rgb, thermal) = raster::read_rgbt(&real.join("images").join(name)).unwrap();
+            let (w, h) = rgb.size();
+            let frame = FrameData {
+                rgb: Some(rgb),
+                thermal: Some(thermal),
+                thermal_raw: None,
+                depth: None,
+                labels: raster::Labels::filled(w, h, 0),
+                width: w,
+                height: h,
+            };
+            let logits = net.run(net.input_of(&frame).unwrap()).unwrap();
+            let (nh, nw) = net.input_size;
+            let mut worst = 0f32;
+            for (pos, want) in
+                expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap())
+            {
+                let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
+                for (c, v) in want.as_array().unwrap().iter().enumerate() {
+                    let got = logits[c * nh * nw + y * nw + x];
+                    worst = worst.max((got - v.as_f64().unwrap() as f32).abs());
+                }
             }
+            let reference = raster::read_labels(&fixtures().join(format!("mfnet_argmax_{name}")), 8).unwrap();
+            let prediction = net.predict(&frame).unwrap();
+            let agree = prediction.labels.pixels().iter().zip(reference.pixels()).filter(|(a, b)| a == b).count();
+            let share = agree as f64 / reference.pixels().len() as f64;
+            let backend = net.backend.name();
+            println!("{name} ({backend}): max |logit difference| {worst:.2e}, argmax agreement {:.4} %", share * 100.0);
+            assert!(worst <= 1e-3, "{name} ({backend}): logits differ by {worst}");
+            assert!(share >= 0.9999, "{name} ({backend}): argmax agreement {share}");
         }
-        let reference = raster::read_labels(&fixtures().join(format!("mfnet_argmax_{name}")), 8).unwrap();
-        let prediction = net.predict(&frame).unwrap();
-        let agree = prediction.labels.pixels().iter().zip(reference.pixels()).filter(|(a, b)| a == b).count();
-        let share = agree as f64 / reference.pixels().len() as f64;
-        println!("{name}: max |logit difference| {worst:.2e}, argmax agreement {:.4} %", share * 100.0);
-        assert!(worst <= 1e-3, "{name}: logits differ by {worst}");
-        assert!(share >= 0.9999, "{name}: argmax agreement {share}");
     }
 }
 
@@ -84,6 +113,104 @@ fn a_state_dict_with_a_wrong_shape_or_extra_key_is_refused_listing_them() {
 #[test]
 fn a_checkpoint_of_another_architecture_is_refused_with_the_names() {
     // The tiny torch-written file is no MFNet: the error says which architecture tensor is missing.
-    let err = Network::load(Architecture::Mfnet, &fixtures().join("tiny_zip.pth")).unwrap_err().to_string();
+    let err = Network::load(Architecture::Mfnet, &fixtures().join("tiny_zip.pth"), &LoadOptions::default())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("tiny_zip.pth") && err.contains("decode1.conv.weight"), "{err}");
+}
+
+/// The formula input as network floats: `channels` planes of 360 x 640 in [0, 1].
+fn formula_input(channels: usize) -> Vec<f32> {
+    let planes = common::formula_planes(360, 640);
+    planes[..channels].iter().flat_map(|p| p.iter().map(|&v| f32::from(v) / 255.0)).collect()
+}
+
+fn pstnet_parity(which: &str, architecture: Architecture) {
+    let dict = rgbt_label::model::checkpoint::normalise_keys(common::pstnet_state_dict(which));
+    let (proto, channels) = match architecture {
+        Architecture::PstnetRgb => (rgbt_label::model::pstnet::build_rgb(&dict).unwrap().0, 3),
+        _ => (rgbt_label::model::pstnet::build_fusion(&dict).unwrap().0, 4),
+    };
+    let expected = &fixture_json("pstnet_parity.json")[which];
+    let input = InputSpec { channels, size: (360, 640), inpaint_thermal: channels == 4 };
+    for options in backends() {
+        let net = Network::from_proto(architecture, proto.clone(), input, &options).unwrap();
+        assert_eq!(net.classes, 5);
+        let started = std::time::Instant::now();
+        let logits = net.run(formula_input(channels)).unwrap();
+        let secs = started.elapsed().as_secs_f32();
+        let (worst, share) = compare(&logits, (360, 640), expected, &fixtures().join(format!("{which}_argmax.png")));
+        let backend = net.backend.name();
+        println!(
+            "{which} ({backend}, {secs:.2} s): max |logit difference| {worst:.2e}, argmax agreement {:.4} %",
+            share * 100.0
+        );
+        assert!(worst <= 1e-3, "{which} ({backend}): logits differ by {worst}");
+        assert!(share >= 0.9999, "{which} ({backend}): argmax agreement {share}");
+    }
+}
+
+#[test]
+fn pstnet_rgb_stream_matches_pytorch() {
+    pstnet_parity("pstnet_rgb", Architecture::PstnetRgb);
+}
+
+#[test]
+fn pstnet_rgbt_matches_pytorch() {
+    pstnet_parity("pstnet_fusion", Architecture::Pstnet);
+}
+
+#[test]
+fn pstnet_checkpoints_name_the_other_architecture() {
+    let rgb = rgbt_label::model::checkpoint::normalise_keys(common::pstnet_state_dict("pstnet_rgb"));
+    let err = rgbt_label::model::pstnet::build_fusion(&rgb).unwrap_err();
+    assert!(err.contains("output_conv.1.weight is missing") && err.contains("pstnet-rgb"), "{err}");
+    let fusion = rgbt_label::model::checkpoint::normalise_keys(common::pstnet_state_dict("pstnet_fusion"));
+    let err = rgbt_label::model::pstnet::build_rgb(&fusion).unwrap_err();
+    assert!(err.contains("conv_last.weight is missing") && err.contains("--arch pstnet"), "{err}");
+    let err = rgbt_label::model::mfnet::build(&fusion).unwrap_err();
+    assert!(err.contains("decode1.conv.weight"), "{err}");
+}
+
+#[test]
+fn pillow_bilinear_resize_is_reproduced_exactly() {
+    // Red plane of the formula image at 1280x720, resized as torchvision's Resize does with Pillow.
+    let red = &common::formula_planes(720, 1280)[0];
+    let expected = &fixture_json("pstnet_parity.json")["pillow_resize_from_1280x720_red"];
+    for (size, want) in expected.as_object().unwrap() {
+        let (w, h) = size.split_once('x').unwrap();
+        let (w, h): (usize, usize) = (w.parse().unwrap(), h.parse().unwrap());
+        let got = rgbt_label::model::preprocess::resize_bilinear_u8(red, 1280, 720, w, h);
+        let first: Vec<u64> = got[..16].iter().map(|&v| u64::from(v)).collect();
+        let want_first: Vec<u64> = want["first_row"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+        assert_eq!(first, want_first, "{size}: first row");
+        let mut hash: u64 = 0xCBF2_9CE4_8422_2325;
+        for &b in &got {
+            hash = (hash ^ u64::from(b)).wrapping_mul(0x100_0000_01B3);
+        }
+        assert_eq!(format!("{hash:016x}"), want["fnv1a"].as_str().unwrap(), "{size}: every pixel");
+    }
+}
+
+#[test]
+fn thermal_holes_are_inpainted_close_to_opencv_telea_on_the_real_frame() {
+    // test140_thermal8_filled.png is cv2.inpaint(holes, holes == 0, 10, INPAINT_TELEA).
+    let Some(dir) = common::realdata("pst900") else { return };
+    let holes = raster::read_gray8(&dir.join("test140_thermal8_holes.png")).unwrap();
+    let golden = raster::read_gray8(&dir.join("test140_thermal8_filled.png")).unwrap();
+    let error = |filled: &raster::Gray8| {
+        let diffs: Vec<f64> = holes
+            .pixels()
+            .iter()
+            .zip(filled.pixels().iter().zip(golden.pixels()))
+            .filter(|(h, _)| **h == 0)
+            .map(|(_, (a, b))| (f64::from(*a) - f64::from(*b)).abs())
+            .collect();
+        diffs.iter().sum::<f64>() / diffs.len() as f64
+    };
+    let ours = error(&rgbt_label::thermal::inpaint_telea(&holes, 10));
+    let display = error(&rgbt_label::thermal::fill_holes_for_display(&holes));
+    println!("mean |error| over the 22 214 hole pixels: Telea {ours:.2}, display fill {display:.2} (8-bit levels)");
+    assert!(ours < 3.0, "Telea fill differs from OpenCV's by {ours:.2} levels on average");
+    assert!(ours < display, "Telea ({ours:.2}) should beat the nearest-ring display fill ({display:.2})");
 }

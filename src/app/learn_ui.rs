@@ -13,7 +13,8 @@ use crate::assist::{WandCosts, WandSource};
 use crate::dataset::Dataset;
 use crate::jobs::{Job, Waker};
 use crate::learn::{self, Classifier, FeatureConfig, FeatureStack, ForestParams, LearnError, Modalities, Quantizer};
-use crate::model::network::{Architecture, Network};
+use crate::model::network::{Architecture, LoadOptions, Network};
+use crate::model::runtime::BackendChoice;
 use crate::prelabel::{self, AcceptOptions, BatchOptions, BatchReport, FramePredictor, Prediction};
 use crate::session::Workbench;
 use crate::settings::{PaneContent, ThermalSource};
@@ -326,9 +327,10 @@ impl WorkbenchApp {
             match result {
                 Ok(net) => {
                     self.learn.status = format!(
-                        "Loaded {} ({} classes); Predict runs it on this frame",
+                        "Loaded {} ({} classes, {}); Predict runs it on this frame",
                         net.architecture.name(),
-                        net.classes
+                        net.classes,
+                        net.backend.name()
                     );
                     self.learn.network = Some(Arc::new(net));
                 }
@@ -473,9 +475,18 @@ impl WorkbenchApp {
     /// Loads a network checkpoint in the background (reading, building and optimising take a while).
     pub fn load_network_from(&mut self, architecture: Architecture, path: PathBuf) {
         self.learn.status = format!("Loading {} from {}...", architecture.name(), path.display());
+        let options = LoadOptions {
+            backend: self.settings.learn.network_backend,
+            threads: 0,
+            ort_library: self.settings.learn.ort_library.clone(),
+        };
+        let classes = self.workbench.as_ref().map_or(0, |w| w.dataset().classes().len());
         match Job::spawn("network-load", self.waker(), move |_, _| {
-            crate::model::network::use_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
-            Network::load(architecture, &path).map_err(|e| e.to_string())
+            let net = Network::load(architecture, &path, &options).map_err(|e| e.to_string())?;
+            if classes > 0 && net.classes != classes {
+                return Err(format!("{} predicts {} classes, this dataset has {classes}", path.display(), net.classes));
+            }
+            Ok(net)
         }) {
             Ok(job) => self.learn.network_job = Some(job),
             Err(e) => self.error = Some(e.to_string()),
@@ -995,22 +1006,54 @@ impl WorkbenchApp {
                 });
             }
             ui.separator();
-            ui.label("Network from a PyTorch checkpoint");
+            ui.label("Network (PSTNet, MFNet, ONNX)");
+            let arch = &mut self.settings.learn.network_architecture;
+            egui::ComboBox::from_label("Architecture")
+                .selected_text(arch.name())
+                .show_ui(ui, |ui| {
+                    for a in Architecture::ALL {
+                        ui.selectable_value(arch, a, a.name()).on_hover_text(a.describe());
+                    }
+                })
+                .response
+                .on_hover_text(arch.describe());
+            let backend = &mut self.settings.learn.network_backend;
+            egui::ComboBox::from_label("Backend").selected_text(backend.describe()).show_ui(ui, |ui| {
+                for b in BackendChoice::ALL {
+                    ui.selectable_value(backend, b, b.describe());
+                }
+            });
             ui.horizontal(|ui| {
+                let architecture = self.settings.learn.network_architecture;
+                let (filter, extensions): (&str, &[&str]) = if architecture == Architecture::Onnx {
+                    ("ONNX graph", &["onnx"])
+                } else {
+                    ("checkpoint", &["pth", "pt", "safetensors"])
+                };
                 if ui
-                    .button("Load MFNet weights...")
-                    .on_hover_text("MFNet final.pth (legacy or zip .pth, or .safetensors)")
+                    .add_enabled(self.learn.network_job.is_none(), egui::Button::new("Load weights..."))
+                    .on_hover_text(architecture.describe())
                     .clicked()
-                    && let Some(path) =
-                        rfd::FileDialog::new().add_filter("checkpoint", &["pth", "pt", "safetensors"]).pick_file()
+                    && let Some(path) = rfd::FileDialog::new().add_filter(filter, extensions).pick_file()
                 {
-                    self.load_network_from(Architecture::Mfnet, path);
+                    self.load_network_from(architecture, path);
                 }
                 let has_net = self.learn.network.is_some();
                 if ui.add_enabled(has_net, egui::Button::new("Predict frame")).clicked() {
                     self.predict_with_network();
                 }
             });
+            if let Some(net) = &self.learn.network {
+                ui.weak(format!(
+                    "{}: {} classes, input {}x{}x{}, {}",
+                    net.architecture.name(),
+                    net.classes,
+                    net.input.channels,
+                    net.input_size.0,
+                    net.input_size.1,
+                    net.backend.name()
+                ));
+            }
             let has_net = self.learn.network.is_some() && self.learn.apply_job.is_none();
             ui.add_enabled_ui(has_net, |ui| {
                 ui.horizontal(|ui| {

@@ -11,6 +11,8 @@ use crate::jobs::{Cancel, Progress};
 use crate::learn::{
     self, AnnotationSource, Classifier, FeatureConfig, ForestParams, Modalities, Samples, ThermalInput,
 };
+use crate::model::network::{self, Architecture, LoadOptions, Network};
+use crate::model::runtime::BackendChoice;
 use crate::prelabel::{self, BatchOptions};
 use crate::raster;
 
@@ -19,14 +21,70 @@ use crate::raster;
 pub enum Arch {
     /// The RGB + thermal pixel forest trained with `learn` (or saved from the GUI).
     Forest,
+    /// PSTNet, RGB + thermal (RGB stream + fusion stream, 360x640), from `pstnet_thermal/model_best.pth`.
+    Pstnet,
+    /// PSTNet's RGB stream alone (ResNet-18 UNet, 360x640), from `pstnet/model_best.pth`.
+    PstnetRgb,
     /// MFNet (RGB + thermal, 480x640) from its PyTorch checkpoint (.pth legacy or zip, .safetensors).
     Mfnet,
+    /// Any ONNX graph with input 1 x 3|4 x H x W and output 1 x classes x H x W.
+    Onnx,
+}
+
+impl Arch {
+    /// The network architecture, `None` for the forest.
+    fn network(self) -> Option<Architecture> {
+        match self {
+            Arch::Forest => None,
+            Arch::Pstnet => Some(Architecture::Pstnet),
+            Arch::PstnetRgb => Some(Architecture::PstnetRgb),
+            Arch::Mfnet => Some(Architecture::Mfnet),
+            Arch::Onnx => Some(Architecture::Onnx),
+        }
+    }
+}
+
+/// Inference backend for networks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BackendArg {
+    /// ONNX Runtime when its library is found, else tract.
+    Auto,
+    /// tract (pure Rust, always available).
+    Tract,
+    /// ONNX Runtime (libonnxruntime.so: --ort-library, ORT_DYLIB_PATH, next to the program, or a
+    /// Python onnxruntime wheel).
+    Ort,
+}
+
+/// How networks run (`prelabel`, `infer`).
+#[derive(Debug, clap::Args)]
+pub struct NetworkArgs {
+    /// Inference backend for networks.
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
+    /// ONNX Runtime library to load (libonnxruntime.so).
+    #[arg(long)]
+    pub ort_library: Option<PathBuf>,
+    /// Inference threads (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+}
+
+impl NetworkArgs {
+    fn options(&self) -> LoadOptions {
+        let backend = match self.backend {
+            BackendArg::Auto => BackendChoice::Auto,
+            BackendArg::Tract => BackendChoice::Tract,
+            BackendArg::Ort => BackendChoice::Ort,
+        };
+        LoadOptions { backend, threads: self.threads, ort_library: self.ort_library.clone() }
+    }
 }
 
 /// A loaded model of any architecture.
 enum Loaded {
     Forest(Box<Classifier>),
-    Network(Box<crate::model::network::Network>),
+    Network(Box<Network>),
 }
 
 impl Loaded {
@@ -137,6 +195,9 @@ pub struct PrelabelArgs {
     /// Name of the prediction set (`<split>/predictions/<NAME>/`); default: the weights file's stem.
     #[arg(long)]
     pub name: Option<String>,
+    /// Backend, ONNX Runtime library and threads for networks.
+    #[command(flatten)]
+    pub network: NetworkArgs,
 }
 
 /// `infer` arguments.
@@ -169,6 +230,9 @@ pub struct InferArgs {
     /// Networks only: float32 C x H x W logits at the network's resolution, as a NumPy .npy file.
     #[arg(long)]
     pub logits: Option<PathBuf>,
+    /// Backend, ONNX Runtime library and threads for networks.
+    #[command(flatten)]
+    pub network: NetworkArgs,
 }
 
 fn parse_modalities(s: &str) -> Result<Modalities, String> {
@@ -308,32 +372,47 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
     Ok(())
 }
 
-fn load_model(arch: Arch, weights: &Path) -> Result<Loaded> {
+fn load_model(arch: Arch, weights: &Path, options: &LoadOptions) -> Result<Loaded> {
     if !weights.exists() {
         bail!("weights file {} does not exist", weights.display());
     }
-    match arch {
-        Arch::Forest => Ok(Loaded::Forest(Box::new(Classifier::load(weights)?))),
-        Arch::Mfnet => {
-            crate::model::network::use_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let net = crate::model::network::Network::load(crate::model::network::Architecture::Mfnet, weights)?;
+    match arch.network() {
+        None => Ok(Loaded::Forest(Box::new(Classifier::load(weights)?))),
+        Some(architecture) => {
+            let started = Instant::now();
+            let net = Network::load(architecture, weights, options)?;
+            eprintln!(
+                "{} loaded in {:.2} s: {} classes, input {}x{}x{}, backend {}",
+                architecture.name(),
+                started.elapsed().as_secs_f32(),
+                net.classes,
+                net.input.channels,
+                net.input_size.0,
+                net.input_size.1,
+                net.backend.name()
+            );
             Ok(Loaded::Network(Box::new(net)))
         }
     }
 }
 
 pub(super) fn run_export_onnx(args: &ExportOnnxArgs) -> Result<()> {
-    let Loaded::Network(net) = load_model(args.arch, &args.weights)? else {
+    let Some(architecture) = args.arch.network() else {
         bail!("--arch forest is a pixel forest, not a network: there is no ONNX graph to export");
     };
-    let bytes = prost::Message::encode_to_vec(&net.proto);
+    if !args.weights.exists() {
+        bail!("weights file {} does not exist", args.weights.display());
+    }
+    let (proto, input) = network::build_graph(architecture, &args.weights)?;
+    let (_, _, _, classes) = network::graph_shapes(&proto).map_err(anyhow::Error::msg)?;
+    let bytes = prost::Message::encode_to_vec(&proto);
     raster::write_file_atomic(&args.out, &bytes).with_context(|| format!("cannot write {}", args.out.display()))?;
     eprintln!(
-        "wrote {} ({} classes, input 1x4x{}x{}, {:.1} MB)",
+        "wrote {} ({classes} classes, input 1x{}x{}x{}, {:.1} MB)",
         args.out.display(),
-        net.classes,
-        net.input_size.0,
-        net.input_size.1,
+        input.channels,
+        input.size.0,
+        input.size.1,
         bytes.len() as f64 / 1e6
     );
     Ok(())
@@ -361,7 +440,7 @@ fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
 
 pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     let dataset = super::open(&args.path)?;
-    let model = load_model(args.arch, &args.weights)?;
+    let model = load_model(args.arch, &args.weights, &args.network.options())?;
     let names: Vec<String> = dataset.classes().classes.iter().map(|c| c.name.clone()).collect();
     if model.classes() != names.len() {
         bail!(
@@ -421,7 +500,7 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
 }
 
 pub(super) fn run_infer(args: &InferArgs) -> Result<()> {
-    let model = load_model(args.arch, &args.weights)?;
+    let model = load_model(args.arch, &args.weights, &args.network.options())?;
     let frame = read_inputs(args)?;
     let prediction = match &model {
         Loaded::Forest(m) => {
@@ -431,11 +510,18 @@ pub(super) fn run_infer(args: &InferArgs) -> Result<()> {
             m.predict_frame(&frame, &Cancel::new())?
         }
         Loaded::Network(net) => {
-            let logits = net.run(net.input_of(&frame)?, 4)?;
+            if net.input.channels == 3 && args.thermal.is_some() {
+                bail!(
+                    "--arch {} is an RGB-only network: it takes no thermal image (drop --thermal, or use a \
+                     thermal network such as --arch pstnet)",
+                    net.architecture.name()
+                );
+            }
+            let logits = net.run(net.input_of(&frame)?)?;
             if let Some(path) = &args.logits {
                 write_npy(path, &[net.classes, net.input_size.0, net.input_size.1], &logits)?;
             }
-            crate::model::network::logits_to_prediction(
+            network::logits_to_prediction(
                 &logits,
                 net.classes,
                 net.input_size,

@@ -138,7 +138,8 @@ impl StateDict {
         self.tensors.get(name)
     }
 
-    fn insert(&mut self, name: String, t: Tensor) {
+    /// Adds (or replaces) a tensor; a new name goes to the end of the order.
+    pub fn insert(&mut self, name: String, t: Tensor) {
         if self.tensors.insert(name.clone(), t).is_none() {
             self.order.push(name);
         }

@@ -196,6 +196,34 @@ impl GraphBuilder {
         self.node("Add", &[a, b], Vec::new())
     }
 
+    /// Per-channel `x * scale + shift` (a batch norm that cannot be folded into a convolution).
+    pub fn channel_affine(&mut self, x: &str, bn: &BatchNorm, from: usize, to: usize) -> String {
+        let (mut scale, mut shift) = (Vec::with_capacity(to - from), Vec::with_capacity(to - from));
+        for c in from..to {
+            let s = bn.weight[c] / (bn.var[c] + bn.eps).sqrt();
+            scale.push(s);
+            shift.push(bn.bias[c] - bn.mean[c] * s);
+        }
+        let shape = [1, to - from, 1, 1];
+        let s = self.constant("scale", &shape, scale);
+        let b = self.constant("shift", &shape, shift);
+        let y = self.node("Mul", &[x, &s], Vec::new());
+        self.node("Add", &[&y, &b], Vec::new())
+    }
+
+    /// Per-sample min-max normalisation over channels, rows and columns together:
+    /// `(x - min) / (max - min)`. A constant map (max == min) gives 0 instead of PyTorch's NaN.
+    pub fn min_max_normalise(&mut self, x: &str) -> String {
+        let reduce = || vec![ints("axes", &[1, 2, 3]), int("keepdims", 1)];
+        let lo = self.node("ReduceMin", &[x], reduce());
+        let hi = self.node("ReduceMax", &[x], reduce());
+        let range = self.node("Sub", &[&hi, &lo], Vec::new());
+        let tiny = self.constant("tiny", &[], vec![f32::MIN_POSITIVE]);
+        let range = self.node("Max", &[&range, &tiny], Vec::new());
+        let shifted = self.node("Sub", &[x, &lo], Vec::new());
+        self.node("Div", &[&shifted, &range], Vec::new())
+    }
+
     /// Channels `from..to` of an NCHW tensor.
     pub fn slice_channels(&mut self, x: &str, from: i64, to: i64) -> String {
         let starts = self.constant_i64("starts", vec![from]);

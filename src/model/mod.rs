@@ -6,3 +6,6 @@ pub mod graph;
 pub mod mfnet;
 pub mod network;
 pub mod params;
+pub mod preprocess;
+pub mod pstnet;
+pub mod runtime;

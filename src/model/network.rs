@@ -1,28 +1,57 @@
-//! Running a built network on frames: preprocessing, the tract backend, logits to prediction
+//! Running a network on frames: preprocessing as the reference code, two backends (tract, always
+//! there; ONNX Runtime, loaded at run time when its library is found), logits to prediction
 //! (argmax, top softmax probability, margin), as a [`FramePredictor`] for `prelabel` and `infer`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use tract_onnx::prelude::*;
 
 use super::checkpoint::{self, CheckpointError};
+use super::preprocess;
+use super::runtime::{self, Backend, BackendChoice};
 use crate::dataset::FrameData;
 use crate::jobs::Cancel;
 use crate::prelabel::{FramePredictor, Prediction};
 use crate::raster::Plane;
 
-/// The networks rgbt-label builds from published checkpoints.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// The networks rgbt-label runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Architecture {
     /// MFNet, 4-channel RGB + thermal input at 480x640, 9 classes.
     Mfnet,
+    /// PSTNet's RGB stream alone (ResNet-18 UNet), RGB at 360x640, 5 classes.
+    PstnetRgb,
+    /// The full PSTNet: RGB stream plus the RGB-T fusion stream, RGB + thermal at 360x640.
+    Pstnet,
+    /// Any ONNX graph with one `1 x C x H x W` input (C = 3 for RGB, 4 for RGB + thermal) and one
+    /// `1 x classes x H x W` logits output.
+    Onnx,
 }
 
 impl Architecture {
+    /// Every architecture, in menu order.
+    pub const ALL: [Architecture; 4] =
+        [Architecture::Pstnet, Architecture::PstnetRgb, Architecture::Mfnet, Architecture::Onnx];
+
     /// Name for the CLI and prediction sets.
     pub fn name(self) -> &'static str {
         match self {
             Architecture::Mfnet => "mfnet",
+            Architecture::PstnetRgb => "pstnet-rgb",
+            Architecture::Pstnet => "pstnet",
+            Architecture::Onnx => "onnx",
+        }
+    }
+
+    /// One line for menus.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Architecture::Mfnet => "MFNet (RGB-T, 480x640, .pth / .safetensors)",
+            Architecture::PstnetRgb => "PSTNet RGB stream (360x640, .pth / .safetensors)",
+            Architecture::Pstnet => "PSTNet RGB-T (360x640, .pth / .safetensors)",
+            Architecture::Onnx => "ONNX graph (.onnx; channels and classes from the graph)",
         }
     }
 }
@@ -47,11 +76,45 @@ pub enum NetworkError {
     /// The frame lacks an input the network needs.
     #[error("the frame has no {0} image, which this network needs")]
     MissingInput(&'static str),
+    /// The ONNX Runtime library could not be found or loaded.
+    #[error("{0}")]
+    Runtime(String),
 }
 
-type Plan = TypedRunnableModel;
+/// How a frame becomes the network input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InputSpec {
+    /// 3 (R, G, B) or 4 (R, G, B, T).
+    pub channels: usize,
+    /// Height and width.
+    pub size: (usize, usize),
+    /// Fill thermal holes (value 0) before the network sees them, as PSTNet's reference does.
+    pub inpaint_thermal: bool,
+}
 
-/// A network ready to run on the CPU with tract.
+/// How loading a network picks and sets up its backend.
+#[derive(Clone, Debug, Default)]
+pub struct LoadOptions {
+    /// Backend choice.
+    pub backend: BackendChoice,
+    /// Threads for inference (0: all cores).
+    pub threads: usize,
+    /// ONNX Runtime library to try first (else `ORT_DYLIB_PATH`, next to the program, the Python wheel).
+    pub ort_library: Option<PathBuf>,
+}
+
+impl LoadOptions {
+    fn thread_count(&self) -> usize {
+        if self.threads > 0 { self.threads } else { std::thread::available_parallelism().map_or(1, |n| n.get()) }
+    }
+}
+
+enum Engine {
+    Tract(std::sync::Arc<TypedRunnableModel>),
+    Ort(Mutex<ort::session::Session>),
+}
+
+/// A network ready to run on the CPU.
 pub struct Network {
     /// Which architecture.
     pub architecture: Architecture,
@@ -61,7 +124,11 @@ pub struct Network {
     pub classes: usize,
     /// Input height and width.
     pub input_size: (usize, usize),
-    plan: std::sync::Arc<Plan>,
+    /// Input layout and preprocessing.
+    pub input: InputSpec,
+    /// The backend that runs it.
+    pub backend: Backend,
+    engine: Engine,
 }
 
 impl std::fmt::Debug for Network {
@@ -69,77 +136,199 @@ impl std::fmt::Debug for Network {
         f.debug_struct("Network")
             .field("architecture", &self.architecture)
             .field("classes", &self.classes)
-            .field("input_size", &self.input_size)
+            .field("input", &self.input)
+            .field("backend", &self.backend)
             .finish()
     }
 }
 
-/// Lets tract's matrix products use `threads` threads (call once, early).
+/// Lets tract's matrix products use `threads` threads (the first call wins).
 pub fn use_threads(threads: usize) {
     if threads > 1 {
         tract_linalg::multithread::set_default_executor(tract_linalg::multithread::Executor::multithread(threads));
     }
 }
 
-impl Network {
-    /// Reads a checkpoint and builds the architecture from it.
-    pub fn load(architecture: Architecture, weights: &Path) -> Result<Self, NetworkError> {
-        let dict = checkpoint::normalise_keys(checkpoint::read(weights)?);
-        let (proto, classes) = match architecture {
-            Architecture::Mfnet => super::mfnet::build(&dict),
-        }
-        .map_err(|reason| NetworkError::Architecture { path: weights.display().to_string(), reason })?;
-        let input_size = match architecture {
-            Architecture::Mfnet => (super::mfnet::HEIGHT, super::mfnet::WIDTH),
+/// The graph's input and output shapes: `(channels, height, width, classes)`, all fixed; an
+/// error says what rgbt-label needs when the graph does not fit.
+pub fn graph_shapes(proto: &tract_onnx::pb::ModelProto) -> Result<(usize, usize, usize, usize), String> {
+    use tract_onnx::pb::tensor_shape_proto::dimension::Value;
+    let graph = proto.graph.as_ref().ok_or("the file holds no graph")?;
+    let initialised: std::collections::HashSet<&str> = graph.initializer.iter().map(|t| t.name.as_str()).collect();
+    let inputs: Vec<&tract_onnx::pb::ValueInfoProto> =
+        graph.input.iter().filter(|i| !initialised.contains(i.name.as_str())).collect();
+    let dims = |v: &tract_onnx::pb::ValueInfoProto| -> Result<Vec<usize>, String> {
+        let Some(tract_onnx::pb::type_proto::Value::TensorType(t)) = v.r#type.as_ref().and_then(|t| t.value.as_ref())
+        else {
+            return Err(format!("{} is not a tensor", v.name));
         };
-        Self::from_proto(architecture, proto, classes, input_size)
+        let shape = t.shape.as_ref().ok_or_else(|| format!("{} has no shape", v.name))?;
+        shape
+            .dim
+            .iter()
+            .map(|d| match d.value {
+                Some(Value::DimValue(n)) if n > 0 => Ok(n as usize),
+                _ => Err(format!("{} has a dynamic shape; export it with a fixed 1 x C x H x W size", v.name)),
+            })
+            .collect()
+    };
+    let [input] = inputs.as_slice() else {
+        return Err(format!("the graph has {} inputs; one 1 x C x H x W image input is needed", inputs.len()));
+    };
+    let [output] = graph.output.as_slice() else {
+        return Err(format!(
+            "the graph has {} outputs; one 1 x classes x H x W logits output is needed",
+            graph.output.len()
+        ));
+    };
+    let (i, o) = (dims(input)?, dims(output)?);
+    match (i.as_slice(), o.as_slice()) {
+        (&[1, c, h, w], &[1, k, oh, ow]) if (c == 3 || c == 4) && k >= 2 && k <= 255 && (oh, ow) == (h, w) => {
+            Ok((c, h, w, k))
+        }
+        _ => Err(format!(
+            "input {i:?} and output {o:?}: rgbt-label runs graphs with input 1 x 3|4 x H x W and output 1 x classes x H x W"
+        )),
+    }
+}
+
+/// Builds an architecture's graph from a (prefix-stripped) state dict, with its input layout.
+fn build_from_checkpoint(
+    architecture: Architecture,
+    dict: &checkpoint::StateDict,
+) -> Result<(tract_onnx::pb::ModelProto, InputSpec), String> {
+    let pstnet_size = (super::pstnet::HEIGHT, super::pstnet::WIDTH);
+    Ok(match architecture {
+        Architecture::Mfnet => {
+            let size = (super::mfnet::HEIGHT, super::mfnet::WIDTH);
+            (super::mfnet::build(dict)?.0, InputSpec { channels: 4, size, inpaint_thermal: false })
+        }
+        Architecture::PstnetRgb => {
+            (super::pstnet::build_rgb(dict)?.0, InputSpec { channels: 3, size: pstnet_size, inpaint_thermal: false })
+        }
+        Architecture::Pstnet => {
+            (super::pstnet::build_fusion(dict)?.0, InputSpec { channels: 4, size: pstnet_size, inpaint_thermal: true })
+        }
+        Architecture::Onnx => return Err("this is a checkpoint, not an ONNX graph: choose its architecture".into()),
+    })
+}
+
+/// The ONNX graph of a checkpoint (built for its architecture) or of an ONNX file, and the input
+/// it takes.
+pub fn build_graph(
+    architecture: Architecture,
+    weights: &Path,
+) -> Result<(tract_onnx::pb::ModelProto, InputSpec), NetworkError> {
+    let path = weights.display().to_string();
+    let arch_error = |reason: String| NetworkError::Architecture { path: path.clone(), reason };
+    if architecture == Architecture::Onnx {
+        let bytes = std::fs::read(weights).map_err(|e| arch_error(format!("cannot read: {e}")))?;
+        let proto: tract_onnx::pb::ModelProto =
+            prost::Message::decode(bytes.as_slice()).map_err(|e| arch_error(format!("not an ONNX model: {e}")))?;
+        let (channels, h, w, _) = graph_shapes(&proto).map_err(arch_error)?;
+        Ok((proto, InputSpec { channels, size: (h, w), inpaint_thermal: channels == 4 }))
+    } else {
+        let dict = checkpoint::normalise_keys(checkpoint::read(weights)?);
+        build_from_checkpoint(architecture, &dict).map_err(arch_error)
+    }
+}
+
+impl Network {
+    /// Reads a checkpoint (or, for [`Architecture::Onnx`], an ONNX file) and builds the network.
+    pub fn load(architecture: Architecture, weights: &Path, options: &LoadOptions) -> Result<Self, NetworkError> {
+        let (proto, input) = build_graph(architecture, weights)?;
+        Self::from_proto(architecture, proto, input, options)
     }
 
-    /// Optimises a graph for tract.
+    /// Prepares a graph on the chosen backend.
     pub fn from_proto(
         architecture: Architecture,
         proto: tract_onnx::pb::ModelProto,
-        classes: usize,
-        input_size: (usize, usize),
+        input: InputSpec,
+        options: &LoadOptions,
     ) -> Result<Self, NetworkError> {
-        let backend = |e: TractError| NetworkError::Backend(format!("{e:#}"));
-        let plan = tract_onnx::onnx()
-            .model_for_proto_model(&proto)
-            .map_err(backend)?
-            .into_optimized()
-            .map_err(backend)?
-            .into_runnable()
-            .map_err(backend)?;
-        Ok(Self { architecture, proto, classes, input_size, plan })
+        let (_, _, _, classes) = graph_shapes(&proto).map_err(NetworkError::Backend)?;
+        let threads = options.thread_count();
+        let backend = match options.backend {
+            BackendChoice::Tract => Backend::Tract,
+            BackendChoice::Ort => Backend::Ort,
+            BackendChoice::Auto => {
+                if runtime::ort_environment(options.ort_library.as_deref()).is_ok() {
+                    Backend::Ort
+                } else {
+                    Backend::Tract
+                }
+            }
+        };
+        let engine = match backend {
+            Backend::Tract => {
+                use_threads(threads);
+                let failed = |e: TractError| NetworkError::Backend(format!("{e:#}"));
+                let plan = tract_onnx::onnx()
+                    .model_for_proto_model(&proto)
+                    .map_err(failed)?
+                    .into_optimized()
+                    .map_err(failed)?
+                    .into_runnable()
+                    .map_err(failed)?;
+                Engine::Tract(plan)
+            }
+            Backend::Ort => {
+                let env = runtime::ort_environment(options.ort_library.as_deref()).map_err(NetworkError::Runtime)?;
+                let bytes = prost::Message::encode_to_vec(&proto);
+                let session = runtime::ort_session(env, &bytes, threads).map_err(NetworkError::Backend)?;
+                Engine::Ort(Mutex::new(session))
+            }
+        };
+        Ok(Self { architecture, proto, classes, input_size: input.size, input, backend, engine })
     }
 
     /// Runs the network on an input of `channels x H x W` floats; returns `classes x H x W` logits.
-    pub fn run(&self, input: Vec<f32>, channels: usize) -> Result<Vec<f32>, NetworkError> {
+    pub fn run(&self, input: Vec<f32>) -> Result<Vec<f32>, NetworkError> {
         let (h, w) = self.input_size;
-        let backend = |e: TractError| NetworkError::Backend(format!("{e:#}"));
-        let tensor = tract_ndarray::Array4::from_shape_vec((1, channels, h, w), input)
-            .map_err(|e| NetworkError::Backend(e.to_string()))?;
-        let out = self.plan.run(tvec!(Tensor::from(tensor).into())).map_err(backend)?;
-        let view = out[0].to_plain_array_view::<f32>().map_err(backend)?;
-        Ok(view.iter().copied().collect())
+        let channels = self.input.channels;
+        if input.len() != channels * h * w {
+            return Err(NetworkError::Backend(format!(
+                "input has {} values, the network takes {channels} x {h} x {w}",
+                input.len()
+            )));
+        }
+        match &self.engine {
+            Engine::Tract(plan) => {
+                let failed = |e: TractError| NetworkError::Backend(format!("{e:#}"));
+                let tensor = tract_ndarray::Array4::from_shape_vec((1, channels, h, w), input)
+                    .map_err(|e| NetworkError::Backend(e.to_string()))?;
+                let out = plan.run(tvec!(Tensor::from(tensor).into())).map_err(failed)?;
+                let view = out[0].to_plain_array_view::<f32>().map_err(failed)?;
+                Ok(view.iter().copied().collect())
+            }
+            Engine::Ort(session) => {
+                let mut session = session.lock().map_err(|_| NetworkError::Backend("a run panicked".into()))?;
+                runtime::ort_run(&mut session, [1, channels, h, w], input).map_err(NetworkError::Backend)
+            }
+        }
     }
 
-    /// The network input of a frame: R, G, B, T in [0, 1], resized bilinearly to the input size.
+    /// The network input of a frame: R, G, B (and T) as the reference preprocessing makes them:
+    /// 8-bit planes resized with Pillow's bilinear filter, thermal holes inpainted where the
+    /// architecture's reference does it, scaled to [0, 1].
     pub fn input_of(&self, frame: &FrameData) -> Result<Vec<f32>, NetworkError> {
         let rgb = frame.rgb.as_ref().ok_or(NetworkError::MissingInput("RGB"))?;
-        let thermal = frame.thermal.as_ref().ok_or(NetworkError::MissingInput("8-bit thermal"))?;
         let (h, w) = self.input_size;
         let (fw, fh) = (frame.width as usize, frame.height as usize);
-        let mut planes: Vec<Vec<f32>> =
-            (0..3).map(|c| rgb.pixels().iter().map(|p| p[c] as f32 / 255.0).collect()).collect();
-        planes.push(thermal.pixels().iter().map(|&v| v as f32 / 255.0).collect());
-        let mut out = Vec::with_capacity(4 * h * w);
-        for p in planes {
-            if (fh, fw) == (h, w) {
-                out.extend(p);
-            } else {
-                out.extend(resize_bilinear(&p, fw, fh, w, h));
+        let mut planes: Vec<Vec<u8>> = (0..3).map(|c| rgb.pixels().iter().map(|p| p[c]).collect()).collect();
+        if self.input.channels == 4 {
+            let thermal = frame.thermal.as_ref().ok_or(NetworkError::MissingInput("8-bit thermal"))?;
+            planes.push(thermal.pixels().to_vec());
+        }
+        let mut out = Vec::with_capacity(planes.len() * h * w);
+        for (c, p) in planes.into_iter().enumerate() {
+            let mut p = preprocess::resize_bilinear_u8(&p, fw, fh, w, h);
+            if c == 3 && self.input.inpaint_thermal {
+                let plane = Plane::from_pixels(w as u32, h as u32, p).ok_or(NetworkError::MissingInput("thermal"))?;
+                p = crate::thermal::inpaint_telea(&plane, 10).into_pixels();
             }
+            out.extend(p.iter().map(|&v| f32::from(v) / 255.0));
         }
         Ok(out)
     }
@@ -147,7 +336,7 @@ impl Network {
     /// Predicts a frame: logits at the network size, upsampled bilinearly to the frame, then
     /// argmax, top softmax probability and margin.
     pub fn predict(&self, frame: &FrameData) -> Result<Prediction, NetworkError> {
-        let logits = self.run(self.input_of(frame)?, 4)?;
+        let logits = self.run(self.input_of(frame)?)?;
         Ok(logits_to_prediction(&logits, self.classes, self.input_size, (frame.height as usize, frame.width as usize)))
     }
 }
@@ -158,7 +347,8 @@ impl FramePredictor for Network {
     }
 }
 
-/// Bilinear resize of one plane (half-pixel centres, as PIL and `align_corners=False`).
+/// Bilinear resize of one float plane (half-pixel centres, `align_corners=False`, no antialiasing),
+/// used to bring logits from the network size to the frame size.
 pub fn resize_bilinear(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Vec<f32> {
     let mut out = Vec::with_capacity(dw * dh);
     let coord = |d: usize, s: usize, n: usize| -> (usize, usize, f32) {
