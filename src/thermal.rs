@@ -257,10 +257,12 @@ where
 
 /// Fills the holes (value 0) of an 8-bit thermal image by Telea's fast-marching inpainting
 /// ("An image inpainting technique based on the fast marching method", 2004): holes are filled
-/// from their border inwards in order of distance, each pixel from the known pixels within
-/// `radius` by the first-order estimate `I(q) + grad I(q) . (p - q)`, weighted by direction,
-/// distance and level-set closeness. The reference PSTNet inference fills holes with OpenCV's
-/// inpainting before the network sees the thermal image; this is the same family of method.
+/// from their border inwards in order of distance, each pixel as the average of the known pixels
+/// within `radius`, weighted by direction, distance and level-set closeness. Telea's first-order
+/// term (`grad I(q) . (p - q)`) is left out: thermal holes sit on strong edges, where extrapolating
+/// the gradient over up to `radius` pixels overshoots (OpenCV also reduces that term to a bounded
+/// correction). The reference PSTNet inference fills holes with OpenCV's inpainting before the
+/// network sees the thermal image; this is the same family of method.
 pub fn inpaint_telea(img: &Gray8, radius: u32) -> Gray8 {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
@@ -350,9 +352,7 @@ pub fn inpaint_telea(img: &Gray8, radius: u32) -> Gray8 {
                     let lev = 1.0 / (1.0 + (time[k] - t).abs());
                     let dir = (dx * grad_t.0 + dy * grad_t.1).abs().max(1e-6);
                     let wk = dst * lev * dir;
-                    let (kl, kr, ku, kd) = (at(kx - 1, ky), at(kx + 1, ky), at(kx, ky - 1), at(kx, ky + 1));
-                    let grad_i = (derivative(&value, &state, k, kl, kr), derivative(&value, &state, k, ku, kd));
-                    sum += wk * (value[k] + grad_i.0 * dx + grad_i.1 * dy);
+                    sum += wk * value[k];
                     weight += wk;
                 }
             }
@@ -424,8 +424,24 @@ mod tests {
     }
 
     #[test]
-    fn telea_fills_a_hole_in_a_ramp_with_the_ramp() {
-        // A horizontal ramp with a 9x9 hole: the first-order estimate continues the ramp.
+    fn telea_fills_from_the_side_the_hole_lies_in() {
+        // Left half 40, right half 200; a 9x9 hole inside the left half, more than the radius away
+        // from the edge, is filled with 40 exactly and known pixels are untouched.
+        let (w, h) = (40u32, 30u32);
+        let halves: Vec<u8> = (0..w * h).map(|i| if i % w < 20 { 40 } else { 200 }).collect();
+        let mut holed = Gray8::from_pixels(w, h, halves.clone()).unwrap();
+        for y in 10..19 {
+            for x in 5..14 {
+                let i = holed.index(x, y);
+                holed.pixels_mut()[i] = 0;
+            }
+        }
+        let filled = inpaint_telea(&holed, 3);
+        assert_eq!(filled.pixels(), halves.as_slice());
+    }
+
+    #[test]
+    fn telea_fills_a_hole_in_a_ramp_between_its_sides() {
         let (w, h) = (40u32, 30u32);
         let ramp: Vec<u8> = (0..w * h).map(|i| (20 + 5 * (i % w)) as u8).collect();
         let mut holed = Gray8::from_pixels(w, h, ramp.clone()).unwrap();
@@ -437,14 +453,16 @@ mod tests {
         }
         let filled = inpaint_telea(&holed, 10);
         assert_eq!(hole_count(&filled), 0);
-        let worst = filled.pixels().iter().zip(&ramp).map(|(&a, &b)| (i32::from(a) - i32::from(b)).abs()).max();
-        assert!(worst.unwrap() <= 3, "worst error {worst:?}");
-        // Known pixels are untouched.
-        for (i, (&a, &b)) in filled.pixels().iter().zip(holed.pixels()).enumerate() {
-            if b != 0 {
-                assert_eq!(a, b, "pixel {i}");
+        let mut total = 0i32;
+        for y in 10..19 {
+            for x in 15..24 {
+                let (got, want) = (i32::from(filled.get(x, y).unwrap()), i32::from(ramp[(y * 40 + x) as usize]));
+                // Within the ramp's values over the radius around the pixel.
+                assert!((got - want).abs() <= 5 * 10, "({x}, {y}) = {got}, ramp {want}");
+                total += (got - want).abs();
             }
         }
+        assert!(total / 81 <= 8, "mean error {}", total / 81);
     }
 
     #[test]

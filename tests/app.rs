@@ -606,7 +606,10 @@ fn scribbles_train_live_predict_accept_and_undo() {
     h.state_mut().wait_for_learning();
     h.run_steps(2);
     let learn = h.state().learn();
-    let p = learn.prediction.as_ref().expect("a live prediction");
+    let p = learn
+        .prediction
+        .as_ref()
+        .unwrap_or_else(|| panic!("a live prediction: {} {:?}", learn.status, h.state().error()));
     assert!(p.full, "the full-resolution prediction follows the preview");
     assert_eq!(p.prediction.labels.get(ox, oy), Some(object), "{}", learn.status);
     assert_eq!(p.prediction.labels.get(bx, by), Some(0));
@@ -763,7 +766,7 @@ fn mfnet_from_its_checkpoint_predicts_the_frame_and_the_split_in_the_background(
     h.key_press(Key::Q);
     h.run_steps(2);
     assert!(h.state().status().contains("mfnet"), "{}", h.state().status());
-    h.state_mut().apply_network_to_frames(false);
+    h.state_mut().apply_network_to_frames(rgbt_label::app::ApplyScope::Split);
     h.state_mut().wait_for_learning();
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
     for fr in d.frames() {
@@ -805,4 +808,13 @@ fn pstnet_rgb_stream_chosen_in_the_panel_predicts_the_frame_at_its_size() {
     let p = h.state().learn().prediction.as_ref().expect("network prediction");
     assert_eq!(p.source, "pstnet-rgb");
     assert_eq!(p.prediction.labels.size(), (320, 180), "upsampled from 640x360 to the frame");
+    // "to all frames" predicts every split into predictions/pstnet-rgb/.
+    h.state_mut().apply_network_to_frames(rgbt_label::app::ApplyScope::All);
+    h.state_mut().wait_for_learning();
+    h.run_steps(2);
+    let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    assert!(d.frames().len() >= 3);
+    for fr in d.frames() {
+        assert!(rgbt_label::prelabel::stored_paths(fr, "pstnet-rgb").0.exists(), "{}", fr.name);
+    }
 }

@@ -83,6 +83,17 @@ pub struct ThermalRange {
     mask: Option<(MaskKey, Arc<Vec<bool>>)>,
 }
 
+/// Which frames "apply" predicts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ApplyScope {
+    /// Every frame of the current frame's split.
+    Split,
+    /// Frames of that split without a label file.
+    UnlabelledInSplit,
+    /// Every frame of the dataset.
+    All,
+}
+
 /// Learn-panel state.
 #[derive(Default)]
 pub struct LearnUi {
@@ -440,26 +451,33 @@ impl WorkbenchApp {
             self.status = "Train or load a model first".into();
             return;
         };
-        self.start_apply(model, FOREST_SET.to_owned(), only_unlabelled);
+        let scope = if only_unlabelled { ApplyScope::UnlabelledInSplit } else { ApplyScope::Split };
+        self.start_apply(model, FOREST_SET.to_owned(), scope);
     }
 
-    /// Runs the loaded network over frames of the current split in the background.
-    pub fn apply_network_to_frames(&mut self, only_unlabelled: bool) {
+    /// Runs the loaded network over the frames of `scope` in the background, into
+    /// `<split>/predictions/<architecture>/`.
+    pub fn apply_network_to_frames(&mut self, scope: ApplyScope) {
         let Some(net) = self.learn.network.clone() else {
             self.status = "Load a network first (Learn panel, Network)".into();
             return;
         };
         let name = net.architecture.name().to_owned();
-        self.start_apply(net, name, only_unlabelled);
+        self.start_apply(net, name, scope);
     }
 
-    fn start_apply(&mut self, predictor: Arc<dyn FramePredictor + Send + Sync>, name: String, only_unlabelled: bool) {
+    fn start_apply(&mut self, predictor: Arc<dyn FramePredictor + Send + Sync>, name: String, scope: ApplyScope) {
         let Some(wb) = &self.workbench else { return };
         let split = wb.current_index().map(|i| wb.dataset().frames()[i].split.clone());
         let frames: Vec<usize> = (0..wb.dataset().frames().len())
             .filter(|&i| {
                 let f = &wb.dataset().frames()[i];
-                split.as_ref().is_none_or(|s| &f.split == s) && (!only_unlabelled || !f.labelled)
+                let in_split = split.as_ref().is_none_or(|s| &f.split == s);
+                match scope {
+                    ApplyScope::Split => in_split,
+                    ApplyScope::UnlabelledInSplit => in_split && !f.labelled,
+                    ApplyScope::All => true,
+                }
             })
             .collect();
         let dataset: Dataset = wb.dataset().clone();
@@ -1018,11 +1036,15 @@ impl WorkbenchApp {
                 .response
                 .on_hover_text(arch.describe());
             let backend = &mut self.settings.learn.network_backend;
-            egui::ComboBox::from_label("Backend").selected_text(backend.describe()).show_ui(ui, |ui| {
-                for b in BackendChoice::ALL {
-                    ui.selectable_value(backend, b, b.describe());
-                }
-            });
+            egui::ComboBox::from_label("Backend")
+                .selected_text(backend.label())
+                .show_ui(ui, |ui| {
+                    for b in BackendChoice::ALL {
+                        ui.selectable_value(backend, b, b.label()).on_hover_text(b.describe());
+                    }
+                })
+                .response
+                .on_hover_text(backend.describe());
             ui.horizontal(|ui| {
                 let architecture = self.settings.learn.network_architecture;
                 let (filter, extensions): (&str, &[&str]) = if architecture == Architecture::Onnx {
@@ -1057,11 +1079,15 @@ impl WorkbenchApp {
             let has_net = self.learn.network.is_some() && self.learn.apply_job.is_none();
             ui.add_enabled_ui(has_net, |ui| {
                 ui.horizontal(|ui| {
-                    if ui.button("Network: apply to split").clicked() {
-                        self.apply_network_to_frames(false);
+                    ui.label("Network: apply to");
+                    if ui.button("split").on_hover_text("Every frame of this split").clicked() {
+                        self.apply_network_to_frames(ApplyScope::Split);
                     }
-                    if ui.button("to unlabelled").clicked() {
-                        self.apply_network_to_frames(true);
+                    if ui.button("unlabelled").on_hover_text("Frames of this split without a label").clicked() {
+                        self.apply_network_to_frames(ApplyScope::UnlabelledInSplit);
+                    }
+                    if ui.button("all").on_hover_text("Every frame of every split").clicked() {
+                        self.apply_network_to_frames(ApplyScope::All);
                     }
                 });
             });

@@ -13,6 +13,7 @@ use anyhow::Context as _;
 use egui::{Color32, Key, Pos2, Rect, Sense, Stroke, Vec2};
 
 pub use commands::Command;
+pub use learn_ui::ApplyScope;
 use view::{Layers, ThermalKey, ViewTransform};
 
 use crate::dataset::DEPTH_UNITS_PER_METRE;

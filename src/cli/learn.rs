@@ -192,7 +192,8 @@ pub struct PrelabelArgs {
     /// Predict frames that already have a stored prediction again.
     #[arg(long)]
     pub overwrite: bool,
-    /// Name of the prediction set (`<split>/predictions/<NAME>/`); default: the weights file's stem.
+    /// Name of the prediction set (`<split>/predictions/<NAME>/`); default: the architecture for
+    /// pstnet, pstnet-rgb and mfnet, else the weights file's stem.
     #[arg(long)]
     pub name: Option<String>,
     /// Backend, ONNX Runtime library and threads for networks.
@@ -453,7 +454,11 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     }
     let name = match &args.name {
         Some(n) => n.clone(),
-        None => args.weights.file_stem().map_or("forest".into(), |s| s.to_string_lossy().into_owned()),
+        // The published PSTNet files are all called model_best.pth: name those sets by architecture.
+        None => match args.arch.network() {
+            Some(a @ (Architecture::Pstnet | Architecture::PstnetRgb | Architecture::Mfnet)) => a.name().to_owned(),
+            _ => args.weights.file_stem().map_or("forest".into(), |s| s.to_string_lossy().into_owned()),
+        },
     };
     prelabel::check_model_name(&name).map_err(anyhow::Error::msg)?;
     let frames = select(&dataset, args.split.as_deref(), &args.frames, args.unlabelled)?;

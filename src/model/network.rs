@@ -183,7 +183,7 @@ pub fn graph_shapes(proto: &tract_onnx::pb::ModelProto) -> Result<(usize, usize,
     };
     let (i, o) = (dims(input)?, dims(output)?);
     match (i.as_slice(), o.as_slice()) {
-        (&[1, c, h, w], &[1, k, oh, ow]) if (c == 3 || c == 4) && k >= 2 && k <= 255 && (oh, ow) == (h, w) => {
+        (&[1, c, h, w], &[1, k, oh, ow]) if (c == 3 || c == 4) && (2..=255).contains(&k) && (oh, ow) == (h, w) => {
             Ok((c, h, w, k))
         }
         _ => Err(format!(

@@ -18,7 +18,16 @@ impl BackendChoice {
     /// Every choice, in menu order.
     pub const ALL: [BackendChoice; 3] = [BackendChoice::Auto, BackendChoice::Tract, BackendChoice::Ort];
 
-    /// One line for menus.
+    /// Short name for menus.
+    pub fn label(self) -> &'static str {
+        match self {
+            BackendChoice::Auto => "Auto",
+            BackendChoice::Tract => "tract",
+            BackendChoice::Ort => "ONNX Runtime",
+        }
+    }
+
+    /// One line for tooltips.
     pub fn describe(self) -> &'static str {
         match self {
             BackendChoice::Auto => "Auto (ONNX Runtime if found, else tract)",

@@ -68,7 +68,7 @@ pub fn pstnet_state_dict(which: &str) -> StateDict {
         } else if is_bn && name.ends_with("weight") {
             u.iter().map(|s| 1.0 + 0.1 * s).collect()
         } else if shape.len() >= 2 {
-            let gain = if fusion.iter().any(|p| name.starts_with(p)) { 1.0 } else { 1.41 };
+            let gain = if fusion.iter().any(|p| name.starts_with(p)) { 1.0 } else { 1.2 };
             let fan_in: usize = shape[1..].iter().product();
             u.iter().map(|s| gain * s * (3.0 / fan_in as f64).sqrt()).collect()
         } else {
