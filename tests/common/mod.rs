@@ -114,7 +114,7 @@ pub fn write_safetensors(path: &Path, dict: &StateDict) {
         header.insert(key, serde_json::json!({"dtype": "F32", "shape": t.shape, "data_offsets": [start, data.len()]}));
     }
     let mut json = serde_json::to_vec(&serde_json::Value::Object(header)).unwrap();
-    while json.len() % 8 != 0 {
+    while !json.len().is_multiple_of(8) {
         json.push(b' ');
     }
     let mut bytes = (json.len() as u64).to_le_bytes().to_vec();
