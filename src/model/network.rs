@@ -347,54 +347,99 @@ impl FramePredictor for Network {
     }
 }
 
+/// Source taps of bilinear resampling from `s` to `n` samples (half-pixel centres,
+/// `align_corners=False`, no antialiasing): `(first, second, weight of second)` per output sample.
+fn bilinear_taps(s: usize, n: usize) -> Vec<(usize, usize, f32)> {
+    (0..n)
+        .map(|d| {
+            let x = ((d as f32 + 0.5) * s as f32 / n as f32 - 0.5).max(0.0);
+            let x0 = (x.floor() as usize).min(s - 1);
+            let x1 = (x0 + 1).min(s - 1);
+            (x0, x1, x - x0 as f32)
+        })
+        .collect()
+}
+
 /// Bilinear resize of one float plane (half-pixel centres, `align_corners=False`, no antialiasing),
-/// used to bring logits from the network size to the frame size.
+/// as used to bring logits from the network size to the frame size.
 pub fn resize_bilinear(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Vec<f32> {
+    let xs = bilinear_taps(sw, dw);
     let mut out = Vec::with_capacity(dw * dh);
-    let coord = |d: usize, s: usize, n: usize| -> (usize, usize, f32) {
-        let x = ((d as f32 + 0.5) * s as f32 / n as f32 - 0.5).max(0.0);
-        let x0 = (x.floor() as usize).min(s - 1);
-        let x1 = (x0 + 1).min(s - 1);
-        (x0, x1, x - x0 as f32)
-    };
-    let xs: Vec<(usize, usize, f32)> = (0..dw).map(|x| coord(x, sw, dw)).collect();
-    for y in 0..dh {
-        let (y0, y1, fy) = coord(y, sh, dh);
+    for (y0, y1, fy) in bilinear_taps(sh, dh) {
         for &(x0, x1, fx) in &xs {
-            let top = src[y0 * sw + x0] * (1.0 - fx) + src[y0 * sw + x1] * fx;
-            let bottom = src[y1 * sw + x0] * (1.0 - fx) + src[y1 * sw + x1] * fx;
-            out.push(top * (1.0 - fy) + bottom * fy);
+            out.push(bilinear(src, sw, (y0, y1, fy), (x0, x1, fx)));
         }
     }
     out
 }
 
-/// Logits `classes x H x W` (network size) to a prediction at `frame` size.
+#[inline]
+fn bilinear(src: &[f32], sw: usize, (y0, y1, fy): (usize, usize, f32), (x0, x1, fx): (usize, usize, f32)) -> f32 {
+    let top = src[y0 * sw + x0] * (1.0 - fx) + src[y0 * sw + x1] * fx;
+    let bottom = src[y1 * sw + x0] * (1.0 - fx) + src[y1 * sw + x1] * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// Logits `classes x H x W` (network size) to a prediction at `frame` size: each class plane is
+/// upsampled bilinearly, then per pixel the softmax gives the argmax, its probability and the margin
+/// to the second. Rows run in parallel; the values equal upsampling each plane first.
 pub fn logits_to_prediction(logits: &[f32], classes: usize, net: (usize, usize), frame: (usize, usize)) -> Prediction {
+    use rayon::prelude::*;
     let (nh, nw) = net;
     let (fh, fw) = frame;
-    let planes: Vec<Vec<f32>> = (0..classes)
-        .map(|c| {
-            let p = &logits[c * nh * nw..(c + 1) * nh * nw];
-            if (nh, nw) == (fh, fw) { p.to_vec() } else { resize_bilinear(p, nw, nh, fw, fh) }
-        })
-        .collect();
     let n = fh * fw;
     let (mut labels, mut confidence, mut margin) = (vec![0u8; n], vec![0u8; n], vec![0u8; n]);
-    let mut e = vec![0f32; classes];
-    for i in 0..n {
-        let max = planes.iter().map(|p| p[i]).fold(f32::MIN, f32::max);
-        let mut sum = 0.0;
-        for (c, p) in planes.iter().enumerate() {
-            e[c] = (p[i] - max).exp();
-            sum += e[c];
-        }
-        e.iter_mut().for_each(|v| *v /= sum);
-        let (k, p1, gap) = crate::learn::Forest::decide(&e);
-        labels[i] = k;
-        confidence[i] = (p1 * 255.0).round() as u8;
-        margin[i] = (gap * 255.0).round() as u8;
+    if n > 0 && nh * nw > 0 && logits.len() >= classes * nh * nw {
+        let (xs, ys) = (bilinear_taps(nw, fw), bilinear_taps(nh, fh));
+        let planes: Vec<&[f32]> = (0..classes).map(|c| &logits[c * nh * nw..(c + 1) * nh * nw]).collect();
+        labels
+            .par_chunks_mut(fw)
+            .zip(confidence.par_chunks_mut(fw))
+            .zip(margin.par_chunks_mut(fw))
+            .zip(ys.par_iter())
+            .for_each(|(((labels, confidence), margin), &ty)| {
+                let mut e = vec![0f32; classes];
+                for (x, &tx) in xs.iter().enumerate() {
+                    for (v, plane) in e.iter_mut().zip(&planes) {
+                        *v = bilinear(plane, nw, ty, tx);
+                    }
+                    let max = e.iter().copied().fold(f32::MIN, f32::max);
+                    let mut sum = 0.0;
+                    for v in e.iter_mut() {
+                        *v = (*v - max).exp();
+                        sum += *v;
+                    }
+                    e.iter_mut().for_each(|v| *v /= sum);
+                    let (k, p1, gap) = crate::learn::Forest::decide(&e);
+                    labels[x] = k;
+                    confidence[x] = (p1 * 255.0).round() as u8;
+                    margin[x] = (gap * 255.0).round() as u8;
+                }
+            });
     }
     let plane = |v| Plane::from_pixels(fw as u32, fh as u32, v).unwrap_or_else(|| Plane::filled(1, 1, 0));
     Prediction { labels: plane(labels), confidence: plane(confidence), margin: plane(margin) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prediction_equals_upsampling_each_plane_first() {
+        // Two classes on a 3x4 grid, upsampled to 7x9: the fused row loop must give the same argmax
+        // and confidence as resizing the planes and taking the softmax per pixel.
+        let (nh, nw, fh, fw) = (3, 4, 7, 9);
+        let logits: Vec<f32> = (0..2 * nh * nw).map(|i| ((i * 37 % 11) as f32 - 5.0) * 0.7).collect();
+        let p = logits_to_prediction(&logits, 2, (nh, nw), (fh, fw));
+        let a = resize_bilinear(&logits[..nh * nw], nw, nh, fw, fh);
+        let b = resize_bilinear(&logits[nh * nw..], nw, nh, fw, fh);
+        for i in 0..fh * fw {
+            let (pa, pb) = (1.0 / (1.0 + (b[i] - a[i]).exp()), 1.0 / (1.0 + (a[i] - b[i]).exp()));
+            let (k, top) = if pb > pa { (1, pb) } else { (0, pa) };
+            assert_eq!(p.labels.pixels()[i], k, "pixel {i}");
+            assert!((i32::from(p.confidence.pixels()[i]) - (top * 255.0).round() as i32).abs() <= 1, "pixel {i}");
+        }
+        assert_eq!(p.labels.size(), (9, 7));
+    }
 }
