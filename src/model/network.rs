@@ -285,6 +285,12 @@ impl Network {
 
     /// Runs the network on an input of `channels x H x W` floats; returns `classes x H x W` logits.
     pub fn run(&self, input: Vec<f32>) -> Result<Vec<f32>, NetworkError> {
+        self.run_with(&input, <[f32]>::to_vec)
+    }
+
+    /// Runs the network on `channels x H x W` floats and hands the `classes x H x W` logits to `f`
+    /// where the backend left them (no copy).
+    pub fn run_with<R>(&self, input: &[f32], f: impl FnOnce(&[f32]) -> R) -> Result<R, NetworkError> {
         let (h, w) = self.input_size;
         let channels = self.input.channels;
         if input.len() != channels * h * w {
@@ -296,15 +302,17 @@ impl Network {
         match &self.engine {
             Engine::Tract(plan) => {
                 let failed = |e: TractError| NetworkError::Backend(format!("{e:#}"));
-                let tensor = tract_ndarray::Array4::from_shape_vec((1, channels, h, w), input)
-                    .map_err(|e| NetworkError::Backend(e.to_string()))?;
-                let out = plan.run(tvec!(Tensor::from(tensor).into())).map_err(failed)?;
+                let tensor = Tensor::from_shape(&[1, channels, h, w], input).map_err(failed)?;
+                let out = plan.run(tvec!(tensor.into())).map_err(failed)?;
                 let view = out[0].to_plain_array_view::<f32>().map_err(failed)?;
-                Ok(view.iter().copied().collect())
+                match view.as_slice() {
+                    Some(logits) => Ok(f(logits)),
+                    None => Ok(f(&view.iter().copied().collect::<Vec<f32>>())),
+                }
             }
             Engine::Ort(session) => {
                 let mut session = session.lock().map_err(|_| NetworkError::Backend("a run panicked".into()))?;
-                runtime::ort_run(&mut session, [1, channels, h, w], input).map_err(NetworkError::Backend)
+                runtime::ort_run_with(&mut session, [1, channels, h, w], input, f).map_err(NetworkError::Backend)
             }
         }
     }
@@ -336,8 +344,10 @@ impl Network {
     /// Predicts a frame: logits at the network size, upsampled bilinearly to the frame, then
     /// argmax, top softmax probability and margin.
     pub fn predict(&self, frame: &FrameData) -> Result<Prediction, NetworkError> {
-        let logits = self.run(self.input_of(frame)?)?;
-        Ok(logits_to_prediction(&logits, self.classes, self.input_size, (frame.height as usize, frame.width as usize)))
+        let frame_size = (frame.height as usize, frame.width as usize);
+        self.run_with(&self.input_of(frame)?, |logits| {
+            logits_to_prediction(logits, self.classes, self.input_size, frame_size)
+        })
     }
 }
 

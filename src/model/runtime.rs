@@ -176,12 +176,18 @@ pub fn ort_session(
         .map_err(|e| e.to_string())
 }
 
-/// Runs a session with one float input of `shape`; returns its first output, flattened.
-pub fn ort_run(session: &mut ort::session::Session, shape: [usize; 4], input: Vec<f32>) -> Result<Vec<f32>, String> {
+/// Runs a session with one float input of `shape` (borrowed, not copied) and hands its first
+/// output, flattened, to `f` (so the caller can read the logits where ONNX Runtime wrote them).
+pub fn ort_run_with<R>(
+    session: &mut ort::session::Session,
+    shape: [usize; 4],
+    input: &[f32],
+    f: impl FnOnce(&[f32]) -> R,
+) -> Result<R, String> {
     let dims: Vec<i64> = shape.iter().map(|&d| d as i64).collect();
-    let tensor = ort::value::Tensor::from_array((dims, input)).map_err(|e| e.to_string())?;
+    let tensor = ort::value::TensorRef::from_array_view((dims, input)).map_err(|e| e.to_string())?;
     let name = session.inputs().first().map(|i| i.name().to_owned()).ok_or("the graph has no input")?;
     let outputs = session.run(ort::inputs![name => tensor]).map_err(|e| e.to_string())?;
     let (_, data) = outputs[0].try_extract_tensor::<f32>().map_err(|e| e.to_string())?;
-    Ok(data.to_vec())
+    Ok(f(data))
 }
