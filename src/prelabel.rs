@@ -124,8 +124,17 @@ pub fn save(entry: &FrameEntry, model: &str, prediction: &Prediction) -> Result<
     raster::save_labels(&labels, &prediction.labels)
 }
 
+/// A prediction as stored on disk: class ids and confidence (the margin is not stored).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredPrediction {
+    /// Most probable class per pixel.
+    pub labels: Labels,
+    /// Top-class probability per pixel, 0..=255 for 0..=1.
+    pub confidence: Gray8,
+}
+
 /// Reads a stored prediction (confidence defaults to 255 where its file is absent).
-pub fn load(entry: &FrameEntry, model: &str, classes: usize) -> Result<Option<Prediction>, RasterError> {
+pub fn load(entry: &FrameEntry, model: &str, classes: usize) -> Result<Option<StoredPrediction>, RasterError> {
     let (labels_path, confidence_path) = stored_paths(entry, model);
     if !labels_path.exists() {
         return Ok(None);
@@ -146,7 +155,7 @@ pub fn load(entry: &FrameEntry, model: &str, classes: usize) -> Result<Option<Pr
     } else {
         Plane::filled(w, h, 255)
     };
-    Ok(Some(Prediction { labels, margin: confidence.clone(), confidence }))
+    Ok(Some(StoredPrediction { labels, confidence }))
 }
 
 /// Anything that predicts a frame (the pixel forest here; networks plug in the same way).
