@@ -1,7 +1,7 @@
 //! The pixel forest on the real PST900 frame (scribble protocol of docs/PERFORMANCE.md) and on
 //! generated frames: quality goals as assertions.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use rgbt_label::dataset::FrameData;
 use rgbt_label::jobs::Cancel;
@@ -9,14 +9,10 @@ use rgbt_label::learn::{self, Classifier, FeatureConfig, ForestParams, Modalitie
 use rgbt_label::metrics::{Confusion, Convention};
 use rgbt_label::raster::{self, Labels};
 
+mod common;
+
 fn realdata() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/pst900");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!("skipped: ../shared/realdata is absent");
-        None
-    }
+    common::realdata("pst900")
 }
 
 /// mIoU over classes present in the label or the prediction (background included).

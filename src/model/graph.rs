@@ -278,6 +278,24 @@ impl GraphBuilder {
         }
     }
 
+    /// Finishes a segmentation graph whose last node gives the logits: names that output `logits`,
+    /// checks that every tensor of the state dict fitted (`params`), and declares the input
+    /// `1 x channels x H x W` and the output `1 x classes x H x W`. Returns the model and `classes`.
+    pub fn finish_segmentation(
+        mut self,
+        params: super::params::Params,
+        channels: usize,
+        (h, w): (usize, usize),
+        classes: usize,
+        doc: &str,
+    ) -> Result<(pb::ModelProto, usize), String> {
+        self.rename_last_output("logits");
+        params.finish()?;
+        let (h, w) = (h as i64, w as i64);
+        let model = self.finish(("input", &[1, channels as i64, h, w]), ("logits", &[1, classes as i64, h, w]), doc);
+        Ok((model, classes))
+    }
+
     /// Renames the last node's output (so the graph output has a stable name).
     pub fn rename_last_output(&mut self, name: &str) {
         if let Some(n) = self.nodes.last_mut() {

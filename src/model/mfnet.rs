@@ -81,13 +81,11 @@ pub fn build(dict: &StateDict) -> Result<(pb::ModelProto, usize), String> {
     }
     let up = g.upsample_nearest2(&x);
     cbl(&mut g, &mut p, &up, "decode1", RGB[0] + THERMAL[0], classes, 1);
-    g.rename_last_output("logits");
-    p.finish()?;
-    let (h, w) = (HEIGHT as i64, WIDTH as i64);
-    let model = g.finish(
-        ("input", &[1, 4, h, w]),
-        ("logits", &[1, classes as i64, h, w]),
+    g.finish_segmentation(
+        p,
+        4,
+        (HEIGHT, WIDTH),
+        classes,
         "MFNet (Ha et al. 2017): input R, G, B, T in [0, 1] at 480x640; output class logits",
-    );
-    Ok((model, classes))
+    )
 }

@@ -325,15 +325,13 @@ pub fn build_rgb(dict: &StateDict) -> Result<(pb::ModelProto, usize), String> {
     let mut p = Params::new(dict);
     let mut g = GraphBuilder::default();
     rgb_stream(&mut g, &mut p, "input", "", classes);
-    g.rename_last_output("logits");
-    p.finish()?;
-    let (h, w) = (HEIGHT as i64, WIDTH as i64);
-    let model = g.finish(
-        ("input", &[1, 3, h, w]),
-        ("logits", &[1, classes as i64, h, w]),
+    g.finish_segmentation(
+        p,
+        3,
+        (HEIGHT, WIDTH),
+        classes,
         "PSTNet RGB stream (ResNet-18 UNet): input R, G, B in [0, 1] at 360x640; output class logits",
-    );
-    Ok((model, classes))
+    )
 }
 
 /// Builds the full RGB-T PSTNet from a (prefix-stripped) state dict of
@@ -354,13 +352,11 @@ pub fn build_fusion(dict: &StateDict) -> Result<(pb::ModelProto, usize), String>
     let normalised = g.min_max_normalise(&logits);
     let fused = g.concat(&[&normalised, &thermal, &rgb]);
     fusion_stream(&mut g, &mut p, &fused, classes);
-    g.rename_last_output("logits");
-    p.finish()?;
-    let (h, w) = (HEIGHT as i64, WIDTH as i64);
-    let model = g.finish(
-        ("input", &[1, 4, h, w]),
-        ("logits", &[1, classes as i64, h, w]),
+    g.finish_segmentation(
+        p,
+        4,
+        (HEIGHT, WIDTH),
+        classes,
         "PSTNet RGB-T: input R, G, B, T in [0, 1] at 360x640; output class logits of the fusion stream",
-    );
-    Ok((model, classes))
+    )
 }
