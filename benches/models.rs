@@ -5,9 +5,9 @@
 //! - MFNet at 480x640 from its real checkpoint (skipped with a message when `../shared/realdata`
 //!   is absent), and the model load (read checkpoint, build graph, optimise).
 //!
-//! Baseline: benches/onnxruntime_baseline.py runs the same graphs (this bench writes the PSTNet ones
-//! to target/bench-graphs/; `rgbt-label export-onnx` writes MFNet's) with Python onnxruntime in the
-//! same session.
+//! Baseline: benches/onnxruntime_baseline.py runs the same graphs (this bench writes them to
+//! target/bench-graphs/) with Python onnxruntime in the same session. Both sides feed one input
+//! buffer and read the logits where the runtime left them.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -37,6 +37,13 @@ fn input(len: usize) -> Vec<f32> {
     (0..len).map(|i| ((i * 7919) % 255) as f32 / 255.0).collect()
 }
 
+/// Writes `target/bench-graphs/NAME.onnx` for the Python onnxruntime baseline.
+fn write_baseline_graph(name: &str, proto: &tract_onnx::pb::ModelProto) {
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-graphs");
+    let _ = std::fs::create_dir_all(&out);
+    let _ = std::fs::write(out.join(format!("{name}.onnx")), prost::Message::encode_to_vec(proto));
+}
+
 fn pstnet(c: &mut Criterion) {
     let rgb = normalise_keys(common::pstnet_state_dict("pstnet_rgb"));
     let fusion = normalise_keys(common::pstnet_state_dict("pstnet_fusion"));
@@ -44,11 +51,8 @@ fn pstnet(c: &mut Criterion) {
         ("pstnet-rgb", Architecture::PstnetRgb, rgbt_label::model::pstnet::build_rgb(&rgb).unwrap().0, 3),
         ("pstnet", Architecture::Pstnet, rgbt_label::model::pstnet::build_fusion(&fusion).unwrap().0, 4),
     ];
-    // The graphs go to target/bench-graphs/ for the Python onnxruntime baseline.
-    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-graphs");
-    let _ = std::fs::create_dir_all(&out);
     for (name, _, proto, _) in &graphs {
-        let _ = std::fs::write(out.join(format!("{name}.onnx")), prost::Message::encode_to_vec(proto));
+        write_baseline_graph(name, proto);
     }
     let mut g = c.benchmark_group("pstnet 360x640");
     g.sample_size(10);
@@ -58,7 +62,7 @@ fn pstnet(c: &mut Criterion) {
         for (backend, label) in backends() {
             let net = Network::from_proto(arch, proto.clone(), spec, &options(backend)).unwrap();
             g.bench_function(format!("{name}, {label}, 2 threads"), |b| {
-                b.iter(|| black_box(net.run(x.clone()).unwrap()))
+                b.iter(|| net.run_with(&x, |logits| black_box(logits[0])).unwrap())
             });
         }
     }
@@ -77,11 +81,12 @@ fn mfnet(c: &mut Criterion) {
     g.sample_size(10);
     for (backend, label) in backends() {
         let net = Network::load(Architecture::Mfnet, &weights, &options(backend)).unwrap();
+        write_baseline_graph("mfnet", &net.proto);
         g.bench_function(format!("load: read checkpoint + build + optimise, {label}"), |b| {
             b.iter(|| black_box(Network::load(Architecture::Mfnet, &weights, &options(backend)).unwrap()))
         });
         g.bench_function(format!("inference, {label}, 2 threads"), |b| {
-            b.iter(|| black_box(net.run(x.clone()).unwrap()))
+            b.iter(|| net.run_with(&x, |logits| black_box(logits[0])).unwrap())
         });
     }
     g.finish();

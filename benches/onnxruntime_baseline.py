@@ -2,8 +2,7 @@
 """Baseline for benches/models.rs: Python onnxruntime on the ONNX graph `rgbt-label export-onnx`
 writes, 2 intra-op threads, median of --repeat runs on a 1 x C x H x W input.
 
-    cargo bench --no-default-features --bench models      # also writes target/bench-graphs/pstnet*.onnx
-    rgbt-label export-onnx --arch mfnet --weights MFNet_final_legacy.pth --out target/bench-graphs/mfnet.onnx
+    cargo bench --bench models      # also writes target/bench-graphs/{pstnet,pstnet-rgb,mfnet}.onnx
     python3 benches/onnxruntime_baseline.py target/bench-graphs/*.onnx --repeat 10
 """
 import argparse

@@ -7,6 +7,7 @@
 //! context with `anyhow`.
 
 pub mod assist;
+pub mod bytes;
 pub mod cache;
 pub mod classes;
 pub mod cli;

@@ -1,12 +1,15 @@
 //! Thermal display: palettes as lookup tables, percentile stretch and window/level for 16-bit raw
-//! counts, a hole mask (value 0 in registered thermal), and a display-only hole fill.
+//! counts, a hole mask (value 0 in registered thermal), and a display-only hole fill; and (in
+//! `inpaint`) the hole filling a network's preprocessing applies.
 //!
-//! The data is never changed here: every function reads the thermal planes and writes RGBA display
-//! pixels.
+//! The data is never changed here: every function reads the thermal planes and writes new ones.
 
 use serde::{Deserialize, Serialize};
 
 use crate::raster::{Gray8, Gray16, Plane};
+
+mod inpaint;
+pub use inpaint::{inpaint_ns, inpaint_telea};
 
 /// False-colour palettes for thermal display.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -255,120 +258,6 @@ where
     out
 }
 
-/// Fills the holes (value 0) of an 8-bit thermal image by Telea's fast-marching inpainting
-/// ("An image inpainting technique based on the fast marching method", 2004): holes are filled
-/// from their border inwards in order of distance, each pixel as the average of the known pixels
-/// within `radius`, weighted by direction, distance and level-set closeness. Telea's first-order
-/// term (`grad I(q) . (p - q)`) is left out: thermal holes sit on strong edges, where extrapolating
-/// the gradient over up to `radius` pixels overshoots (OpenCV also reduces that term to a bounded
-/// correction). The reference PSTNet inference fills holes with OpenCV's inpainting before the
-/// network sees the thermal image; this is the same family of method.
-pub fn inpaint_telea(img: &Gray8, radius: u32) -> Gray8 {
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
-
-    #[derive(Clone, Copy, PartialEq)]
-    enum State {
-        Known,
-        Band,
-        Inside,
-    }
-    let (w, h) = (img.width() as usize, img.height() as usize);
-    let mut out = img.clone();
-    let mut state: Vec<State> =
-        img.pixels().iter().map(|&v| if v == 0 { State::Inside } else { State::Known }).collect();
-    if !state.contains(&State::Inside) || !state.contains(&State::Known) {
-        return out;
-    }
-    let mut value: Vec<f32> = img.pixels().iter().map(|&v| f32::from(v)).collect();
-    let mut time = vec![0f32; w * h];
-    // Min-heap of (time, pixel); f32 times are ordered through their bit patterns (all >= 0).
-    let mut heap: BinaryHeap<Reverse<(u32, usize)>> = BinaryHeap::new();
-    let neighbours4 = |i: usize| {
-        let (x, y) = (i % w, i / w);
-        [(x.wrapping_sub(1), y), (x + 1, y), (x, y.wrapping_sub(1)), (x, y + 1)]
-            .into_iter()
-            .filter(move |&(nx, ny)| nx < w && ny < h)
-            .map(move |(nx, ny)| ny * w + nx)
-    };
-    for i in 0..w * h {
-        if state[i] == State::Inside {
-            time[i] = f32::MAX;
-        } else if neighbours4(i).any(|n| state[n] == State::Inside) {
-            state[i] = State::Band;
-            heap.push(Reverse((0f32.to_bits(), i)));
-        }
-    }
-    let r = radius as i64;
-    let solve = |time: &[f32], state: &[State], a: Option<usize>, b: Option<usize>| -> f32 {
-        let t = |n: Option<usize>| n.filter(|&n| state[n] != State::Inside).map(|n| time[n]);
-        match (t(a), t(b)) {
-            (Some(ta), Some(tb)) if (ta - tb).abs() < 1.0 => (ta + tb + (2.0 - (ta - tb).powi(2)).sqrt()) * 0.5,
-            (Some(ta), Some(tb)) => 1.0 + ta.min(tb),
-            (Some(t), None) | (None, Some(t)) => 1.0 + t,
-            (None, None) => f32::MAX,
-        }
-    };
-    let at = |x: i64, y: i64| {
-        (x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h).then(|| y as usize * w + x as usize)
-    };
-    // Central difference where both sides are known, one-sided where one is, 0 otherwise.
-    let derivative = |field: &[f32], state: &[State], i: usize, prev: Option<usize>, next: Option<usize>| -> f32 {
-        let ok = |n: Option<usize>| n.filter(|&n| state[n] != State::Inside);
-        match (ok(prev), ok(next)) {
-            (Some(p), Some(n)) => (field[n] - field[p]) * 0.5,
-            (None, Some(n)) => field[n] - field[i],
-            (Some(p), None) => field[i] - field[p],
-            (None, None) => 0.0,
-        }
-    };
-    while let Some(Reverse((_, i))) = heap.pop() {
-        if state[i] == State::Known {
-            continue;
-        }
-        state[i] = State::Known;
-        for n in neighbours4(i).collect::<Vec<_>>() {
-            if state[n] != State::Inside {
-                continue;
-            }
-            let (x, y) = ((n % w) as i64, (n / w) as i64);
-            let (left, right, up, down) = (at(x - 1, y), at(x + 1, y), at(x, y - 1), at(x, y + 1));
-            let t = solve(&time, &state, up, left)
-                .min(solve(&time, &state, down, left))
-                .min(solve(&time, &state, up, right))
-                .min(solve(&time, &state, down, right));
-            time[n] = t;
-            let grad_t = (derivative(&time, &state, n, left, right), derivative(&time, &state, n, up, down));
-            let (mut sum, mut weight) = (0f32, 0f32);
-            for ky in (y - r).max(0)..=(y + r).min(h as i64 - 1) {
-                for kx in (x - r).max(0)..=(x + r).min(w as i64 - 1) {
-                    let k = ky as usize * w + kx as usize;
-                    let (dx, dy) = ((x - kx) as f32, (y - ky) as f32);
-                    let d2 = dx * dx + dy * dy;
-                    if state[k] == State::Inside || d2 > (r * r) as f32 || d2 == 0.0 {
-                        continue;
-                    }
-                    let dst = 1.0 / (d2 * d2.sqrt());
-                    let lev = 1.0 / (1.0 + (time[k] - t).abs());
-                    let dir = (dx * grad_t.0 + dy * grad_t.1).abs().max(1e-6);
-                    let wk = dst * lev * dir;
-                    sum += wk * value[k];
-                    weight += wk;
-                }
-            }
-            let v = if weight > 0.0 { sum / weight } else { 0.0 };
-            // Never 0 again: 0 means "hole" to every reader.
-            value[n] = v.round().clamp(1.0, 255.0);
-            state[n] = State::Band;
-            heap.push(Reverse((t.to_bits(), n)));
-        }
-    }
-    for (o, v) in out.pixels_mut().iter_mut().zip(&value) {
-        *o = *v as u8;
-    }
-    out
-}
-
 /// Number of hole pixels (value 0).
 pub fn hole_count<T: Copy + Default + PartialEq>(img: &Plane<T>) -> usize {
     let zero = T::default();
@@ -421,56 +310,6 @@ mod tests {
         assert_eq!(img.pixels(), &[10, 0, 0, 0, 50]);
         assert_eq!(filled.pixels(), &[10, 10, 30, 50, 50]);
         assert_eq!(hole_count(&filled), 0);
-    }
-
-    #[test]
-    fn telea_fills_from_the_side_the_hole_lies_in() {
-        // Left half 40, right half 200; a 9x9 hole inside the left half, more than the radius away
-        // from the edge, is filled with 40 exactly and known pixels are untouched.
-        let (w, h) = (40u32, 30u32);
-        let halves: Vec<u8> = (0..w * h).map(|i| if i % w < 20 { 40 } else { 200 }).collect();
-        let mut holed = Gray8::from_pixels(w, h, halves.clone()).unwrap();
-        for y in 10..19 {
-            for x in 5..14 {
-                let i = holed.index(x, y);
-                holed.pixels_mut()[i] = 0;
-            }
-        }
-        let filled = inpaint_telea(&holed, 3);
-        assert_eq!(filled.pixels(), halves.as_slice());
-    }
-
-    #[test]
-    fn telea_fills_a_hole_in_a_ramp_between_its_sides() {
-        let (w, h) = (40u32, 30u32);
-        let ramp: Vec<u8> = (0..w * h).map(|i| (20 + 5 * (i % w)) as u8).collect();
-        let mut holed = Gray8::from_pixels(w, h, ramp.clone()).unwrap();
-        for y in 10..19 {
-            for x in 15..24 {
-                let i = holed.index(x, y);
-                holed.pixels_mut()[i] = 0;
-            }
-        }
-        let filled = inpaint_telea(&holed, 10);
-        assert_eq!(hole_count(&filled), 0);
-        let mut total = 0i32;
-        for y in 10..19 {
-            for x in 15..24 {
-                let (got, want) = (i32::from(filled.get(x, y).unwrap()), i32::from(ramp[(y * 40 + x) as usize]));
-                // Within the ramp's values over the radius around the pixel.
-                assert!((got - want).abs() <= 5 * 10, "({x}, {y}) = {got}, ramp {want}");
-                total += (got - want).abs();
-            }
-        }
-        assert!(total / 81 <= 8, "mean error {}", total / 81);
-    }
-
-    #[test]
-    fn telea_leaves_images_without_holes_or_without_known_pixels_alone() {
-        let full = Gray8::filled(5, 4, 9);
-        assert_eq!(inpaint_telea(&full, 10), full);
-        let empty = Gray8::filled(5, 4, 0);
-        assert_eq!(inpaint_telea(&empty, 10), empty);
     }
 
     #[test]

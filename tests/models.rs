@@ -2,6 +2,8 @@
 //! frames (fixtures from tests/fixtures/mfnet_reference.py), PSTNet (RGB stream and RGB-T) with
 //! the deterministic weights and formula input of tests/fixtures/pstnet_reference.py (PyTorch 2.5).
 //! The ONNX Runtime runs skip, saying so, where libonnxruntime.so is not found; `.ci/run` installs it.
+//! Also the preprocessing: Pillow's bilinear resize and OpenCV's Navier-Stokes hole filling, exactly
+//! (tests/fixtures/inpaint_reference.py).
 
 mod common;
 
@@ -184,11 +186,7 @@ fn pillow_bilinear_resize_is_reproduced_exactly() {
         let first: Vec<u64> = got[..16].iter().map(|&v| u64::from(v)).collect();
         let want_first: Vec<u64> = want["first_row"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
         assert_eq!(first, want_first, "{size}: first row");
-        let mut hash: u64 = 0xCBF2_9CE4_8422_2325;
-        for &b in &got {
-            hash = (hash ^ u64::from(b)).wrapping_mul(0x100_0000_01B3);
-        }
-        assert_eq!(format!("{hash:016x}"), want["fnv1a"].as_str().unwrap(), "{size}: every pixel");
+        assert_eq!(format!("{:016x}", common::fnv1a(&got)), want["fnv1a"].as_str().unwrap(), "{size}: every pixel");
     }
 }
 
@@ -214,4 +212,66 @@ fn thermal_holes_are_inpainted_close_to_opencv_telea_on_the_real_frame() {
     // OpenCV 5.1's own Telea differs from this golden file by 3.72 levels (another version made it).
     assert!(ours < 6.0, "Telea fill differs from OpenCV's by {ours:.2} levels on average");
     assert!(ours < display, "Telea ({ours:.2}) should beat the nearest-ring display fill ({display:.2})");
+}
+
+/// tests/fixtures/inpaint_reference.py's `synthetic`: a 97 x 61 texture (values 1..=254) with holes
+/// inside, on all four borders and in a corner.
+fn synthetic_holes() -> raster::Gray8 {
+    let (w, h) = (97i64, 61i64);
+    let mut px = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let hole = (x - 40).pow(2) + (y - 30).pow(2) <= 81
+                || (x < 5 && (10..20).contains(&y))
+                || (y == 0 && (50..60).contains(&x))
+                || (x == w - 1 && (20..26).contains(&y))
+                || (y == h - 1 && (5..12).contains(&x))
+                || (x >= 90 && y >= 55)
+                || (x * 31 + y * 17) % 23 == 0;
+            px.push(if hole { 0 } else { (1 + (3 * x * x + 17 * y + x * y) % 254) as u8 });
+        }
+    }
+    raster::Gray8::from_pixels(w as u32, h as u32, px).unwrap()
+}
+
+/// The filled image against one record of tests/fixtures/inpaint_ns.json (OpenCV 5.1).
+fn assert_like_opencv(filled: &raster::Gray8, want: &Value, what: &str) {
+    let row = want["row"].as_u64().unwrap() as i64;
+    let got_row: Vec<u64> = (0..i64::from(filled.width())).map(|x| u64::from(filled.get(x, row).unwrap())).collect();
+    let want_row: Vec<u64> = want["values"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert_eq!(got_row, want_row, "{what}: row {row}");
+    assert_eq!(rgbt_label::thermal::hole_count(filled) as u64, want["holes_after"].as_u64().unwrap(), "{what}");
+    assert_eq!(
+        format!("{:016x}", common::fnv1a(filled.pixels())),
+        want["fnv1a"].as_str().unwrap(),
+        "{what}: every pixel"
+    );
+}
+
+#[test]
+fn navier_stokes_inpainting_matches_opencv_on_a_generated_image() {
+    let expected = fixture_json("inpaint_ns.json");
+    let holes = synthetic_holes();
+    for radius in [3u32, 10] {
+        let want = &expected["synthetic"][radius.to_string()];
+        assert_eq!(rgbt_label::thermal::hole_count(&holes) as u64, want["holes_before"].as_u64().unwrap());
+        let filled = rgbt_label::thermal::inpaint_ns(&holes, radius);
+        assert_like_opencv(&filled, want, &format!("radius {radius}"));
+        // Known pixels are never changed.
+        for (a, b) in holes.pixels().iter().zip(filled.pixels()) {
+            assert!(*a == 0 || a == b);
+        }
+    }
+}
+
+#[test]
+fn navier_stokes_inpainting_matches_opencv_on_the_real_frame_at_network_size() {
+    // The reference PSTNet preprocessing: Pillow BILINEAR to 640 x 360, then cv2.inpaint NS, radius 10.
+    let Some(dir) = common::realdata("pst900") else { return };
+    let holes = raster::read_gray8(&dir.join("test140_thermal8_holes.png")).unwrap();
+    let small = rgbt_label::model::preprocess::resize_bilinear_u8(holes.pixels(), 1280, 720, 640, 360);
+    let small = raster::Gray8::from_pixels(640, 360, small).unwrap();
+    let want = &fixture_json("inpaint_ns.json")["test140_640x360"];
+    assert_eq!(rgbt_label::thermal::hole_count(&small) as u64, want["holes_before"].as_u64().unwrap());
+    assert_like_opencv(&rgbt_label::thermal::inpaint_ns(&small, 10), want, "test140 at 640x360");
 }

@@ -324,7 +324,7 @@ impl Classifier {
     /// Parses [`Classifier::to_bytes`]; every count is checked against the bytes that remain, so a
     /// hostile header cannot make it allocate more than the file holds.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
-        let mut r = Reader { bytes, at: 0 };
+        let mut r = crate::bytes::ByteReader::new(bytes, 0);
         if r.take(MAGIC.len())? != MAGIC {
             return Err("wrong magic bytes (not a model file)".into());
         }
@@ -345,7 +345,7 @@ impl Classifier {
             r.need(n.saturating_mul(8))?;
             let mut nodes = Vec::with_capacity(n);
             for _ in 0..n {
-                let feature = u16::from_le_bytes([r.u8()?, r.u8()?]);
+                let feature = r.u16()?;
                 let threshold = r.u8()?;
                 let leaf = match r.u8()? {
                     0 => false,
@@ -358,12 +358,12 @@ impl Classifier {
             r.need(m.saturating_mul(4))?;
             let mut leaf_probabilities = Vec::with_capacity(m);
             for _ in 0..m {
-                leaf_probabilities.push(f32::from_le_bytes(r.take(4)?.try_into().map_err(|_| "short read")?));
+                leaf_probabilities.push(r.f32()?);
             }
             trees.push(forest::Tree { nodes, leaf_probabilities });
         }
-        if r.at != bytes.len() {
-            return Err(format!("{} unexpected bytes after the last tree", bytes.len() - r.at));
+        if r.remaining() != 0 {
+            return Err(format!("{} unexpected bytes after the last tree", r.remaining()));
         }
         let forest = Forest { features: header.feature_count, classes, trees };
         forest.validate()?;
@@ -395,37 +395,6 @@ struct ModelHeader {
     feature_count: usize,
     trees: usize,
     info: TrainingInfo,
-}
-
-struct Reader<'a> {
-    bytes: &'a [u8],
-    at: usize,
-}
-
-impl<'a> Reader<'a> {
-    fn need(&self, n: usize) -> Result<(), String> {
-        if self.bytes.len() - self.at < n {
-            Err(format!("truncated: needs {n} more bytes at offset {}, {} left", self.at, self.bytes.len() - self.at))
-        } else {
-            Ok(())
-        }
-    }
-
-    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
-        self.need(n)?;
-        let s = &self.bytes[self.at..self.at + n];
-        self.at += n;
-        Ok(s)
-    }
-
-    fn u8(&mut self) -> Result<u8, String> {
-        Ok(self.take(1)?[0])
-    }
-
-    fn u32(&mut self) -> Result<u32, String> {
-        let b = self.take(4)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-    }
 }
 
 /// Where training annotations come from, per frame.

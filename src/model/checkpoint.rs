@@ -223,18 +223,12 @@ const GLOBALS: [(&str, &str, &str); 4] = [
 ];
 
 struct Pickle<'a> {
-    data: &'a [u8],
-    at: usize,
+    r: crate::bytes::ByteReader<'a>,
 }
 
 impl<'a> Pickle<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
-        if self.data.len() - self.at < n {
-            return Err(format!("truncated pickle at byte {} (needs {n} more)", self.at));
-        }
-        let s = &self.data[self.at..self.at + n];
-        self.at += n;
-        Ok(s)
+        self.r.take(n).map_err(|e| format!("pickle {e}"))
     }
 
     fn u8(&mut self) -> Result<u8, String> {
@@ -242,21 +236,17 @@ impl<'a> Pickle<'a> {
     }
 
     fn u16(&mut self) -> Result<u16, String> {
-        let b = self.take(2)?;
-        Ok(u16::from_le_bytes([b[0], b[1]]))
+        self.r.u16().map_err(|e| format!("pickle {e}"))
     }
 
     fn u32(&mut self) -> Result<u32, String> {
-        let b = self.take(4)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        self.r.u32().map_err(|e| format!("pickle {e}"))
     }
 
     fn line(&mut self) -> Result<&'a str, String> {
-        let rest = &self.data[self.at..];
-        let end = rest.iter().position(|&b| b == b'\n').ok_or("unterminated GLOBAL")?;
-        let s = std::str::from_utf8(&rest[..end]).map_err(|_| "GLOBAL is not UTF-8")?;
-        self.at += end + 1;
-        Ok(s)
+        let end = self.r.rest().iter().position(|&b| b == b'\n').ok_or("unterminated GLOBAL")?;
+        let line = self.take(end + 1)?;
+        std::str::from_utf8(&line[..end]).map_err(|_| "GLOBAL is not UTF-8".into())
     }
 
     fn string(&mut self, n: usize) -> Result<String, String> {
@@ -317,7 +307,7 @@ fn call(func: Value, args: Value) -> Result<Value, String> {
 
 /// Runs one pickle; returns the top object and where the pickle ended.
 fn unpickle(data: &[u8], start: usize) -> Result<(Value, usize), String> {
-    let mut p = Pickle { data, at: start };
+    let mut p = Pickle { r: crate::bytes::ByteReader::new(data, start) };
     let mut stack: Vec<Value> = Vec::new();
     let mut memo: BTreeMap<u32, Value> = BTreeMap::new();
     let pop = |stack: &mut Vec<Value>| stack.pop().ok_or_else(|| "pickle stack underflow".to_string());
@@ -336,7 +326,7 @@ fn unpickle(data: &[u8], start: usize) -> Result<(Value, usize), String> {
             0x95 => {
                 p.take(8)?;
             } // FRAME
-            b'.' => return Ok((pop(&mut stack)?, p.at)),
+            b'.' => return Ok((pop(&mut stack)?, p.r.position())),
             b'(' => stack.push(Value::Mark),
             b'}' => stack.push(Value::Dict(Vec::new())),
             b']' => stack.push(Value::List(Vec::new())),
@@ -476,7 +466,7 @@ fn unpickle(data: &[u8], start: usize) -> Result<(Value, usize), String> {
                 // BUILD sets object state (OrderedDict metadata, parameter hooks): not needed.
                 pop(&mut stack)?;
             }
-            other => return Err(format!("unsupported pickle opcode 0x{other:02x} at byte {}", p.at - 1)),
+            other => return Err(format!("unsupported pickle opcode 0x{other:02x} at byte {}", p.r.position() - 1)),
         }
         if stack.len() > 1 << 20 {
             return Err("pickle stack too deep".into());

@@ -8,4 +8,5 @@ pub mod network;
 pub mod params;
 pub mod preprocess;
 pub mod pstnet;
+pub mod rewrite;
 pub mod runtime;

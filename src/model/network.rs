@@ -142,6 +142,20 @@ impl std::fmt::Debug for Network {
     }
 }
 
+/// The graph as tract runs it: linear `Resize`s become matrix products (`rewrite`), which needs
+/// the shapes tract infers for the original graph.
+fn tract_graph(proto: &tract_onnx::pb::ModelProto) -> TractResult<std::borrow::Cow<'_, tract_onnx::pb::ModelProto>> {
+    if !super::rewrite::has_rewritable_resizes(proto) {
+        return Ok(std::borrow::Cow::Borrowed(proto));
+    }
+    let typed = tract_onnx::onnx().model_for_proto_model(proto)?.into_typed()?;
+    let shape_of = |name: &str| {
+        let fact = typed.outlet_fact(typed.find_outlet_label(name)?).ok()?;
+        fact.shape.as_concrete().map(<[usize]>::to_vec)
+    };
+    Ok(std::borrow::Cow::Owned(super::rewrite::resizes_as_matmuls(proto, shape_of).0))
+}
+
 /// Lets tract's matrix products use `threads` threads (the first call wins).
 pub fn use_threads(threads: usize) {
     if threads > 1 {
@@ -265,7 +279,7 @@ impl Network {
                 use_threads(threads);
                 let failed = |e: TractError| NetworkError::Backend(format!("{e:#}"));
                 let plan = tract_onnx::onnx()
-                    .model_for_proto_model(&proto)
+                    .model_for_proto_model(&*tract_graph(&proto).map_err(failed)?)
                     .map_err(failed)?
                     .into_optimized()
                     .map_err(failed)?
@@ -318,8 +332,9 @@ impl Network {
     }
 
     /// The network input of a frame: R, G, B (and T) as the reference preprocessing makes them:
-    /// 8-bit planes resized with Pillow's bilinear filter, thermal holes inpainted where the
-    /// architecture's reference does it, scaled to [0, 1].
+    /// 8-bit planes resized with Pillow's bilinear filter, thermal holes filled with OpenCV's
+    /// Navier-Stokes inpainting (radius 10) where the architecture's reference does it, scaled to
+    /// [0, 1].
     pub fn input_of(&self, frame: &FrameData) -> Result<Vec<f32>, NetworkError> {
         let rgb = frame.rgb.as_ref().ok_or(NetworkError::MissingInput("RGB"))?;
         let (h, w) = self.input_size;
@@ -334,7 +349,7 @@ impl Network {
             let mut p = preprocess::resize_bilinear_u8(&p, fw, fh, w, h);
             if c == 3 && self.input.inpaint_thermal {
                 let plane = Plane::from_pixels(w as u32, h as u32, p).ok_or(NetworkError::MissingInput("thermal"))?;
-                p = crate::thermal::inpaint_telea(&plane, 10).into_pixels();
+                p = crate::thermal::inpaint_ns(&plane, 10).into_pixels();
             }
             out.extend(p.iter().map(|&v| f32::from(v) / 255.0));
         }

@@ -168,7 +168,7 @@ pub fn ort_session(
     let fail = |e: ort::Error<ort::session::builder::SessionBuilder>| e.to_string();
     ort::session::Session::builder(env)
         .map_err(|e| e.to_string())?
-        .with_optimization_level(ort::session::builder::GraphOptimizationLevel::Level3)
+        .with_optimization_level(ort::session::builder::GraphOptimizationLevel::All)
         .map_err(fail)?
         .with_intra_threads(threads.max(1))
         .map_err(fail)?

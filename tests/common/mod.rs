@@ -27,6 +27,11 @@ pub fn fixture_json(name: &str) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(fixtures().join(name)).unwrap()).unwrap()
 }
 
+/// FNV-1a 64 of `bytes`, as the fixture scripts' `fnv1a`.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xCBF2_9CE4_8422_2325, |hash, &b| (hash ^ u64::from(b)).wrapping_mul(0x100_0000_01B3))
+}
+
 /// `uniform` of pstnet_reference.py: n values in [-1, 1) from an integer hash of (i, k).
 pub fn uniform(n: usize, k: usize) -> Vec<f64> {
     (0..n)
