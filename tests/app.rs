@@ -68,6 +68,10 @@ fn drag(h: &mut Harness<'_, WorkbenchApp>, points: &[Pos2]) {
 
 /// Drags through image pixels in the named pane.
 fn drag_image(h: &mut Harness<'_, WorkbenchApp>, pane: &str, points: &[(f32, f32)]) {
+    // Let the layout settle first: a key press just before (a tool that opens a side panel, a
+    // panel whose width follows its content) can move the pane in the next frames, and positions
+    // taken from the old rectangle would miss the pixels.
+    h.run_steps(2);
     let screen: Vec<Pos2> = points.iter().map(|&(x, y)| screen_of(h, pane, x, y)).collect();
     drag(h, &screen);
 }
@@ -88,6 +92,41 @@ fn clear_labels(h: &mut Harness<'_, WorkbenchApp>) {
     let (w, hgt) = s.labels().size();
     s.polygon(&[(0.0, 0.0), (w as f32, 0.0), (w as f32, hgt as f32), (0.0, hgt as f32)], 0, &rule);
     h.run_steps(2);
+}
+
+#[test]
+fn the_whole_frame_stays_in_view_when_the_panes_change_size_until_the_user_zooms() {
+    let f = fixture();
+    let mut h = harness(&f);
+    let (w, hgt) = h.state().workbench().unwrap().current().unwrap().labels().size();
+    let corners = [(0.0, 0.0), (w as f32 - 1.0, 0.0), (0.0, hgt as f32 - 1.0), (w as f32 - 1.0, hgt as f32 - 1.0)];
+    let all_visible = |h: &Harness<'_, WorkbenchApp>| {
+        let rect = h.get_by_label("RGB pane").rect().expand(1.0);
+        corners.iter().all(|&(x, y)| rect.contains(screen_of(h, "RGB pane", x, y)))
+    };
+    h.run_steps(2);
+    assert!(all_visible(&h), "fitted at start");
+    let wide = h.get_by_label("RGB pane").rect().width();
+    // A narrower window (or a side panel growing) shrinks the panes: the view follows.
+    h.set_size(Vec2::new(1000.0, 800.0));
+    h.run_steps(3);
+    assert!(h.get_by_label("RGB pane").rect().width() < wide * 0.8, "the panes shrank");
+    assert!(all_visible(&h), "refitted to the narrower pane");
+    // Once the user zooms, their view is kept when the panes change again.
+    let rect = h.get_by_label("RGB pane").rect();
+    h.hover_at(rect.center());
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: Vec2::new(0.0, 120.0),
+        phase: egui::TouchPhase::Move,
+        modifiers: Modifiers::NONE,
+        source: egui::MouseWheelSource::Wheel,
+    });
+    h.run_steps(5);
+    let zoomed = h.state().view();
+    h.set_size(Vec2::new(1600.0, 1000.0));
+    h.run_steps(3);
+    assert_eq!(h.state().view(), zoomed, "a view the user zoomed is not refitted");
 }
 
 #[test]

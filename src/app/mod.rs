@@ -79,6 +79,10 @@ pub struct WorkbenchApp {
     polygon: Vec<(f32, f32)>,
     view: ViewTransform,
     fit_pending: bool,
+    /// The pane size the view was last fitted to, while the user has not zoomed or panned since:
+    /// when that pane changes size (a side panel opens, the window is resized) the view is fitted
+    /// again, so the whole frame stays in sight.
+    fitted_to: Option<Vec2>,
     layers: Option<(usize, Layers)>,
     hover_in_image: Option<Vec2>,
     pointer: PointerState,
@@ -117,6 +121,7 @@ impl WorkbenchApp {
             polygon: Vec::new(),
             view: ViewTransform::default(),
             fit_pending: true,
+            fitted_to: None,
             layers: None,
             hover_in_image: None,
             pointer: PointerState::default(),
@@ -416,6 +421,7 @@ impl WorkbenchApp {
             Command::Fit => self.fit_pending = true,
             Command::ActualSize => {
                 self.view.zoom = 1.0;
+                self.fitted_to = None;
             }
             Command::ToggleOutline => self.settings.outline_only = !self.settings.outline_only,
             Command::ToggleThermalSource => {
@@ -992,11 +998,12 @@ impl WorkbenchApp {
             self.settings.panes[i] = content;
             pane_rects.push((rect, content));
         }
-        if self.fit_pending
-            && let Some((r, _)) = pane_rects.first()
+        if let Some((r, _)) = pane_rects.first()
+            && (self.fit_pending || self.fitted_to.is_some_and(|size| size != r.size()))
         {
             self.view = ViewTransform::fit(r.size(), image_size);
             self.fit_pending = false;
+            self.fitted_to = Some(r.size());
         }
         let mut hover = None;
         for (i, &(rect, content)) in pane_rects.iter().enumerate() {
@@ -1045,12 +1052,14 @@ impl WorkbenchApp {
             && let Some(pos) = latest
         {
             self.view.zoom_around(rect, pos, (scroll * 0.004).exp());
+            self.fitted_to = None;
         }
         // Pan: middle drag, or Space + primary drag.
         if response.dragged_by(egui::PointerButton::Middle)
             || (space && response.dragged_by(egui::PointerButton::Primary))
         {
             self.view.pan(response.drag_delta());
+            self.fitted_to = None;
             self.pointer.panning = true;
             return;
         }

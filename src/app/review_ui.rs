@@ -564,6 +564,7 @@ impl WorkbenchApp {
         }
         if let Some((x, y)) = go_to {
             self.view.center_in_image = Vec2::new(x, y);
+            self.fitted_to = None;
         }
         if let Some((id, status)) = change {
             self.set_issue(id, status);
