@@ -76,6 +76,18 @@ fn drag_image(h: &mut Harness<'_, WorkbenchApp>, pane: &str, points: &[(f32, f32
     drag(h, &screen);
 }
 
+/// One mouse-wheel step up (zoom in) with the pointer at `at`.
+fn wheel_zoom_in_at(h: &mut Harness<'_, WorkbenchApp>, at: Pos2) {
+    h.hover_at(at);
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: Vec2::new(0.0, 120.0),
+        phase: egui::TouchPhase::Move,
+        modifiers: Modifiers::NONE,
+        source: egui::MouseWheelSource::Wheel,
+    });
+}
+
 /// Clicks an image pixel in the named pane.
 fn click_image(h: &mut Harness<'_, WorkbenchApp>, pane: &str, x: f32, y: f32) {
     drag_image(h, pane, &[(x, y)]);
@@ -114,14 +126,7 @@ fn the_whole_frame_stays_in_view_when_the_panes_change_size_until_the_user_zooms
     assert!(all_visible(&h), "refitted to the narrower pane");
     // Once the user zooms, their view is kept when the panes change again.
     let rect = h.get_by_label("RGB pane").rect();
-    h.hover_at(rect.center());
-    h.event(egui::Event::MouseWheel {
-        unit: egui::MouseWheelUnit::Point,
-        delta: Vec2::new(0.0, 120.0),
-        phase: egui::TouchPhase::Move,
-        modifiers: Modifiers::NONE,
-        source: egui::MouseWheelSource::Wheel,
-    });
+    wheel_zoom_in_at(&mut h, rect.center());
     h.run_steps(5);
     let zoomed = h.state().view();
     h.set_size(Vec2::new(1600.0, 1000.0));
@@ -324,14 +329,7 @@ fn view_is_shared_and_wheel_zooms_around_the_cursor() {
     let anchor = rect.center() + Vec2::new(40.0, 20.0);
     let before = h.state().view();
     let under = before.image_from_screen(rect, anchor);
-    h.hover_at(anchor);
-    h.event(egui::Event::MouseWheel {
-        unit: egui::MouseWheelUnit::Point,
-        delta: Vec2::new(0.0, 120.0),
-        phase: egui::TouchPhase::Move,
-        modifiers: Modifiers::NONE,
-        source: egui::MouseWheelSource::Wheel,
-    });
+    wheel_zoom_in_at(&mut h, anchor);
     h.run_steps(20);
     let after = h.state().view();
     assert!(after.zoom > before.zoom * 1.2, "zoomed in: {} -> {}", before.zoom, after.zoom);

@@ -142,8 +142,8 @@ impl std::fmt::Debug for Network {
     }
 }
 
-/// The graph as tract runs it: linear `Resize`s become matrix products (`rewrite`), which needs
-/// the shapes tract infers for the original graph.
+/// The graph as tract runs it: linear align-corners `Resize`s rewritten (`rewrite`) into a matrix
+/// product and row gathers, which needs the shapes tract infers for the original graph.
 fn tract_graph(proto: &tract_onnx::pb::ModelProto) -> TractResult<std::borrow::Cow<'_, tract_onnx::pb::ModelProto>> {
     if !super::rewrite::has_rewritable_resizes(proto) {
         return Ok(std::borrow::Cow::Borrowed(proto));

@@ -128,9 +128,9 @@ pub fn has_rewritable_resizes(proto: &pb::ModelProto) -> bool {
 }
 
 /// Rewrites each 4-D `Resize` that is linear with `align_corners`, has constant sizes or scales,
-/// keeps batch and channels, and whose input shape `shape_of` (by tensor name) knows, as one or two
-/// a `MatMul` with a constant interpolation matrix along the width (`X @ Mw`) and, along the
-/// height, two row `Gather`s and a lerp (`x0 + (x1 - x0) * lambda`). Returns the graph and how
+/// keeps batch and channels, and whose input shape `shape_of` (by tensor name) knows, as a `MatMul`
+/// with a constant interpolation matrix along the width (`X @ Mw`) and, along the height, two row
+/// `Gather`s and a lerp (`x0 + (x1 - x0) * lambda`). Returns the graph and how
 /// many were rewritten.
 pub fn resizes_as_matmuls(
     proto: &pb::ModelProto,

@@ -277,6 +277,16 @@ mod tests {
     use crate::thermal::hole_count;
     use proptest::prelude::*;
 
+    /// Sets the pixels in `xs` x `ys` to 0 (a hole).
+    fn punch_hole(img: &mut Gray8, xs: std::ops::Range<u32>, ys: std::ops::Range<u32>) {
+        for y in ys {
+            for x in xs.clone() {
+                let i = img.index(x, y);
+                img.pixels_mut()[i] = 0;
+            }
+        }
+    }
+
     #[test]
     fn ns_fills_a_flat_region_with_its_value_and_keeps_known_pixels() {
         let mut img = Gray8::filled(30, 20, 90);
@@ -328,12 +338,7 @@ mod tests {
         let (w, h) = (40u32, 30u32);
         let halves: Vec<u8> = (0..w * h).map(|i| if i % w < 20 { 40 } else { 200 }).collect();
         let mut holed = Gray8::from_pixels(w, h, halves.clone()).unwrap();
-        for y in 10..19 {
-            for x in 5..14 {
-                let i = holed.index(x, y);
-                holed.pixels_mut()[i] = 0;
-            }
-        }
+        punch_hole(&mut holed, 5..14, 10..19);
         let filled = inpaint_telea(&holed, 3);
         assert_eq!(filled.pixels(), halves.as_slice());
     }
@@ -343,12 +348,7 @@ mod tests {
         let (w, h) = (40u32, 30u32);
         let ramp: Vec<u8> = (0..w * h).map(|i| (20 + 5 * (i % w)) as u8).collect();
         let mut holed = Gray8::from_pixels(w, h, ramp.clone()).unwrap();
-        for y in 10..19 {
-            for x in 15..24 {
-                let i = holed.index(x, y);
-                holed.pixels_mut()[i] = 0;
-            }
-        }
+        punch_hole(&mut holed, 15..24, 10..19);
         let filled = inpaint_telea(&holed, 10);
         assert_eq!(hole_count(&filled), 0);
         let mut total = 0i32;
