@@ -7,11 +7,11 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use rgbt_label::base::jobs::Cancel;
+use rgbt_label::base::raster;
 use rgbt_label::dataset::FrameData;
-use rgbt_label::jobs::Cancel;
-use rgbt_label::learn::{self, Classifier, FeatureConfig, ForestParams, Samples, features};
-use rgbt_label::raster;
-use rgbt_label::synth::synth_frame;
+use rgbt_label::dataset::synth::synth_frame;
+use rgbt_label::predict::forest::{self, Classifier, FeatureConfig, ForestParams, Samples, features};
 
 fn frame() -> (FrameData, &'static str) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/pst900");
@@ -59,10 +59,10 @@ fn learn(c: &mut Criterion) {
     eprintln!("pixel-classifier benchmarks on the {what}");
     let cancel = Cancel::new();
     let config = FeatureConfig::default();
-    let scribbles = learn::protocol_scribbles(&data.labels, 5, 0.02, 1);
+    let scribbles = forest::protocol_scribbles(&data.labels, 5, 0.02, 1);
     let (stack, quantizer) = features::compute(&data, &config, None, &cancel).unwrap();
     let mut samples = Samples::new(stack.features());
-    samples.add_map(&stack, &scribbles, 5, learn::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+    samples.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
     let params = ForestParams::default();
     let model = Classifier::train(config.clone(), quantizer.clone(), &samples, names(), 1, &params, &cancel).unwrap();
 
@@ -83,7 +83,7 @@ fn learn(c: &mut Criterion) {
         b.iter(|| {
             let (stack, q) = features::compute(&data, &config, None, &cancel).unwrap();
             let mut s = Samples::new(stack.features());
-            s.add_map(&stack, &scribbles, 5, learn::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+            s.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
             let m = Classifier::train(config.clone(), q, &s, names(), 1, &params, &cancel).unwrap();
             black_box(m.predict_stack(&stack, 1, &cancel).unwrap())
         })
@@ -91,7 +91,7 @@ fn learn(c: &mut Criterion) {
     g.bench_function("live update: train + preview (step 4)", |b| {
         b.iter(|| {
             let mut s = Samples::new(stack.features());
-            s.add_map(&stack, &scribbles, 5, learn::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+            s.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
             let m = Classifier::train(config.clone(), quantizer.clone(), &s, names(), 1, &params, &cancel).unwrap();
             black_box(m.predict_stack(&stack, 4, &cancel).unwrap())
         })
@@ -99,8 +99,12 @@ fn learn(c: &mut Criterion) {
     g.bench_function("wand costs (RGB+T)", |b| {
         b.iter(|| {
             black_box(
-                rgbt_label::assist::WandCosts::compute(&data, rgbt_label::assist::WandSource::RgbThermal, (640, 360))
-                    .unwrap(),
+                rgbt_label::edit::assist::WandCosts::compute(
+                    &data,
+                    rgbt_label::edit::assist::WandSource::RgbThermal,
+                    (640, 360),
+                )
+                .unwrap(),
             )
         })
     });

@@ -16,9 +16,9 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rgbt_label::model::checkpoint::normalise_keys;
-use rgbt_label::model::network::{Architecture, InputSpec, LoadOptions, Network};
-use rgbt_label::model::runtime::{self, BackendChoice};
+use rgbt_label::predict::network::checkpoint::normalise_keys;
+use rgbt_label::predict::network::runtime::{self, BackendChoice};
+use rgbt_label::predict::network::{Architecture, InputSpec, LoadOptions, Network};
 
 fn backends() -> Vec<(BackendChoice, &'static str)> {
     let mut out = vec![(BackendChoice::Tract, "tract")];
@@ -48,8 +48,8 @@ fn pstnet(c: &mut Criterion) {
     let rgb = normalise_keys(common::pstnet_state_dict("pstnet_rgb"));
     let fusion = normalise_keys(common::pstnet_state_dict("pstnet_fusion"));
     let graphs = [
-        ("pstnet-rgb", Architecture::PstnetRgb, rgbt_label::model::pstnet::build_rgb(&rgb).unwrap().0, 3),
-        ("pstnet", Architecture::Pstnet, rgbt_label::model::pstnet::build_fusion(&fusion).unwrap().0, 4),
+        ("pstnet-rgb", Architecture::PstnetRgb, rgbt_label::predict::network::pstnet::build_rgb(&rgb).unwrap().0, 3),
+        ("pstnet", Architecture::Pstnet, rgbt_label::predict::network::pstnet::build_fusion(&fusion).unwrap().0, 4),
     ];
     for (name, _, proto, _) in &graphs {
         write_baseline_graph(name, proto);

@@ -4,14 +4,14 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use rgbt_label::classes::ClassSet;
+use rgbt_label::base::classes::ClassSet;
+use rgbt_label::base::raster::{self, Plane};
 use rgbt_label::dataset::Dataset;
-use rgbt_label::overlay::{OverlayStyle, composite_labels, rgb_to_rgba};
-use rgbt_label::paint::{Gesture, PaintRule, PixelRect, brush_dab, flood_fill};
-use rgbt_label::raster::{self, Plane};
-use rgbt_label::session::{BrushParams, FrameSession};
-use rgbt_label::synth::{SynthOptions, generate, synth_frame};
-use rgbt_label::thermal::{Palette, ThermalStyle, percentile_window, render_gray16};
+use rgbt_label::dataset::synth::{SynthOptions, generate, synth_frame};
+use rgbt_label::edit::paint::{Gesture, PaintRule, PixelRect, brush_dab, flood_fill};
+use rgbt_label::edit::session::{BrushParams, FrameSession};
+use rgbt_label::render::overlay::{OverlayStyle, composite_labels, rgb_to_rgba};
+use rgbt_label::render::thermal::{Palette, ThermalStyle, percentile_window, render_gray16};
 
 const W: u32 = 1280;
 const H: u32 = 720;
@@ -49,7 +49,7 @@ fn painting(c: &mut Criterion) {
             height: H,
         });
         let brush =
-            BrushParams { radius: 16.0, class: 2, rule: rule.clone(), layer: rgbt_label::session::Layer::Labels };
+            BrushParams { radius: 16.0, class: 2, rule: rule.clone(), layer: rgbt_label::edit::session::Layer::Labels };
         b.iter_batched(
             || (FrameSession::new(0, data.clone()), base.clone()),
             |(mut s, mut out)| {

@@ -1,37 +1,32 @@
 #![warn(missing_docs)]
 //! rgbt-label: build and audit RGB-thermal semantic-segmentation datasets.
 //!
-//! Layers: the core modules below never import egui. [`app`] (feature `gui`) is a thin egui front
-//! end that reads core state and sends commands; [`cli`] drives the same core from the terminal.
-//! Errors are `thiserror` enums in the core, each naming the file involved; the app and CLI add
-//! context with `anyhow`.
+//! The folders are the layers, each using only those above it in this list:
+//!
+//! | layer | what lives there |
+//! |---|---|
+//! | [`base`] | pixel planes and PNG I/O, atomic writes, bounded binary reads, jobs, class sets |
+//! | [`dataset`] | layouts, the frame index, frame decoding, every path under a split, the cache, synth |
+//! | [`render`] | thermal display, hole filling, overlays |
+//! | [`edit`] | painting with exact undo, the frame session and workbench, assists |
+//! | [`workflow`] | states and transitions, review records, sidecars, leases, actions on a dataset, export |
+//! | [`eval`] | metrics, evaluation, prediction sets, statistics |
+//! | [`predict`] | predictions, accept, batch runs; the pixel forest and the networks |
+//! | [`cli`] | the terminal commands, calling the core |
+//! | `app` | the egui front end (feature `gui`): reads core state, sends core calls |
+//!
+//! The core (every layer but `cli` and `app`) never imports egui. Errors are `thiserror` enums in
+//! the core, each naming the file involved; the app and CLI add context with `anyhow`.
 
-pub mod assist;
-pub mod bytes;
-pub mod cache;
-pub mod classes;
-pub mod cli;
+pub mod base;
 pub mod dataset;
-pub mod evaluate;
-pub mod export;
-pub mod history;
-pub mod jobs;
-pub mod learn;
-pub mod lease;
-pub mod metrics;
-pub mod model;
-pub mod overlay;
-pub mod paint;
-pub mod predictions;
-pub mod prelabel;
-pub mod raster;
-pub mod review;
-pub mod session;
-pub mod settings;
-pub mod stats;
-pub mod synth;
-pub mod thermal;
+pub mod edit;
+pub mod eval;
+pub mod predict;
+pub mod render;
 pub mod workflow;
+
+pub mod cli;
 
 #[cfg(feature = "gui")]
 pub mod app;

@@ -10,8 +10,8 @@ use egui::{Key, Modifiers, Pos2, Vec2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use rgbt_label::app::WorkbenchApp;
-use rgbt_label::raster;
-use rgbt_label::synth::{SynthOptions, generate};
+use rgbt_label::base::raster;
+use rgbt_label::dataset::synth::{SynthOptions, generate};
 
 struct Fixture {
     _dir: tempfile::TempDir,
@@ -100,7 +100,7 @@ fn frame_label_file(_f: &Fixture, h: &Harness<'_, WorkbenchApp>, index: usize) -
 fn clear_labels(h: &mut Harness<'_, WorkbenchApp>) {
     // Start from an all-background frame so that painted pixels are unambiguous.
     let s = h.state_mut().workbench_mut().unwrap().current_mut().unwrap();
-    let rule = rgbt_label::paint::PaintRule::default();
+    let rule = rgbt_label::edit::paint::PaintRule::default();
     let (w, hgt) = s.labels().size();
     s.polygon(&[(0.0, 0.0), (w as f32, 0.0), (w as f32, hgt as f32), (0.0, hgt as f32)], 0, &rule);
     h.run_steps(2);
@@ -360,7 +360,7 @@ fn last_dataset_frame_and_view_settings_persist_between_runs() {
     assert_eq!(wb.dataset().root(), f.root.as_path());
     assert_eq!(wb.dataset().frames()[wb.current_index().unwrap()].name, frame);
     assert!(again.settings().outline_only);
-    assert_eq!(again.settings().thermal_source, rgbt_label::settings::ThermalSource::Raw16);
+    assert_eq!(again.settings().thermal_source, rgbt_label::app::settings::ThermalSource::Raw16);
 }
 
 #[test]
@@ -368,7 +368,7 @@ fn with_no_dataset_the_bundled_sample_opens() {
     let dir = tempfile::tempdir().unwrap();
     let app = WorkbenchApp::new(dir.path().join("settings.json"), None, None, None);
     let wb = app.workbench().expect("the sample opened");
-    assert_eq!(wb.dataset().root(), rgbt_label::cli::sample_dataset().unwrap().as_path());
+    assert_eq!(wb.dataset().root(), rgbt_label::dataset::synth::sample_dataset().unwrap().as_path());
     assert_eq!(wb.dataset().frames().len(), 4);
     assert_eq!(wb.dataset().warnings().len(), 0);
     assert!(wb.current().is_some(), "first frame decoded");
@@ -407,7 +407,7 @@ fn verifier_verifies_by_clicking_and_the_sidecar_records_it() {
     assert_eq!(state_of(&h), FrameState::Verified);
     let entry = h.state().workbench().unwrap().dataset().frames()[0].clone();
     let sidecar: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(rgbt_label::review::sidecar_path(&entry)).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(entry.sidecar_path()).unwrap()).unwrap();
     assert_eq!(sidecar["history"][0]["user"], "vera");
     assert_eq!(sidecar["history"][0]["action"], "verify");
     assert!(sidecar["history"][0]["label_hash"].as_str().unwrap().len() == 64);
@@ -438,7 +438,7 @@ fn reject_with_the_issue_tool_pins_the_issue_where_clicked() {
 fn next_task_gives_an_annotator_their_rejected_frame_first() {
     let f = fixture();
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
-    let req = |action, user, role, issues| rgbt_label::review::ActionRequest {
+    let req = |action, user, role, issues| rgbt_label::workflow::ops::ActionRequest {
         action,
         user,
         role,
@@ -447,13 +447,13 @@ fn next_task_gives_an_annotator_their_rejected_frame_first() {
         take_over_expired: false,
     };
     // ann submitted frame 2, ver rejected it; frame 1 has no label at all.
-    rgbt_label::review::act(&d, 2, req(Action::Start, "ann", Role::Annotator, vec![])).ok();
+    rgbt_label::workflow::ops::act(&d, 2, req(Action::Start, "ann", Role::Annotator, vec![])).ok();
     std::fs::remove_file(&d.frames()[1].label_path).unwrap();
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
-    let _ = std::fs::remove_file(rgbt_label::review::lease_path(&d.frames()[2]));
+    let _ = std::fs::remove_file(d.frames()[2].lease_path());
     let issue =
         (rgbt_label::workflow::IssueKind::Boundary, IssueRegion::Point { x: 1.0, y: 1.0 }, None, "edge".to_owned());
-    rgbt_label::review::act(&d, 2, req(Action::Reject, "ver", Role::Verifier, vec![issue])).unwrap();
+    rgbt_label::workflow::ops::act(&d, 2, req(Action::Reject, "ver", Role::Verifier, vec![issue])).unwrap();
     let mut h = harness_as(&f, "ann", Role::Annotator);
     h.key_press(Key::N);
     h.run_steps(2);
@@ -467,13 +467,17 @@ fn next_task_gives_an_annotator_their_rejected_frame_first() {
 fn a_frame_locked_by_someone_else_is_read_only() {
     let f = fixture();
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
-    let lease =
-        rgbt_label::lease::Lease { user: "bob".into(), host: "other-host".into(), pid: 1, expires_unix: u64::MAX / 2 };
-    let path = rgbt_label::review::lease_path(&d.frames()[0]);
+    let lease = rgbt_label::workflow::lease::Lease {
+        user: "bob".into(),
+        host: "other-host".into(),
+        pid: 1,
+        expires_unix: u64::MAX / 2,
+    };
+    let path = d.frames()[0].lease_path();
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     std::fs::write(&path, serde_json::to_string(&lease).unwrap()).unwrap();
     let mut h = harness_as(&f, "ann", Role::Annotator);
-    assert!(matches!(h.state().lock_state(), rgbt_label::app::review_ui::LockState::Held(l) if l.user == "bob"));
+    assert!(matches!(h.state().lock_state(), rgbt_label::app::review::LockState::Held(l) if l.user == "bob"));
     assert!(!h.state().can_edit());
     let before = h.state().workbench().unwrap().current().unwrap().labels().clone();
     h.key_press(Key::Num3);
@@ -519,7 +523,7 @@ fn store_predictions(f: &Fixture) {
         std::fs::create_dir_all(&dir).unwrap();
         raster::save_gray8(
             &dir.join(format!("{}.png", frame.name)),
-            &rgbt_label::raster::Plane::from_pixels(w, hgt, px).unwrap(),
+            &rgbt_label::base::raster::Plane::from_pixels(w, hgt, px).unwrap(),
         )
         .unwrap();
     }
@@ -555,10 +559,10 @@ fn model_review_sorts_worst_first_filters_by_confusion_cell_and_sends_back() {
     h.run_steps(1);
     h.drop_at(cell);
     h.run_steps(2);
-    assert_eq!(h.state().model_review().filter, rgbt_label::predictions::DiffFilter::Cell(0, class));
+    assert_eq!(h.state().model_review().filter, rgbt_label::eval::review::DiffFilter::Cell(0, class));
     let visible = h.state().visible_frames();
     assert!(!visible.contains(&0) && visible.contains(&2), "{visible:?}");
-    assert!(h.state().settings().panes.contains(&rgbt_label::settings::PaneContent::Errors));
+    assert!(h.state().settings().panes.contains(&rgbt_label::app::settings::PaneContent::Errors));
     // Set B: the labels themselves, loaded as a folder paired by name; A and B then agree on
     // frame 0 only.
     let perfect = f._dir.path().join("perfect");
@@ -673,13 +677,13 @@ fn scribbles_train_live_predict_accept_and_undo() {
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
     let split = d.frames()[0].split.clone();
     for frame in d.frames().iter().filter(|fr| fr.split == split) {
-        assert!(rgbt_label::prelabel::stored_paths(frame, "forest").0.exists(), "{}", frame.name);
+        assert!(frame.prediction_paths("forest").0.exists(), "{}", frame.name);
     }
     // The next undo takes back the last scribble, not the label.
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(2);
     let session = h.state().workbench().unwrap().current().unwrap();
-    assert_eq!(session.scribbles().get(ox, oy), Some(rgbt_label::learn::NOT_ANNOTATED));
+    assert_eq!(session.scribbles().get(ox, oy), Some(rgbt_label::predict::forest::NOT_ANNOTATED));
     assert_eq!(session.labels(), &cleared);
 }
 
@@ -691,7 +695,7 @@ fn wand_grows_in_thermal_previews_and_commits_with_enter() {
     clear_labels(&mut h);
     let object = largest_object_class(&truth);
     let (ox, oy) = deep_pixel(&truth, object, 3).unwrap();
-    h.state_mut().settings_mut().wand_source = rgbt_label::assist::WandSource::Thermal8;
+    h.state_mut().settings_mut().wand_source = rgbt_label::edit::assist::WandSource::Thermal8;
     h.state_mut().settings_mut().wand_tolerance = 10;
     h.key_press(Key::W);
     h.key_press(Key::Num3);
@@ -703,9 +707,12 @@ fn wand_grows_in_thermal_previews_and_commits_with_enter() {
     assert_eq!(before.get(ox, oy), Some(0), "nothing lands before Enter");
     // Expected region, computed by the core on the same frame.
     let data = h.state().workbench().unwrap().current().unwrap().data().clone();
-    let costs =
-        rgbt_label::assist::WandCosts::compute(&data, rgbt_label::assist::WandSource::Thermal8, (ox as u32, oy as u32))
-            .unwrap();
+    let costs = rgbt_label::edit::assist::WandCosts::compute(
+        &data,
+        rgbt_label::edit::assist::WandSource::Thermal8,
+        (ox as u32, oy as u32),
+    )
+    .unwrap();
     let region = costs.region(10);
     assert!(region.iter().filter(|&&r| r).count() > 20);
     h.key_press(Key::Enter);
@@ -765,26 +772,14 @@ fn thermal_range_picked_in_a_pane_limits_the_brush() {
 
 #[test]
 fn mfnet_from_its_checkpoint_predicts_the_frame_and_the_split_in_the_background() {
-    let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/mfnet");
-    if !real.is_dir() {
-        println!("skipped: ../shared/realdata is absent");
-        return;
-    }
+    let Some(real) = common::realdata("mfnet") else { return };
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("mf");
-    std::fs::create_dir_all(root.join("images")).unwrap();
-    let mut names = Vec::new();
-    for e in std::fs::read_dir(real.join("images")).unwrap() {
-        let p = e.unwrap().path();
-        std::fs::copy(&p, root.join("images").join(p.file_name().unwrap())).unwrap();
-        names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
-    }
-    names.sort();
-    std::fs::write(root.join("test.txt"), names.join("\n")).unwrap();
+    common::mfnet_dataset(&real, &root, false);
     let f = Fixture { root, config: dir.path().join("config/settings.json"), _dir: dir };
     let mut h = harness(&f);
     h.state_mut().load_network_from(
-        rgbt_label::model::network::Architecture::Mfnet,
+        rgbt_label::predict::network::Architecture::Mfnet,
         real.join("licence_unclear/MFNet_final_legacy.pth"),
     );
     h.state_mut().wait_for_learning();
@@ -803,11 +798,11 @@ fn mfnet_from_its_checkpoint_predicts_the_frame_and_the_split_in_the_background(
     h.key_press(Key::Q);
     h.run_steps(2);
     assert!(h.state().status().contains("mfnet"), "{}", h.state().status());
-    h.state_mut().apply_network_to_frames(rgbt_label::app::ApplyScope::Split);
+    h.state_mut().apply_network_to_frames(rgbt_label::predict::ApplyScope::Split);
     h.state_mut().wait_for_learning();
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
     for fr in d.frames() {
-        assert!(rgbt_label::prelabel::stored_paths(fr, "mfnet").0.exists(), "{}", fr.name);
+        assert!(fr.prediction_paths("mfnet").0.exists(), "{}", fr.name);
     }
 }
 
@@ -822,11 +817,11 @@ fn pstnet_rgb_stream_chosen_in_the_panel_predicts_the_frame_at_its_size() {
     h.get_by_label("Backend");
     {
         let learn = &mut h.state_mut().settings_mut().learn;
-        learn.network_architecture = rgbt_label::model::network::Architecture::PstnetRgb;
-        learn.network_backend = rgbt_label::model::runtime::BackendChoice::Tract;
+        learn.network_architecture = rgbt_label::predict::network::Architecture::PstnetRgb;
+        learn.network_backend = rgbt_label::predict::network::runtime::BackendChoice::Tract;
     }
     // A checkpoint of another architecture is refused with its name.
-    h.state_mut().load_network_from(rgbt_label::model::network::Architecture::Pstnet, weights.clone());
+    h.state_mut().load_network_from(rgbt_label::predict::network::Architecture::Pstnet, weights.clone());
     h.state_mut().wait_for_learning();
     h.run_steps(2);
     assert!(h.state().learn().network.is_none());
@@ -846,12 +841,12 @@ fn pstnet_rgb_stream_chosen_in_the_panel_predicts_the_frame_at_its_size() {
     assert_eq!(p.source, "pstnet-rgb");
     assert_eq!(p.prediction.labels.size(), (320, 180), "upsampled from 640x360 to the frame");
     // "to all frames" predicts every split into predictions/pstnet-rgb/.
-    h.state_mut().apply_network_to_frames(rgbt_label::app::ApplyScope::All);
+    h.state_mut().apply_network_to_frames(rgbt_label::predict::ApplyScope::All);
     h.state_mut().wait_for_learning();
     h.run_steps(2);
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
     assert!(d.frames().len() >= 3);
     for fr in d.frames() {
-        assert!(rgbt_label::prelabel::stored_paths(fr, "pstnet-rgb").0.exists(), "{}", fr.name);
+        assert!(fr.prediction_paths("pstnet-rgb").0.exists(), "{}", fr.name);
     }
 }

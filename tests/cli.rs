@@ -125,7 +125,7 @@ fn info_on_a_real_pst900_frame() {
     // The real thermal has 22 214 holes; the frame decodes with them intact.
     let d = rgbt_label::dataset::Dataset::open(&split).unwrap();
     let frame = d.load_frame(0).unwrap();
-    assert_eq!(rgbt_label::thermal::hole_count(frame.thermal.as_ref().unwrap()), 22_214);
+    assert_eq!(rgbt_label::render::thermal::hole_count(frame.thermal.as_ref().unwrap()), 22_214);
     assert!(frame.labels.pixels().iter().all(|&v| v <= 3));
 }
 
@@ -195,13 +195,13 @@ fn info_names_wrong_bit_depth_wrong_size_and_unknown_class_ids() {
     let (_d, ds) = bad_dataset();
     // 16-bit where 8-bit thermal belongs.
     let thermal = first_file(&ds.join("train/thermal"));
-    rgbt_label::raster::save_gray16(&thermal, &rgbt_label::raster::Plane::filled(64, 48, 1000)).unwrap();
+    rgbt_label::base::raster::save_gray16(&thermal, &rgbt_label::base::raster::Plane::filled(64, 48, 1000)).unwrap();
     // A label of the wrong size.
     let mut labels = walk(&ds.join("train/labels"));
     labels.sort();
-    rgbt_label::raster::save_gray8(&labels[1], &rgbt_label::raster::Plane::filled(32, 48, 0)).unwrap();
+    rgbt_label::base::raster::save_gray8(&labels[1], &rgbt_label::base::raster::Plane::filled(32, 48, 0)).unwrap();
     // A label with id 7 in a five-class dataset.
-    rgbt_label::raster::save_gray8(&labels[2], &rgbt_label::raster::Plane::filled(64, 48, 7)).unwrap();
+    rgbt_label::base::raster::save_gray8(&labels[2], &rgbt_label::base::raster::Plane::filled(64, 48, 7)).unwrap();
     let info = info_json(&ds, &["--decode"]);
     let problems: Vec<String> =
         info["problems"].as_array().unwrap().iter().map(|p| p.as_str().unwrap().to_owned()).collect();
@@ -267,13 +267,15 @@ fn missing_modality_is_listed_as_a_warning() {
 }
 
 #[test]
-fn headless_build_refuses_gui_politely_or_gui_build_validates_open() {
-    // `open` validates the dataset before any window appears.
+fn open_validates_the_dataset_before_any_window() {
+    // `open` (in the GUI build and the headless one alike) checks the folder first: a folder that
+    // is no dataset fails with the layout error, never a window or a "no GUI" message.
     let dir = tempfile::tempdir().unwrap();
     let out = run(&["open", dir.path().to_str().unwrap()]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("is not a PST900 or MFNet dataset"), "{err}");
+    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
 }
 
 fn workflow(ds: &Path, frame: &str, action: &str, user: &str, extra: &[&str]) -> Output {
@@ -336,7 +338,7 @@ fn workflow_status_and_export_end_to_end() {
 
     // Changing a verified label downgrades it, never silently.
     let label = ds.join(format!("train/labels/{}.png", names[0]));
-    rgbt_label::raster::save_gray8(&label, &rgbt_label::raster::Plane::filled(64, 48, 2)).unwrap();
+    rgbt_label::base::raster::save_gray8(&label, &rgbt_label::base::raster::Plane::filled(64, 48, 2)).unwrap();
     let s = status(&ds);
     assert_eq!(s["states"]["verified"], 1);
     assert_eq!(s["changed_after_verification"], 1);
@@ -402,16 +404,30 @@ fn killing_a_process_mid_write_never_leaves_a_broken_sidecar() {
     let sidecar = ds.join(format!("train/review/{name}.json"));
     let steps: [(&str, &str, &[&str]); 2] =
         [("reject", "ver", &["--issue", "boundary@3,3::edge"]), ("resubmit", "ann", &[])];
-    for i in 0..40u64 {
+    let args_of = |i: u64| {
         let (action, user, extra) = steps[(i % 2) as usize];
         let mut args = vec!["workflow", ds.to_str().unwrap(), name.as_str(), action, "--user", user];
         args.extend_from_slice(extra);
-        let mut child =
-            bin().args(&args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
-        // Vary the moment of the kill across the process's life.
-        std::thread::sleep(std::time::Duration::from_micros(500 + (i * 977) % 9000));
+        args
+    };
+    // One action run to the end measures a process's life, so the kills below span all of it.
+    let started = std::time::Instant::now();
+    ok(&run(&args_of(0)));
+    let life_us = started.elapsed().as_micros() as u64;
+    let mut finished = 1usize;
+    for i in 1..41u64 {
+        let mut child = bin()
+            .args(args_of(i))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // Kill moments spread over 0..1.5 lives: early, mid-write, and after the end.
+        std::thread::sleep(std::time::Duration::from_micros((i * 7919) % (life_us * 3 / 2 + 1)));
         let _ = child.kill();
-        let _ = child.wait();
+        if child.wait().unwrap().success() {
+            finished += 1;
+        }
         if sidecar.exists() {
             let text = fs::read_to_string(&sidecar).unwrap();
             let parsed: Result<Value, _> = serde_json::from_str(&text);
@@ -421,6 +437,13 @@ fn killing_a_process_mid_write_never_leaves_a_broken_sidecar() {
         // only after minutes, so clear it the way a user would after confirming.
         let _ = fs::remove_file(ds.join(format!("train/review/{name}.lock")));
     }
+    // The writes really happened: every action that finished is in the history (a killed one may
+    // be too, when it was killed after writing).
+    assert!(finished > 1, "no killed run finished its action ({life_us} us per action)");
+    let history: Value = serde_json::from_str(&fs::read_to_string(&sidecar).unwrap()).unwrap();
+    let recorded = history["history"].as_array().unwrap().len();
+    assert!(recorded >= finished, "{recorded} history entries for {finished} finished actions");
+    println!("{finished} of 41 actions finished, {recorded} recorded, none torn");
 }
 
 #[test]
@@ -484,10 +507,10 @@ fn eval_names_bad_files_and_skip_bad_goes_on() {
     let (p, g) = (dir.path().join("pred"), dir.path().join("gt"));
     fs::create_dir_all(&p).unwrap();
     fs::create_dir_all(&g).unwrap();
-    let plane = |v: u8| rgbt_label::raster::Plane::filled(8, 4, v);
+    let plane = |v: u8| rgbt_label::base::raster::Plane::filled(8, 4, v);
     for (name, pred, gt) in [("a", 1, 1), ("b", 2, 1), ("c", 9, 0)] {
-        rgbt_label::raster::save_gray8(&p.join(format!("{name}.png")), &plane(pred)).unwrap();
-        rgbt_label::raster::save_gray8(&g.join(format!("{name}.png")), &plane(gt)).unwrap();
+        rgbt_label::base::raster::save_gray8(&p.join(format!("{name}.png")), &plane(pred)).unwrap();
+        rgbt_label::base::raster::save_gray8(&g.join(format!("{name}.png")), &plane(gt)).unwrap();
     }
     let out = run(&["eval", "--pred", p.to_str().unwrap(), "--gt", g.to_str().unwrap()]);
     assert!(!out.status.success());
@@ -551,11 +574,11 @@ fn eval_of_a_stored_prediction_set_and_shape_mismatch() {
     // A perfect set stored at half resolution, as PSTNet predicts at 640x360 for 1280x720 labels.
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
     for f in d.frames() {
-        let labels = rgbt_label::raster::read_gray8(&f.label_path).unwrap();
-        let small = rgbt_label::metrics::resize_nearest(&labels, 32, 24);
+        let labels = rgbt_label::base::raster::read_gray8(&f.label_path).unwrap();
+        let small = rgbt_label::eval::metrics::resize_nearest(&labels, 32, 24);
         let out = f.label_path.parent().unwrap().parent().unwrap().join("predictions/half");
         fs::create_dir_all(&out).unwrap();
-        rgbt_label::raster::save_gray8(&out.join(format!("{}.png", f.name)), &small).unwrap();
+        rgbt_label::base::raster::save_gray8(&out.join(format!("{}.png", f.name)), &small).unwrap();
     }
     let out = run(&["eval", ds.to_str().unwrap(), "--pred-set", "half", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -571,7 +594,7 @@ fn eval_of_a_stored_prediction_set_and_shape_mismatch() {
         .parent()
         .unwrap()
         .join(format!("predictions/half/{}.png", d.frames()[0].name));
-    rgbt_label::raster::save_gray8(&victim, &rgbt_label::raster::Plane::filled(30, 30, 0)).unwrap();
+    rgbt_label::base::raster::save_gray8(&victim, &rgbt_label::base::raster::Plane::filled(30, 30, 0)).unwrap();
     let out = run(&["eval", ds.to_str().unwrap(), "--pred-set", "half"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
@@ -608,7 +631,7 @@ fn learn_on_five_labelled_frames_prelabel_the_rest_resume_shard_and_infer() {
     assert!(msg.contains("15 frames predicted, 0 already done"), "{msg}");
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
     for f in d.frames() {
-        let (pred, conf) = rgbt_label::prelabel::stored_paths(f, "five");
+        let (pred, conf) = f.prediction_paths("five");
         assert_eq!(pred.exists(), rest.contains(&f.name), "{}", f.name);
         assert_eq!(conf.exists(), rest.contains(&f.name));
     }
@@ -654,10 +677,10 @@ fn learn_on_five_labelled_frames_prelabel_the_rest_resume_shard_and_infer() {
         "--out",
         out_png.to_str().unwrap(),
     ]));
-    let stored = rgbt_label::prelabel::stored_paths(f, "five").0;
+    let stored = f.prediction_paths("five").0;
     assert_eq!(
-        rgbt_label::raster::read_labels(&out_png, 4).unwrap(),
-        rgbt_label::raster::read_labels(&stored, 4).unwrap()
+        rgbt_label::base::raster::read_labels(&out_png, 4).unwrap(),
+        rgbt_label::base::raster::read_labels(&stored, 4).unwrap()
     );
 }
 
@@ -694,17 +717,17 @@ fn learn_prelabel_and_infer_fail_clearly_on_bad_input() {
     // A scribble folder with a wrong-size image and one with an id outside the class set.
     let scribbles = dir.path().join("scribbles");
     fs::create_dir_all(&scribbles).unwrap();
-    let small = rgbt_label::raster::Labels::filled(10, 10, 255);
-    rgbt_label::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &small).unwrap();
+    let small = rgbt_label::base::raster::Labels::filled(10, 10, 255);
+    rgbt_label::base::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &small).unwrap();
     let model = dir.path().join("m.rgbtrf");
     let m = model.to_str().unwrap();
     fails_naming(&run(&["learn", s, "--scribbles", scribbles.to_str().unwrap(), "--out", m]), "10x10");
-    let mut one_class = rgbt_label::raster::Labels::filled(96, 64, 255);
+    let mut one_class = rgbt_label::base::raster::Labels::filled(96, 64, 255);
     one_class.pixels_mut()[10] = 1;
-    rgbt_label::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &one_class).unwrap();
+    rgbt_label::base::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &one_class).unwrap();
     fails_naming(&run(&["learn", s, "--scribbles", scribbles.to_str().unwrap(), "--out", m]), "two classes");
     one_class.pixels_mut()[11] = 9;
-    rgbt_label::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &one_class).unwrap();
+    rgbt_label::base::raster::save_labels(&scribbles.join(format!("{}.png", names[0])), &one_class).unwrap();
     fails_naming(&run(&["learn", s, "--scribbles", scribbles.to_str().unwrap(), "--out", m]), "holds 9");
     fails_naming(&run(&["learn", s, "--scribbles", "nowhere", "--out", m]), "nowhere");
     assert!(!model.exists(), "no model file after failures");
@@ -743,18 +766,7 @@ fn mfnet_prelabel_infer_and_export_onnx_on_the_real_frames() {
     let Some(real) = realdata() else { return };
     let dir = tempfile::tempdir().unwrap();
     let ds = dir.path().join("mf");
-    fs::create_dir_all(ds.join("images")).unwrap();
-    fs::create_dir_all(ds.join("labels")).unwrap();
-    let mut names = Vec::new();
-    for e in fs::read_dir(real.join("mfnet/images")).unwrap() {
-        let p = e.unwrap().path();
-        let name = p.file_name().unwrap().to_owned();
-        fs::copy(&p, ds.join("images").join(&name)).unwrap();
-        fs::copy(real.join("mfnet/labels").join(&name), ds.join("labels").join(&name)).unwrap();
-        names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
-    }
-    names.sort();
-    fs::write(ds.join("test.txt"), names.join("\n")).unwrap();
+    let names = common::mfnet_dataset(&real.join("mfnet"), &ds, true);
     let weights = real.join("mfnet/licence_unclear/MFNet_final_legacy.pth");
     let (s, w) = (ds.to_str().unwrap(), weights.to_str().unwrap());
     let msg = ok(&run(&["prelabel", s, "--arch", "mfnet", "--weights", w, "--name", "mfnet"]));
@@ -782,16 +794,12 @@ fn mfnet_prelabel_infer_and_export_onnx_on_the_real_frames() {
     ]));
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/fixtures/mfnet_argmax_{}.png", names[0]));
     assert_eq!(
-        rgbt_label::raster::read_labels(&pred, 8).unwrap(),
-        rgbt_label::raster::read_labels(&fixture, 8).unwrap()
+        rgbt_label::base::raster::read_labels(&pred, 8).unwrap(),
+        rgbt_label::base::raster::read_labels(&fixture, 8).unwrap()
     );
-    let bytes = fs::read(&npy).unwrap();
-    assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"));
-    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-    let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap();
+    let (header, values) = common::read_npy(&npy);
     assert!(header.contains("'descr': '<f4'") && header.contains("'shape': (9, 480, 640)"), "{header}");
-    assert_eq!((10 + header_len) % 64, 0);
-    assert_eq!(bytes.len(), 10 + header_len + 9 * 480 * 640 * 4);
+    assert_eq!(values.len(), 9 * 480 * 640);
     // export-onnx writes a graph tract can load again.
     let onnx = dir.path().join("mfnet.onnx");
     let msg = ok(&run(&["export-onnx", "--arch", "mfnet", "--weights", w, "--out", onnx.to_str().unwrap()]));
@@ -818,8 +826,8 @@ fn mfnet_prelabel_infer_and_export_onnx_on_the_real_frames() {
         "does not exist",
     );
     let rgb_only = dir.path().join("rgb.png");
-    let (rgb, _) = rgbt_label::raster::read_rgbt(&image).unwrap();
-    rgbt_label::raster::save_rgb8(&rgb_only, &rgb).unwrap();
+    let (rgb, _) = rgbt_label::base::raster::read_rgbt(&image).unwrap();
+    rgbt_label::base::raster::save_rgb8(&rgb_only, &rgb).unwrap();
     fails_naming(
         &run(&[
             "infer",
@@ -834,16 +842,6 @@ fn mfnet_prelabel_infer_and_export_onnx_on_the_real_frames() {
         ]),
         "thermal",
     );
-}
-
-/// Reads a float32 .npy file written by `infer --logits`: (shape, values).
-fn read_npy(path: &Path) -> (String, Vec<f32>) {
-    let bytes = fs::read(path).unwrap();
-    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-    let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap().to_owned();
-    let values =
-        bytes[10 + header_len..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-    (header, values)
 }
 
 #[test]
@@ -861,20 +859,15 @@ fn pstnet_infer_export_onnx_and_prelabel_from_a_dataparallel_checkpoint() {
     let msg = ok(&run(&[&args[..], &["--logits", npy.to_str().unwrap(), "--backend", "tract"]].concat()));
     assert!(msg.contains("backend tract") && msg.contains("input 4x360x640"), "{msg}");
     // Same logits as PyTorch at the fixture's positions, same argmax map.
-    let (header, logits) = read_npy(&npy);
+    let (header, logits) = common::read_npy(&npy);
     assert!(header.contains("'shape': (5, 360, 640)"), "{header}");
     let expected = common::fixture_json("pstnet_parity.json");
     let expected = &expected["pstnet_fusion"];
-    let mut worst = 0f32;
-    for (pos, want) in expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap()) {
-        let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
-        for (c, v) in want.as_array().unwrap().iter().enumerate() {
-            worst = worst.max((logits[c * 360 * 640 + y * 640 + x] - v.as_f64().unwrap() as f32).abs());
-        }
-    }
+    let worst = common::max_logit_difference(&logits, (360, 640), expected);
     assert!(worst <= 1e-3, "logits differ from PyTorch by {worst}");
-    let reference = rgbt_label::raster::read_labels(&common::fixtures().join("pstnet_fusion_argmax.png"), 255).unwrap();
-    let ours = rgbt_label::raster::read_labels(&pred, 255).unwrap();
+    let reference =
+        rgbt_label::base::raster::read_labels(&common::fixtures().join("pstnet_fusion_argmax.png"), 255).unwrap();
+    let ours = rgbt_label::base::raster::read_labels(&pred, 255).unwrap();
     let agree = ours.pixels().iter().zip(reference.pixels()).filter(|(a, b)| a == b).count();
     assert!(agree as f64 / reference.pixels().len() as f64 >= 0.9999, "{agree} pixels agree");
 
@@ -886,7 +879,7 @@ fn pstnet_infer_export_onnx_and_prelabel_from_a_dataparallel_checkpoint() {
     let args2 = ["infer", "--arch", "onnx", "--weights", onnx.to_str().unwrap(), "--rgb", r, "--thermal", t];
     let msg = ok(&run(&[&args2[..], &["--out", pred2.to_str().unwrap(), "--backend", "tract"]].concat()));
     assert!(msg.contains("onnx loaded") && msg.contains("5 classes"), "{msg}");
-    assert_eq!(rgbt_label::raster::read_labels(&pred2, 255).unwrap(), ours);
+    assert_eq!(rgbt_label::base::raster::read_labels(&pred2, 255).unwrap(), ours);
 
     // Wrong architecture for the file, an RGB-only network given thermal, a missing native library,
     // a corrupt ONNX file: clear errors, no panic.
@@ -918,8 +911,8 @@ fn pstnet_infer_export_onnx_and_prelabel_from_a_dataparallel_checkpoint() {
     assert!(msg.contains("2 frames predicted"), "{msg}");
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
     for f in d.frames() {
-        let (labels, confidence) = rgbt_label::prelabel::stored_paths(f, "rgb");
-        assert_eq!(rgbt_label::raster::read_labels(&labels, 255).unwrap().size(), (1280, 720));
+        let (labels, confidence) = f.prediction_paths("rgb");
+        assert_eq!(rgbt_label::base::raster::read_labels(&labels, 255).unwrap().size(), (1280, 720));
         assert!(confidence.exists(), "{}", confidence.display());
     }
 }

@@ -3,11 +3,11 @@
 
 use std::path::PathBuf;
 
+use rgbt_label::base::jobs::Cancel;
+use rgbt_label::base::raster::{self, Labels};
 use rgbt_label::dataset::FrameData;
-use rgbt_label::jobs::Cancel;
-use rgbt_label::learn::{self, Classifier, FeatureConfig, ForestParams, Modalities, Samples, features};
-use rgbt_label::metrics::{Confusion, Convention};
-use rgbt_label::raster::{self, Labels};
+use rgbt_label::eval::metrics::{Confusion, Convention};
+use rgbt_label::predict::forest::{self, Classifier, FeatureConfig, ForestParams, Modalities, Samples, features};
 
 mod common;
 
@@ -29,7 +29,7 @@ fn train_and_predict(frame: &FrameData, scribbles: &Labels, modalities: Modaliti
     let config = FeatureConfig { modalities, ..FeatureConfig::default() };
     let (stack, q) = features::compute(frame, &config, None, &cancel).unwrap();
     let mut samples = Samples::new(stack.features());
-    samples.add_map(&stack, scribbles, 5, learn::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+    samples.add_map(&stack, scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
     let names = (0..5).map(|i| i.to_string()).collect();
     let model = Classifier::train(config, q, &samples, names, 1, &ForestParams::default(), &cancel).unwrap();
     model.predict_stack(&stack, 1, &cancel).unwrap().labels
@@ -53,8 +53,8 @@ fn real_pst900_frame_from_two_percent_scribbles() {
     };
     let mut results = Vec::new();
     for seed in 1..=3 {
-        let scribbles = learn::protocol_scribbles(&labels, 5, 0.02, seed);
-        let annotated = scribbles.pixels().iter().filter(|&&v| v != learn::NOT_ANNOTATED).count();
+        let scribbles = forest::protocol_scribbles(&labels, 5, 0.02, seed);
+        let annotated = scribbles.pixels().iter().filter(|&&v| v != forest::NOT_ANNOTATED).count();
         assert!(annotated as f64 <= 0.02 * (w * h) as f64);
         let both = miou(&labels, &train_and_predict(&frame, &scribbles, Modalities::Both), 5);
         let rgb = miou(&labels, &train_and_predict(&frame, &scribbles, Modalities::Rgb), 5);

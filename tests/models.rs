@@ -8,10 +8,10 @@
 mod common;
 
 use common::{fixture_json, fixtures};
+use rgbt_label::base::raster;
 use rgbt_label::dataset::FrameData;
-use rgbt_label::model::network::{Architecture, InputSpec, LoadOptions, Network};
-use rgbt_label::model::runtime::{self, BackendChoice};
-use rgbt_label::raster;
+use rgbt_label::predict::network::runtime::{self, BackendChoice};
+use rgbt_label::predict::network::{Architecture, InputSpec, LoadOptions, Network};
 use serde_json::Value;
 
 fn realdata() -> Option<std::path::PathBuf> {
@@ -31,13 +31,7 @@ fn backends() -> Vec<LoadOptions> {
 /// Largest |logit difference| at the fixture's positions, and the argmax agreement with its PNG.
 fn compare(logits: &[f32], size: (usize, usize), expected: &Value, argmax_png: &std::path::Path) -> (f32, f64) {
     let (h, w) = size;
-    let mut worst = 0f32;
-    for (pos, want) in expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap()) {
-        let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
-        for (c, v) in want.as_array().unwrap().iter().enumerate() {
-            worst = worst.max((logits[c * h * w + y * w + x] - v.as_f64().unwrap() as f32).abs());
-        }
-    }
+    let worst = common::max_logit_difference(logits, size, expected);
     let classes = logits.len() / (h * w);
     let reference = raster::read_labels(argmax_png, 255).unwrap();
     let agree = (0..h * w)
@@ -70,17 +64,7 @@ fn mfnet_matches_pytorch_on_the_real_frames() {
                 height: h,
             };
             let logits = net.run(net.input_of(&frame).unwrap()).unwrap();
-            let (nh, nw) = net.input_size;
-            let mut worst = 0f32;
-            for (pos, want) in
-                expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap())
-            {
-                let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
-                for (c, v) in want.as_array().unwrap().iter().enumerate() {
-                    let got = logits[c * nh * nw + y * nw + x];
-                    worst = worst.max((got - v.as_f64().unwrap() as f32).abs());
-                }
-            }
+            let worst = common::max_logit_difference(&logits, net.input_size, expected);
             let reference = raster::read_labels(&fixtures().join(format!("mfnet_argmax_{name}")), 8).unwrap();
             let prediction = net.predict(&frame).unwrap();
             let agree = prediction.labels.pixels().iter().zip(reference.pixels()).filter(|(a, b)| a == b).count();
@@ -96,7 +80,7 @@ fn mfnet_matches_pytorch_on_the_real_frames() {
 #[test]
 fn a_state_dict_with_a_wrong_shape_or_extra_key_is_refused_listing_them() {
     let Some(real) = realdata() else { return };
-    use rgbt_label::model::checkpoint;
+    use rgbt_label::predict::network::checkpoint;
     let mut dict =
         checkpoint::normalise_keys(checkpoint::read(&real.join("licence_unclear/MFNet_final_legacy.pth")).unwrap());
     let t = dict.tensors.get_mut("conv1_rgb.conv.weight").unwrap();
@@ -106,7 +90,7 @@ fn a_state_dict_with_a_wrong_shape_or_extra_key_is_refused_listing_them() {
     dict.tensors.insert("extra.weight".into(), extra);
     dict.order.retain(|k| k != "conv5_inf.conv3_right.bn.bias");
     dict.tensors.remove("conv5_inf.conv3_right.bn.bias");
-    let err = rgbt_label::model::mfnet::build(&dict).unwrap_err();
+    let err = rgbt_label::predict::network::mfnet::build(&dict).unwrap_err();
     assert!(err.contains("missing (1): conv5_inf.conv3_right.bn.bias [18]"), "{err}");
     assert!(err.contains("conv1_rgb.conv.weight: file [16, 3, 1, 9], model [16, 3, 3, 3]"), "{err}");
     assert!(err.contains("unexpected (1): extra.weight [2]"), "{err}");
@@ -128,10 +112,10 @@ fn formula_input(channels: usize) -> Vec<f32> {
 }
 
 fn pstnet_parity(which: &str, architecture: Architecture) {
-    let dict = rgbt_label::model::checkpoint::normalise_keys(common::pstnet_state_dict(which));
+    let dict = rgbt_label::predict::network::checkpoint::normalise_keys(common::pstnet_state_dict(which));
     let (proto, channels) = match architecture {
-        Architecture::PstnetRgb => (rgbt_label::model::pstnet::build_rgb(&dict).unwrap().0, 3),
-        _ => (rgbt_label::model::pstnet::build_fusion(&dict).unwrap().0, 4),
+        Architecture::PstnetRgb => (rgbt_label::predict::network::pstnet::build_rgb(&dict).unwrap().0, 3),
+        _ => (rgbt_label::predict::network::pstnet::build_fusion(&dict).unwrap().0, 4),
     };
     let expected = &fixture_json("pstnet_parity.json")[which];
     let input = InputSpec { channels, size: (360, 640), inpaint_thermal: channels == 4 };
@@ -164,13 +148,13 @@ fn pstnet_rgbt_matches_pytorch() {
 
 #[test]
 fn pstnet_checkpoints_name_the_other_architecture() {
-    let rgb = rgbt_label::model::checkpoint::normalise_keys(common::pstnet_state_dict("pstnet_rgb"));
-    let err = rgbt_label::model::pstnet::build_fusion(&rgb).unwrap_err();
+    let rgb = rgbt_label::predict::network::checkpoint::normalise_keys(common::pstnet_state_dict("pstnet_rgb"));
+    let err = rgbt_label::predict::network::pstnet::build_fusion(&rgb).unwrap_err();
     assert!(err.contains("output_conv.1.weight is missing") && err.contains("pstnet-rgb"), "{err}");
-    let fusion = rgbt_label::model::checkpoint::normalise_keys(common::pstnet_state_dict("pstnet_fusion"));
-    let err = rgbt_label::model::pstnet::build_rgb(&fusion).unwrap_err();
+    let fusion = rgbt_label::predict::network::checkpoint::normalise_keys(common::pstnet_state_dict("pstnet_fusion"));
+    let err = rgbt_label::predict::network::pstnet::build_rgb(&fusion).unwrap_err();
     assert!(err.contains("conv_last.weight is missing") && err.contains("--arch pstnet"), "{err}");
-    let err = rgbt_label::model::mfnet::build(&fusion).unwrap_err();
+    let err = rgbt_label::predict::network::mfnet::build(&fusion).unwrap_err();
     assert!(err.contains("decode1.conv.weight"), "{err}");
 }
 
@@ -182,7 +166,7 @@ fn pillow_bilinear_resize_is_reproduced_exactly() {
     for (size, want) in expected.as_object().unwrap() {
         let (w, h) = size.split_once('x').unwrap();
         let (w, h): (usize, usize) = (w.parse().unwrap(), h.parse().unwrap());
-        let got = rgbt_label::model::preprocess::resize_bilinear_u8(red, 1280, 720, w, h);
+        let got = rgbt_label::predict::network::preprocess::resize_bilinear_u8(red, 1280, 720, w, h);
         let first: Vec<u64> = got[..16].iter().map(|&v| u64::from(v)).collect();
         let want_first: Vec<u64> = want["first_row"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
         assert_eq!(first, want_first, "{size}: first row");
@@ -206,8 +190,8 @@ fn thermal_holes_are_inpainted_close_to_opencv_telea_on_the_real_frame() {
             .collect();
         diffs.iter().sum::<f64>() / diffs.len() as f64
     };
-    let ours = error(&rgbt_label::thermal::inpaint_telea(&holes, 10));
-    let display = error(&rgbt_label::thermal::fill_holes_for_display(&holes));
+    let ours = error(&rgbt_label::render::inpaint::inpaint_telea(&holes, 10));
+    let display = error(&rgbt_label::render::thermal::fill_holes_for_display(&holes));
     println!("mean |error| over the 22 214 hole pixels: Telea {ours:.2}, display fill {display:.2} (8-bit levels)");
     // OpenCV 5.1's own Telea differs from this golden file by 3.72 levels (another version made it).
     assert!(ours < 6.0, "Telea fill differs from OpenCV's by {ours:.2} levels on average");
@@ -240,7 +224,7 @@ fn assert_like_opencv(filled: &raster::Gray8, want: &Value, what: &str) {
     let got_row: Vec<u64> = (0..i64::from(filled.width())).map(|x| u64::from(filled.get(x, row).unwrap())).collect();
     let want_row: Vec<u64> = want["values"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
     assert_eq!(got_row, want_row, "{what}: row {row}");
-    assert_eq!(rgbt_label::thermal::hole_count(filled) as u64, want["holes_after"].as_u64().unwrap(), "{what}");
+    assert_eq!(rgbt_label::render::thermal::hole_count(filled) as u64, want["holes_after"].as_u64().unwrap(), "{what}");
     assert_eq!(
         format!("{:016x}", common::fnv1a(filled.pixels())),
         want["fnv1a"].as_str().unwrap(),
@@ -254,8 +238,8 @@ fn navier_stokes_inpainting_matches_opencv_on_a_generated_image() {
     let holes = synthetic_holes();
     for radius in [3u32, 10] {
         let want = &expected["synthetic"][radius.to_string()];
-        assert_eq!(rgbt_label::thermal::hole_count(&holes) as u64, want["holes_before"].as_u64().unwrap());
-        let filled = rgbt_label::thermal::inpaint_ns(&holes, radius);
+        assert_eq!(rgbt_label::render::thermal::hole_count(&holes) as u64, want["holes_before"].as_u64().unwrap());
+        let filled = rgbt_label::render::inpaint::inpaint_ns(&holes, radius);
         assert_like_opencv(&filled, want, &format!("radius {radius}"));
         // Known pixels are never changed.
         for (a, b) in holes.pixels().iter().zip(filled.pixels()) {
@@ -269,9 +253,9 @@ fn navier_stokes_inpainting_matches_opencv_on_the_real_frame_at_network_size() {
     // The reference PSTNet preprocessing: Pillow BILINEAR to 640 x 360, then cv2.inpaint NS, radius 10.
     let Some(dir) = common::realdata("pst900") else { return };
     let holes = raster::read_gray8(&dir.join("test140_thermal8_holes.png")).unwrap();
-    let small = rgbt_label::model::preprocess::resize_bilinear_u8(holes.pixels(), 1280, 720, 640, 360);
+    let small = rgbt_label::predict::network::preprocess::resize_bilinear_u8(holes.pixels(), 1280, 720, 640, 360);
     let small = raster::Gray8::from_pixels(640, 360, small).unwrap();
     let want = &fixture_json("inpaint_ns.json")["test140_640x360"];
-    assert_eq!(rgbt_label::thermal::hole_count(&small) as u64, want["holes_before"].as_u64().unwrap());
-    assert_like_opencv(&rgbt_label::thermal::inpaint_ns(&small, 10), want, "test140 at 640x360");
+    assert_eq!(rgbt_label::render::thermal::hole_count(&small) as u64, want["holes_before"].as_u64().unwrap());
+    assert_like_opencv(&rgbt_label::render::inpaint::inpaint_ns(&small, 10), want, "test140 at 640x360");
 }

@@ -47,9 +47,9 @@ fn window_comes_up_under_xvfb() {
     }
     let dir = tempfile::tempdir().unwrap();
     let dataset = dir.path().join("window-ds");
-    rgbt_label::synth::generate(
+    rgbt_label::dataset::synth::generate(
         &dataset,
-        &rgbt_label::synth::SynthOptions { frames: 2, width: 640, height: 360, seed: 3 },
+        &rgbt_label::dataset::synth::SynthOptions { frames: 2, width: 640, height: 360, seed: 3 },
     )
     .unwrap();
     // `-displayfd` makes Xvfb pick a free display itself and print its number: no race with other
@@ -118,20 +118,26 @@ fn window_comes_up_under_xvfb() {
         std::thread::sleep(Duration::from_millis(300));
     }
     assert!(title.contains("rgbt-label — window-ds — "), "{title}");
-    // Give the renderer a few frames, then look at the screen.
-    std::thread::sleep(Duration::from_secs(3));
-    let status = Command::new("import")
-        .args(["-window", "root", shot.to_str().unwrap()])
-        .env("DISPLAY", &display)
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let img = image::open(&shot).unwrap().to_rgb8();
-    let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
-    colours.sort_unstable();
-    colours.dedup();
-    assert!(colours.len() > 500, "screenshot looks blank: {} distinct colours ({})", colours.len(), shot.display());
-    // The thermal pane uses the ironbow palette: bright orange pixels must be on screen.
-    let orange = img.pixels().filter(|p| p.0[0] > 200 && p.0[1] > 80 && p.0[1] < 200 && p.0[2] < 60).count();
+    // Poll the screen until the panes are drawn (bounded): a loaded machine may need a few frames.
+    let drawn_by = Instant::now() + Duration::from_secs(60);
+    let (colours, orange) = loop {
+        let status = Command::new("import")
+            .args(["-window", "root", shot.to_str().unwrap()])
+            .env("DISPLAY", &display)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let img = image::open(&shot).unwrap().to_rgb8();
+        let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+        colours.sort_unstable();
+        colours.dedup();
+        // The thermal pane uses the ironbow palette: bright orange pixels must be on screen.
+        let orange = img.pixels().filter(|p| p.0[0] > 200 && p.0[1] > 80 && p.0[1] < 200 && p.0[2] < 60).count();
+        if (colours.len() > 500 && orange > 1000) || Instant::now() > drawn_by {
+            break (colours.len(), orange);
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    };
+    assert!(colours > 500, "screenshot looks blank: {colours} distinct colours ({})", shot.display());
     assert!(orange > 1000, "no thermal pane visible ({orange} orange pixels)");
 }

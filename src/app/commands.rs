@@ -14,16 +14,10 @@ pub enum Command {
     Undo,
     /// Redo.
     Redo,
-    /// Redo (alternative shortcut).
-    RedoAlt,
     /// Previous frame.
     PrevFrame,
-    /// Previous frame (arrow key).
-    PrevFrameArrow,
     /// Next frame.
     NextFrame,
-    /// Next frame (arrow key).
-    NextFrameArrow,
     /// First frame in the list.
     FirstFrame,
     /// Last frame in the list.
@@ -96,16 +90,13 @@ pub enum Command {
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 43] = [
+    pub const ALL: [Command; 40] = [
         Command::Open,
         Command::Save,
         Command::Undo,
         Command::Redo,
-        Command::RedoAlt,
         Command::PrevFrame,
-        Command::PrevFrameArrow,
         Command::NextFrame,
-        Command::NextFrameArrow,
         Command::FirstFrame,
         Command::LastFrame,
         Command::Brush,
@@ -148,9 +139,9 @@ impl Command {
             Command::Open => "Open dataset…",
             Command::Save => "Save",
             Command::Undo => "Undo",
-            Command::Redo | Command::RedoAlt => "Redo",
-            Command::PrevFrame | Command::PrevFrameArrow => "Previous frame",
-            Command::NextFrame | Command::NextFrameArrow => "Next frame",
+            Command::Redo => "Redo",
+            Command::PrevFrame => "Previous frame",
+            Command::NextFrame => "Next frame",
             Command::FirstFrame => "First frame",
             Command::LastFrame => "Last frame",
             Command::Brush => "Brush",
@@ -194,9 +185,9 @@ impl Command {
             Command::Open => "Open a PST900 or MFNet dataset folder (or drop a folder on the window)",
             Command::Save => "Save the current frame's labels (atomic; the first original is kept in labels_orig/)",
             Command::Undo => "Undo the last gesture (stroke, fill or polygon)",
-            Command::Redo | Command::RedoAlt => "Redo the last undone gesture",
-            Command::PrevFrame | Command::PrevFrameArrow => "Go to the previous frame in the list (autosaves)",
-            Command::NextFrame | Command::NextFrameArrow => "Go to the next frame in the list (autosaves)",
+            Command::Redo => "Redo the last undone gesture",
+            Command::PrevFrame => "Go to the previous frame in the list (autosaves)",
+            Command::NextFrame => "Go to the next frame in the list (autosaves)",
             Command::FirstFrame => "Go to the first frame in the list",
             Command::LastFrame => "Go to the last frame in the list",
             Command::Brush => "Paint the selected class with a round brush",
@@ -238,82 +229,103 @@ impl Command {
         }
     }
 
-    /// Keyboard shortcut.
-    pub fn shortcut(self) -> Option<KeyboardShortcut> {
-        let plain = |k| Some(KeyboardShortcut::new(Modifiers::NONE, k));
-        let cmd = |k| Some(KeyboardShortcut::new(Modifiers::COMMAND, k));
+    /// Keyboard shortcuts, the main one first (menus and buttons show that one; the help table
+    /// lists all).
+    pub fn shortcuts(self) -> &'static [KeyboardShortcut] {
         match self {
-            Command::Open => cmd(Key::O),
-            Command::Save => cmd(Key::S),
-            Command::Undo => cmd(Key::Z),
-            Command::Redo => Some(KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z)),
-            Command::RedoAlt => cmd(Key::Y),
-            Command::PrevFrame => plain(Key::A),
-            Command::PrevFrameArrow => plain(Key::ArrowLeft),
-            Command::NextFrame => plain(Key::D),
-            Command::NextFrameArrow => plain(Key::ArrowRight),
-            Command::FirstFrame => plain(Key::Home),
-            Command::LastFrame => plain(Key::End),
-            Command::Brush => plain(Key::B),
-            Command::Eraser => plain(Key::E),
-            Command::Fill => plain(Key::G),
-            Command::Polygon => plain(Key::P),
-            Command::BrushSmaller => plain(Key::OpenBracket),
-            Command::BrushLarger => plain(Key::CloseBracket),
-            Command::TogglePaintMode => plain(Key::M),
-            Command::ToggleProtect => plain(Key::L),
-            Command::Fit => plain(Key::F),
-            Command::ActualSize => plain(Key::Z),
-            Command::ToggleOutline => plain(Key::O),
-            Command::ToggleThermalSource => plain(Key::T),
-            Command::FinishPolygon => plain(Key::Enter),
-            Command::CancelPolygon => plain(Key::Escape),
-            Command::RemoveVertex => plain(Key::Backspace),
-            Command::Help => plain(Key::F1),
-            Command::Submit => cmd(Key::Enter),
-            Command::Verify => plain(Key::V),
-            Command::Reject => plain(Key::R),
-            Command::NextTask => plain(Key::N),
-            Command::IssueTool => plain(Key::I),
-            Command::ShowChanges => plain(Key::C),
-            Command::Dashboard => plain(Key::F2),
-            Command::ModelReview => plain(Key::F3),
-            Command::Statistics => plain(Key::F4),
-            Command::SendBack => plain(Key::X),
-            Command::Scribble => plain(Key::S),
-            Command::Wand => plain(Key::W),
-            Command::ToggleThermalRange => plain(Key::K),
-            Command::Train => plain(Key::U),
-            Command::ToggleLive => plain(Key::J),
-            Command::AcceptPrediction => plain(Key::Q),
+            Command::Open => const { &[cmd(Key::O)] },
+            Command::Save => const { &[cmd(Key::S)] },
+            Command::Undo => const { &[cmd(Key::Z)] },
+            Command::Redo => const { &[CMD_SHIFT_Z, cmd(Key::Y)] },
+            Command::PrevFrame => const { &[plain(Key::A), plain(Key::ArrowLeft)] },
+            Command::NextFrame => const { &[plain(Key::D), plain(Key::ArrowRight)] },
+            Command::FirstFrame => const { &[plain(Key::Home)] },
+            Command::LastFrame => const { &[plain(Key::End)] },
+            Command::Brush => const { &[plain(Key::B)] },
+            Command::Eraser => const { &[plain(Key::E)] },
+            Command::Fill => const { &[plain(Key::G)] },
+            Command::Polygon => const { &[plain(Key::P)] },
+            Command::BrushSmaller => const { &[plain(Key::OpenBracket)] },
+            Command::BrushLarger => const { &[plain(Key::CloseBracket)] },
+            Command::TogglePaintMode => const { &[plain(Key::M)] },
+            Command::ToggleProtect => const { &[plain(Key::L)] },
+            Command::Fit => const { &[plain(Key::F)] },
+            Command::ActualSize => const { &[plain(Key::Z)] },
+            Command::ToggleOutline => const { &[plain(Key::O)] },
+            Command::ToggleThermalSource => const { &[plain(Key::T)] },
+            Command::FinishPolygon => const { &[plain(Key::Enter)] },
+            Command::CancelPolygon => const { &[plain(Key::Escape)] },
+            Command::RemoveVertex => const { &[plain(Key::Backspace)] },
+            Command::Help => const { &[plain(Key::F1)] },
+            Command::Submit => const { &[cmd(Key::Enter)] },
+            Command::Verify => const { &[plain(Key::V)] },
+            Command::Reject => const { &[plain(Key::R)] },
+            Command::NextTask => const { &[plain(Key::N)] },
+            Command::IssueTool => const { &[plain(Key::I)] },
+            Command::ShowChanges => const { &[plain(Key::C)] },
+            Command::Dashboard => const { &[plain(Key::F2)] },
+            Command::ModelReview => const { &[plain(Key::F3)] },
+            Command::Statistics => const { &[plain(Key::F4)] },
+            Command::SendBack => const { &[plain(Key::X)] },
+            Command::Scribble => const { &[plain(Key::S)] },
+            Command::Wand => const { &[plain(Key::W)] },
+            Command::ToggleThermalRange => const { &[plain(Key::K)] },
+            Command::Train => const { &[plain(Key::U)] },
+            Command::ToggleLive => const { &[plain(Key::J)] },
+            Command::AcceptPrediction => const { &[plain(Key::Q)] },
         }
     }
 
-    /// Shortcut as text, e.g. "Ctrl+Shift+Z".
-    pub fn shortcut_text(self) -> String {
-        self.shortcut().map_or_else(String::new, |s| {
-            let mut parts = Vec::new();
-            if s.logical_key == Key::Z && s.modifiers.shift {
-                parts.push("Ctrl+Shift".to_owned());
-            } else if s.modifiers.command {
-                parts.push("Ctrl".to_owned());
-            }
-            parts.push(match s.logical_key {
-                Key::Escape => "Esc".to_owned(),
-                Key::OpenBracket => "[".to_owned(),
-                Key::CloseBracket => "]".to_owned(),
-                k => k.name().to_owned(),
-            });
-            parts.join("+")
-        })
+    /// The main keyboard shortcut.
+    pub fn shortcut(self) -> Option<KeyboardShortcut> {
+        self.shortcuts().first().copied()
     }
 
-    /// Commands with modifiers first, so that Ctrl+Shift+Z is matched before Ctrl+Z and Z.
-    pub fn in_match_order() -> impl Iterator<Item = Command> {
-        let mut all = Self::ALL.to_vec();
-        all.sort_by_key(|c| c.shortcut().map_or(0, |s| -(s.modifiers.command as i32 * 2 + s.modifiers.shift as i32)));
+    /// Every shortcut as text, "Ctrl+Shift+Z or Ctrl+Y".
+    pub fn shortcuts_text(self) -> String {
+        self.shortcuts().iter().map(|s| shortcut_text(*s)).collect::<Vec<_>>().join(" or ")
+    }
+
+    /// The main shortcut as text, e.g. "Ctrl+Shift+Z".
+    pub fn shortcut_text(self) -> String {
+        self.shortcut().map_or_else(String::new, shortcut_text)
+    }
+
+    /// Every (shortcut, command) pair, those with modifiers first, so that Ctrl+Shift+Z is matched
+    /// before Ctrl+Z and Z.
+    pub fn in_match_order() -> impl Iterator<Item = (KeyboardShortcut, Command)> {
+        let mut all: Vec<(KeyboardShortcut, Command)> =
+            Self::ALL.iter().flat_map(|&c| c.shortcuts().iter().map(move |&s| (s, c))).collect();
+        all.sort_by_key(|(s, _)| -(s.modifiers.command as i32 * 2 + s.modifiers.shift as i32));
         all.into_iter()
     }
+}
+
+const fn plain(key: Key) -> KeyboardShortcut {
+    KeyboardShortcut::new(Modifiers::NONE, key)
+}
+
+const fn cmd(key: Key) -> KeyboardShortcut {
+    KeyboardShortcut::new(Modifiers::COMMAND, key)
+}
+
+const CMD_SHIFT_Z: KeyboardShortcut = KeyboardShortcut::new(Modifiers::COMMAND.plus(Modifiers::SHIFT), Key::Z);
+
+/// A shortcut as text, e.g. "Ctrl+Shift+Z".
+fn shortcut_text(s: KeyboardShortcut) -> String {
+    let mut parts = Vec::new();
+    if s.modifiers.command && s.modifiers.shift {
+        parts.push("Ctrl+Shift".to_owned());
+    } else if s.modifiers.command {
+        parts.push("Ctrl".to_owned());
+    }
+    parts.push(match s.logical_key {
+        Key::Escape => "Esc".to_owned(),
+        Key::OpenBracket => "[".to_owned(),
+        Key::CloseBracket => "]".to_owned(),
+        k => k.name().to_owned(),
+    });
+    parts.join("+")
 }
 
 /// Keys that are held rather than pressed, listed in the help table.
@@ -338,10 +350,17 @@ mod tests {
         let guide = include_str!("../../docs/USER_GUIDE.md");
         let mut seen = std::collections::HashSet::new();
         for c in Command::ALL {
-            let s = c.shortcut().expect("every command has a shortcut");
-            assert!(seen.insert((s.modifiers.command, s.modifiers.shift, s.logical_key)), "{c:?} shares a shortcut");
-            let text = c.shortcut_text();
-            assert!(guide.contains(&text), "docs/USER_GUIDE.md does not mention {text} ({c:?})");
+            assert!(!c.shortcuts().is_empty(), "{c:?} has no shortcut");
+            for &s in c.shortcuts() {
+                assert!(
+                    seen.insert((s.modifiers.command, s.modifiers.shift, s.logical_key)),
+                    "{c:?} shares a shortcut"
+                );
+                let text = shortcut_text(s);
+                assert!(guide.contains(&text), "docs/USER_GUIDE.md does not mention {text} ({c:?})");
+            }
         }
+        assert_eq!(Command::Redo.shortcuts_text(), "Ctrl+Shift+Z or Ctrl+Y");
+        assert_eq!(Command::NextFrame.shortcuts_text(), "D or Right");
     }
 }

@@ -2,13 +2,13 @@
 
 use egui::{ColorImage, Pos2, Rect, TextureHandle, TextureOptions, Vec2};
 
-use crate::classes::ClassSet;
+use crate::app::settings::{PaneContent, ThermalSource};
+use crate::base::classes::ClassSet;
+use crate::base::raster::{Gray8, Gray16, Labels};
 use crate::dataset::FrameData;
-use crate::overlay::{self, OverlayStyle};
-use crate::paint::PixelRect;
-use crate::raster::{Gray8, Gray16, Labels};
-use crate::settings::{PaneContent, ThermalSource};
-use crate::thermal::{self, Palette, ThermalStyle, Window16};
+use crate::edit::paint::PixelRect;
+use crate::render::overlay::{self, OverlayStyle};
+use crate::render::thermal::{self, Palette, ThermalStyle, Window16};
 
 /// Zoom and pan shared by every pane: the same image point sits at every pane's centre.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -6,15 +6,15 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
+use crate::base::jobs::{Cancel, Progress};
+use crate::base::raster;
 use crate::dataset::{Dataset, FrameData};
-use crate::jobs::{Cancel, Progress};
-use crate::learn::{
-    self, AnnotationSource, Classifier, FeatureConfig, ForestParams, Modalities, Samples, ThermalInput,
+use crate::predict::forest::{
+    self, AnnotationSource, Classifier, FeatureConfig, ForestParams, Modalities, ThermalInput, TrainingSet,
 };
-use crate::model::network::{self, Architecture, LoadOptions, Network};
-use crate::model::runtime::BackendChoice;
-use crate::prelabel::{self, BatchOptions};
-use crate::raster;
+use crate::predict::network::runtime::BackendChoice;
+use crate::predict::network::{self, Architecture, LoadOptions, Network};
+use crate::predict::{self, BatchOptions};
 
 /// Model architectures `prelabel` and `infer` can run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -95,7 +95,7 @@ impl Loaded {
         }
     }
 
-    fn predictor(&self) -> &dyn prelabel::FramePredictor {
+    fn predictor(&self) -> &dyn predict::FramePredictor {
         match self {
             Loaded::Forest(m) => m.as_ref(),
             Loaded::Network(n) => n.as_ref(),
@@ -155,7 +155,7 @@ pub struct LearnArgs {
     #[arg(long, default_value_t = ForestParams::default().max_depth)]
     pub max_depth: u32,
     /// Most samples per class and frame.
-    #[arg(long, default_value_t = learn::DEFAULT_MAX_PER_CLASS)]
+    #[arg(long, default_value_t = forest::DEFAULT_MAX_PER_CLASS)]
     pub per_class: usize,
     /// Seed (sampling and forest).
     #[arg(long, default_value_t = 1)]
@@ -266,7 +266,7 @@ fn select(dataset: &Dataset, split: Option<&str>, frames: &[String], unlabelled:
         bail!("dataset {} has no split {s} (it has {})", dataset.root().display(), dataset.splits().join(", "));
     }
     for f in frames {
-        if crate::review::find_frame(dataset, f).is_none() {
+        if crate::workflow::ops::find_frame(dataset, f).is_none() {
             bail!("dataset {} has no frame named {f}", dataset.root().display());
         }
     }
@@ -274,7 +274,7 @@ fn select(dataset: &Dataset, split: Option<&str>, frames: &[String], unlabelled:
         .filter(|&i| {
             let f = &dataset.frames()[i];
             split.is_none_or(|s| f.split == s)
-                && (frames.is_empty() || frames.iter().any(|n| crate::review::find_frame(dataset, n) == Some(i)))
+                && (frames.is_empty() || frames.iter().any(|n| crate::workflow::ops::find_frame(dataset, n) == Some(i)))
                 && (!unlabelled || !f.labelled)
         })
         .collect())
@@ -311,9 +311,7 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
     };
     let cancel = cancel_on_ctrl_c();
     let started = Instant::now();
-    let mut samples = Samples::new(config.feature_count());
-    let mut quantizer = None;
-    let mut used = 0usize;
+    let mut set = TrainingSet::new(config, classes, None);
     let mut skipped = Vec::new();
     for &i in &frames {
         if cancel.is_cancelled() {
@@ -331,36 +329,24 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
         };
         if let Some(dir) = &args.write_scribbles {
             let path = dir.join(format!("{}.png", entry.name));
-            learn::save_scribbles(&path, &map).with_context(|| format!("cannot write {}", path.display()))?;
+            forest::save_scribbles(&path, &map).with_context(|| format!("cannot write {}", path.display()))?;
         }
-        let q = learn::add_frame_samples(
-            &mut samples,
-            &data,
-            &map,
-            &config,
-            quantizer.as_ref(),
-            classes,
-            args.per_class,
-            args.seed ^ i as u64,
-            &cancel,
-        )
-        .with_context(|| format!("frame {}", entry.name))?;
-        quantizer.get_or_insert(q);
-        used += 1;
+        set.add_frame(&data, &map, args.per_class, args.seed ^ i as u64, &cancel)
+            .with_context(|| format!("frame {}", entry.name))?;
     }
-    let Some(quantizer) = quantizer else {
+    if set.frames() == 0 {
         bail!("no frame has annotations from {:?} ({} frames looked at)", args.scribbles, frames.len());
-    };
+    }
     let names = dataset.classes().classes.iter().map(|c| c.name.clone()).collect::<Vec<_>>();
-    let model = Classifier::train(config, quantizer, &samples, names.clone(), used, &params, &cancel)?;
+    let (used, per_class, sample_count) = (set.frames(), set.samples().per_class(classes), set.samples().len());
+    let model = set.train(names.clone(), &params, &cancel)?;
     model.save(&args.out).with_context(|| format!("cannot write model {}", args.out.display()))?;
-    let per_class = samples.per_class(classes);
     let counts: Vec<String> =
         names.iter().zip(&per_class).filter(|(_, n)| **n > 0).map(|(name, n)| format!("{name} {n}")).collect();
     eprintln!(
         "trained {} trees on {} samples from {used} frames ({}) in {:.2} s; wrote {}",
         model.forest.trees.len(),
-        samples.len(),
+        sample_count,
         counts.join(", "),
         started.elapsed().as_secs_f32(),
         args.out.display()
@@ -442,16 +428,10 @@ fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
 pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     let dataset = super::open(&args.path)?;
     let model = load_model(args.arch, &args.weights, &args.network.options())?;
-    let names: Vec<String> = dataset.classes().classes.iter().map(|c| c.name.clone()).collect();
-    if model.classes() != names.len() {
-        bail!(
-            "{} predicts {} classes, the dataset {} has {}",
-            args.weights.display(),
-            model.classes(),
-            dataset.root().display(),
-            names.len()
-        );
-    }
+    dataset
+        .classes()
+        .check_model_classes(model.classes(), &args.weights.display().to_string())
+        .map_err(anyhow::Error::msg)?;
     let name = match &args.name {
         Some(n) => n.clone(),
         // The published PSTNet files are all called model_best.pth: name those sets by architecture.
@@ -460,7 +440,7 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
             _ => args.weights.file_stem().map_or("forest".into(), |s| s.to_string_lossy().into_owned()),
         },
     };
-    prelabel::check_model_name(&name).map_err(anyhow::Error::msg)?;
+    predict::check_model_name(&name).map_err(anyhow::Error::msg)?;
     let frames = select(&dataset, args.split.as_deref(), &args.frames, args.unlabelled)?;
     let options = BatchOptions { overwrite: args.overwrite, shard: args.shard };
     let cancel = cancel_on_ctrl_c();
@@ -473,7 +453,7 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     );
     let report = std::thread::scope(|scope| {
         let worker = scope
-            .spawn(|| prelabel::run_batch(&dataset, &frames, &name, model.predictor(), &options, &cancel, &progress));
+            .spawn(|| predict::run_batch(&dataset, &frames, &name, model.predictor(), &options, &cancel, &progress));
         while !worker.is_finished() {
             let (done, total) = progress.get();
             bar.set_length(total);

@@ -4,17 +4,68 @@
 
 use std::path::{Path, PathBuf};
 
-use rgbt_label::model::checkpoint::{DType, StateDict, Tensor};
+use rgbt_label::predict::network::checkpoint::{DType, StateDict, Tensor};
 
-/// `../shared/realdata/<sub>`, or `None` (with the reason printed) where it is absent.
+/// `../shared/realdata/<sub>`, or `None` (with the reason printed) where it is absent. Under CI
+/// (`CI` set) absent real data is a failure, never a silent skip.
 pub fn realdata(sub: &str) -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata").join(sub);
     if dir.exists() {
         Some(dir)
+    } else if std::env::var_os("CI").is_some() {
+        panic!("{} is absent, and CI is set: the real-data tests must run in CI", dir.display());
     } else {
         println!("skipped: {} is absent", dir.display());
         None
     }
+}
+
+/// An MFNet-layout dataset in `dest` from the real frames in `mfnet` (`images/`, and `labels/` when
+/// `with_labels`), every frame listed in `test.txt`. Returns the frame names, sorted.
+pub fn mfnet_dataset(mfnet: &Path, dest: &Path, with_labels: bool) -> Vec<String> {
+    std::fs::create_dir_all(dest.join("images")).unwrap();
+    if with_labels {
+        std::fs::create_dir_all(dest.join("labels")).unwrap();
+    }
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(mfnet.join("images")).unwrap() {
+        let p = e.unwrap().path();
+        let file = p.file_name().unwrap().to_owned();
+        std::fs::copy(&p, dest.join("images").join(&file)).unwrap();
+        if with_labels {
+            std::fs::copy(mfnet.join("labels").join(&file), dest.join("labels").join(&file)).unwrap();
+        }
+        names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
+    }
+    names.sort();
+    std::fs::write(dest.join("test.txt"), names.join("\n")).unwrap();
+    names
+}
+
+/// Reads a float32 .npy file as `infer --logits` writes it: (header text, values). Checks the
+/// magic, version 1.0 and the 64-byte alignment of the data.
+pub fn read_npy(path: &Path) -> (String, Vec<f32>) {
+    let bytes = std::fs::read(path).unwrap();
+    assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"), "{} is not a version 1.0 .npy file", path.display());
+    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    assert_eq!((10 + header_len) % 64, 0, "data of {} is not 64-byte aligned", path.display());
+    let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap().to_owned();
+    let values =
+        bytes[10 + header_len..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    (header, values)
+}
+
+/// Largest |logit difference| between channel-major `logits` of `h x w` and a parity fixture's
+/// `positions` / `logits` (as the reference scripts write them).
+pub fn max_logit_difference(logits: &[f32], (h, w): (usize, usize), expected: &serde_json::Value) -> f32 {
+    let mut worst = 0f32;
+    for (pos, want) in expected["positions"].as_array().unwrap().iter().zip(expected["logits"].as_array().unwrap()) {
+        let (y, x) = (pos[0].as_u64().unwrap() as usize, pos[1].as_u64().unwrap() as usize);
+        for (c, v) in want.as_array().unwrap().iter().enumerate() {
+            worst = worst.max((logits[c * h * w + y * w + x] - v.as_f64().unwrap() as f32).abs());
+        }
+    }
+    worst
 }
 
 /// tests/fixtures.

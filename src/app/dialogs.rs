@@ -1,0 +1,99 @@
+//! The modal dialogs and the help window. Each shows what it is given and returns the user's
+//! answer as a value; the app acts on it.
+
+use super::commands::{self, Command};
+use crate::workflow::Role;
+
+/// The user's answer to the unsaved-changes dialog.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UnsavedChoice {
+    /// Save, then go on.
+    Save,
+    /// Keep the edits in memory without saving (the frame stays marked `*`); not offered on quit.
+    KeepInMemory,
+    /// Drop the edits, then go on.
+    Discard,
+    /// Stay where we are.
+    Cancel,
+}
+
+/// Asks what to do with unsaved edits before leaving `frame` (`None`: before quitting, about every
+/// frame). Returns the answer once the user gives one.
+pub fn unsaved_dialog(ctx: &egui::Context, frame: Option<&str>) -> Option<UnsavedChoice> {
+    let mut choice = None;
+    egui::Modal::new(egui::Id::unique("unsaved")).show(ctx, |ui| {
+        ui.heading("Unsaved changes");
+        match frame {
+            None => ui.label("Some frames have unsaved label edits."),
+            Some(name) => ui.label(format!("Frame {name} has unsaved label edits.")),
+        };
+        ui.horizontal(|ui| {
+            if ui.button("Save").clicked() {
+                choice = Some(UnsavedChoice::Save);
+            }
+            if frame.is_some()
+                && ui
+                    .button("Keep in memory")
+                    .on_hover_text("Keep the edits without saving; the frame stays marked *")
+                    .clicked()
+            {
+                choice = Some(UnsavedChoice::KeepInMemory);
+            }
+            if ui.button("Discard").clicked() {
+                choice = Some(UnsavedChoice::Discard);
+            }
+            if ui.button("Cancel").clicked() {
+                choice = Some(UnsavedChoice::Cancel);
+            }
+        });
+    });
+    choice
+}
+
+/// The hotkey table, from the command table. Returns false when the user closed it.
+pub fn hotkeys_window(ctx: &egui::Context) -> bool {
+    let mut open = true;
+    egui::Window::new("Hotkeys").open(&mut open).resizable(false).show(ctx, |ui| {
+        egui::Grid::new("hotkeys").striped(true).show(ui, |ui| {
+            for c in Command::ALL {
+                ui.label(c.shortcuts_text());
+                ui.label(c.help());
+                ui.end_row();
+            }
+            ui.label("0 … 9");
+            ui.label("Select class by id");
+            ui.end_row();
+            for (k, what) in commands::HELD_KEYS {
+                ui.label(k);
+                ui.label(what);
+                ui.end_row();
+            }
+        });
+    });
+    open
+}
+
+/// The first-run question "who is labelling?": the name being typed.
+#[derive(Default)]
+pub struct UserPrompt {
+    name: String,
+}
+
+impl UserPrompt {
+    /// Shows the prompt; `role` is chosen in place. Returns the name once the user confirms one.
+    pub fn ui(&mut self, ctx: &egui::Context, role: &mut Role) -> Option<String> {
+        let mut done = false;
+        egui::Modal::new(egui::Id::unique("who-are-you")).show(ctx, |ui| {
+            ui.heading("Who is labelling?");
+            ui.label("Your name goes into each frame's review history.");
+            let edit = ui.add(egui::TextEdit::singleline(&mut self.name).hint_text("your name"));
+            ui.horizontal(|ui| {
+                ui.selectable_value(role, Role::Annotator, "Annotator");
+                ui.selectable_value(role, Role::Verifier, "Verifier");
+            });
+            let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            done = (ui.button("OK").clicked() || enter) && !self.name.trim().is_empty();
+        });
+        done.then(|| self.name.trim().to_owned())
+    }
+}

@@ -1,0 +1,188 @@
+//! The frame list on the left: split, name, state, labeller and open-issue filters, and one row
+//! per visible frame. It keeps its filters, reads a [`FrameListView`] and returns the frame the
+//! user clicked.
+
+use egui::{Color32, Sense, Vec2};
+
+use crate::dataset::Dataset;
+use crate::workflow::FrameState;
+use crate::workflow::ops::FrameStatus;
+
+/// The list's filters.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameList {
+    /// Only this split.
+    pub split: Option<String>,
+    /// Only names containing this (case-insensitive).
+    pub text: String,
+    /// Only frames in this workflow state.
+    pub state: Option<FrameState>,
+    /// Only frames last submitted by a user whose name contains this.
+    pub labelled_by: String,
+    /// Only frames with open issues.
+    pub open_issues: bool,
+}
+
+/// What the list shows.
+pub struct FrameListView<'a> {
+    /// The dataset.
+    pub dataset: &'a Dataset,
+    /// Dataset indices of the rows, in display order.
+    pub visible: &'a [usize],
+    /// The frame being edited.
+    pub current: Option<usize>,
+    /// Scroll the current frame into view (after a jump).
+    pub scroll_to_current: bool,
+    /// Whether a frame has edits kept in memory.
+    pub dirty: &'a dyn Fn(usize) -> bool,
+    /// Tags after a frame's name: workflow state, IoU in model review.
+    pub tag: &'a dyn Fn(usize) -> String,
+}
+
+impl FrameList {
+    /// Whether frame `index` with workflow status `status` passes the name, split, state, user and
+    /// issue filters.
+    pub fn passes(&self, dataset: &Dataset, index: usize, status: Option<&FrameStatus>) -> bool {
+        let Some(f) = dataset.frames().get(index) else { return false };
+        let text = self.text.to_lowercase();
+        if self.split.as_ref().is_some_and(|s| &f.split != s)
+            || !(text.is_empty() || f.name.to_lowercase().contains(&text))
+        {
+            return false;
+        }
+        if self.state.is_none() && self.labelled_by.is_empty() && !self.open_issues {
+            return true;
+        }
+        let Some(s) = status else { return false };
+        self.state.is_none_or(|want| s.state.state == want)
+            && (self.labelled_by.is_empty()
+                || s.labelled_by.as_deref().is_some_and(|u| u.contains(self.labelled_by.as_str())))
+            && (!self.open_issues || s.open_issues > 0)
+    }
+
+    /// Lays the list out; returns the frame the user clicked.
+    pub fn ui(&mut self, ui: &mut egui::Ui, view: &FrameListView<'_>) -> Option<usize> {
+        let dataset = view.dataset;
+        ui.heading(dataset.name());
+        ui.label(format!("{}, {} frames", dataset.format().name(), dataset.frames().len()));
+        ui.horizontal(|ui| {
+            egui::ComboBox::new("split-filter", "split")
+                .selected_text(self.split.clone().unwrap_or_else(|| "all splits".into()))
+                .show_ui(ui, |ui| {
+                    ui.selectable_value(&mut self.split, None, "all splits");
+                    for s in dataset.splits() {
+                        ui.selectable_value(&mut self.split, Some(s.clone()), s);
+                    }
+                });
+            ui.add(egui::TextEdit::singleline(&mut self.text).hint_text("filter names").desired_width(110.0));
+        });
+        ui.horizontal(|ui| {
+            let text = self.state.map_or("all states", FrameState::name);
+            egui::ComboBox::new("state-filter", "state").selected_text(text).show_ui(ui, |ui| {
+                ui.selectable_value(&mut self.state, None, "all states");
+                for s in FrameState::ALL {
+                    ui.selectable_value(&mut self.state, Some(s), s.name());
+                }
+            });
+            ui.checkbox(&mut self.open_issues, "open issues");
+        });
+        ui.add(egui::TextEdit::singleline(&mut self.labelled_by).hint_text("labelled by").desired_width(150.0));
+        let warnings = dataset.warnings();
+        if !warnings.is_empty() {
+            ui.collapsing(format!("{} warnings", warnings.len()), |ui| {
+                egui::ScrollArea::vertical().id_salt("warnings").max_height(120.0).show(ui, |ui| {
+                    for w in warnings {
+                        ui.label(w);
+                    }
+                });
+            });
+        }
+        ui.separator();
+        let mut clicked = None;
+        let row_height = ui.text_style_height(&egui::TextStyle::Body) + 4.0;
+        egui::ScrollArea::vertical().id_salt("frame-list").auto_shrink(false).show_rows(
+            ui,
+            row_height,
+            view.visible.len(),
+            |ui, range| {
+                for &i in &view.visible[range] {
+                    let f = &dataset.frames()[i];
+                    let dirty = if (view.dirty)(i) { "* " } else { "" };
+                    let response = ui
+                        .horizontal(|ui| {
+                            // Green dot: a label file exists; grey: unlabelled (starts as background).
+                            let (dot, _) = ui.allocate_exact_size(Vec2::splat(10.0), Sense::hover());
+                            let color =
+                                if f.labelled { Color32::from_rgb(90, 200, 90) } else { Color32::from_gray(90) };
+                            ui.painter().circle_filled(dot.center(), 4.0, color);
+                            ui.selectable_label(
+                                view.current == Some(i),
+                                format!("{dirty}{}  ({}){}", f.name, f.split, (view.tag)(i)),
+                            )
+                        })
+                        .inner;
+                    if view.current == Some(i) && view.scroll_to_current {
+                        response.scroll_to_me(None);
+                    }
+                    if response.clicked() {
+                        clicked = Some(i);
+                    }
+                }
+            },
+        );
+        clicked
+    }
+}
+
+/// The workflow tag of a frame in the list: " [state changed !issues]", or nothing before the
+/// statuses are read.
+pub fn state_tag(status: Option<&FrameStatus>) -> String {
+    match status {
+        None => String::new(),
+        Some(s) if s.damaged.is_some() => " [damaged review]".into(),
+        Some(s) => {
+            let changed = if s.state.changed_after_verification { " changed" } else { "" };
+            let issues = if s.open_issues > 0 { format!(" !{}", s.open_issues) } else { String::new() };
+            format!(" [{}{changed}{issues}]", s.state.state)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::synth::{SynthOptions, generate};
+    use crate::workflow::EffectiveState;
+
+    fn status(state: FrameState, by: Option<&str>, issues: usize) -> FrameStatus {
+        FrameStatus {
+            state: EffectiveState { state, changed_after_verification: false },
+            open_issues: issues,
+            labelled_by: by.map(str::to_owned),
+            rejected_by: Vec::new(),
+            since: None,
+            damaged: None,
+        }
+    }
+
+    #[test]
+    fn filters_combine_and_need_a_status_only_for_workflow_filters() {
+        let dir = tempfile::tempdir().unwrap();
+        generate(dir.path(), &SynthOptions { frames: 4, width: 16, height: 16, seed: 1 }).unwrap();
+        let d = Dataset::open(dir.path()).unwrap();
+        let mut list = FrameList::default();
+        assert!((0..4).all(|i| list.passes(&d, i, None)), "no filter: everything, statuses or not");
+        list.split = Some("test".into());
+        assert_eq!((0..4).filter(|&i| list.passes(&d, i, None)).count(), 1);
+        list.split = None;
+        list.labelled_by = "ann".into();
+        assert!(!list.passes(&d, 0, None), "a workflow filter needs the status");
+        assert!(list.passes(&d, 0, Some(&status(FrameState::Submitted, Some("anna"), 0))));
+        list.open_issues = true;
+        assert!(!list.passes(&d, 0, Some(&status(FrameState::Submitted, Some("anna"), 0))));
+        assert!(list.passes(&d, 0, Some(&status(FrameState::NeedsRelabel, Some("anna"), 2))));
+        list.state = Some(FrameState::Verified);
+        assert!(!list.passes(&d, 0, Some(&status(FrameState::NeedsRelabel, Some("anna"), 2))));
+        assert_eq!(state_tag(Some(&status(FrameState::NeedsRelabel, None, 1))), " [needs_relabel !1]");
+    }
+}

@@ -1,0 +1,72 @@
+//! The menu bar and the status bar (pixel inspector, zoom, last message, error banner). Menu items
+//! come from the command table and fire [`Command`]s.
+
+use egui::Color32;
+
+use super::{Command, WorkbenchApp};
+
+impl WorkbenchApp {
+    pub(super) fn menu_bar_ui(&mut self, ui: &mut egui::Ui) {
+        egui::Panel::top("menu").show(ui, |ui| {
+            egui::MenuBar::new().ui(ui, |ui| {
+                let mut fired = None;
+                let mut item = |ui: &mut egui::Ui, c: Command| {
+                    let button = egui::Button::new(c.text()).shortcut_text(c.shortcut_text());
+                    if ui.add(button).on_hover_text(c.help()).clicked() {
+                        fired = Some(c);
+                    }
+                };
+                ui.menu_button("File", |ui| {
+                    item(ui, Command::Open);
+                    item(ui, Command::Save);
+                });
+                ui.menu_button("Edit", |ui| {
+                    item(ui, Command::Undo);
+                    item(ui, Command::Redo);
+                });
+                ui.menu_button("View", |ui| {
+                    item(ui, Command::Fit);
+                    item(ui, Command::ActualSize);
+                    item(ui, Command::ToggleOutline);
+                    item(ui, Command::ToggleThermalSource);
+                });
+                ui.menu_button("Frame", |ui| {
+                    item(ui, Command::PrevFrame);
+                    item(ui, Command::NextFrame);
+                    item(ui, Command::FirstFrame);
+                    item(ui, Command::LastFrame);
+                });
+                ui.menu_button("Review", |ui| {
+                    item(ui, Command::NextTask);
+                    item(ui, Command::Dashboard);
+                    item(ui, Command::ModelReview);
+                    item(ui, Command::Statistics);
+                });
+                ui.menu_button("Help", |ui| item(ui, Command::Help));
+                if let Some(c) = fired {
+                    self.apply(c);
+                }
+            });
+        });
+    }
+
+    pub(super) fn status_bar_ui(&mut self, ui: &mut egui::Ui) {
+        egui::Panel::bottom("status").show(ui, |ui| {
+            if let Some(err) = self.error.clone() {
+                ui.horizontal(|ui| {
+                    ui.colored_label(Color32::from_rgb(255, 120, 100), format!("Error: {err}"));
+                    if ui.small_button("Dismiss").clicked() {
+                        self.error = None;
+                    }
+                });
+            }
+            ui.horizontal(|ui| {
+                ui.label(self.inspector_text());
+                ui.separator();
+                ui.label(format!("zoom {:.0}%", self.view.zoom * 100.0));
+                ui.separator();
+                ui.label(&self.status);
+            });
+        });
+    }
+}

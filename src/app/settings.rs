@@ -1,0 +1,274 @@
+//! Preferences that persist between runs: last dataset and frame, view and tool settings.
+//! Stored as pretty JSON in the user's config folder; every field has a default so that files from
+//! older versions still load.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::edit::paint::PaintMode;
+use crate::render::thermal::Palette;
+use crate::workflow::Role;
+
+/// Which image a pane shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum PaneContent {
+    /// Colour image.
+    #[default]
+    Rgb,
+    /// Thermal (8-bit AGC or raw 16-bit, per the thermal source).
+    Thermal,
+    /// Labels over the colour image.
+    LabelsOverRgb,
+    /// Labels over thermal.
+    LabelsOverThermal,
+    /// Thermal blended over colour with the blend slider.
+    ThermalOverRgb,
+    /// Prediction A's classes over the colour image (model review).
+    PredictionOverRgb,
+    /// Prediction A against the labels: true positives, false positives, false negatives.
+    Errors,
+    /// Where predictions A and B disagree.
+    Disagreement,
+    /// The live or stored prediction's uncertainty (1 - top probability) over the colour image.
+    Uncertainty,
+}
+
+impl PaneContent {
+    /// Every choice, in menu order.
+    pub const ALL: [PaneContent; 9] = [
+        PaneContent::Rgb,
+        PaneContent::Thermal,
+        PaneContent::LabelsOverRgb,
+        PaneContent::LabelsOverThermal,
+        PaneContent::ThermalOverRgb,
+        PaneContent::PredictionOverRgb,
+        PaneContent::Errors,
+        PaneContent::Disagreement,
+        PaneContent::Uncertainty,
+    ];
+
+    /// Menu label.
+    pub fn label(self) -> &'static str {
+        match self {
+            PaneContent::Rgb => "RGB",
+            PaneContent::Thermal => "Thermal",
+            PaneContent::LabelsOverRgb => "Labels over RGB",
+            PaneContent::LabelsOverThermal => "Labels over thermal",
+            PaneContent::ThermalOverRgb => "Thermal over RGB",
+            PaneContent::PredictionOverRgb => "Prediction over RGB",
+            PaneContent::Errors => "Prediction errors",
+            PaneContent::Disagreement => "Prediction A vs B",
+            PaneContent::Uncertainty => "Uncertainty",
+        }
+    }
+}
+
+/// Which thermal data the thermal panes show.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ThermalSource {
+    /// The camera's 8-bit AGC image (`thermal/`).
+    #[default]
+    Agc8,
+    /// Raw 16-bit counts (`thermal_raw/`) through a percentile stretch or window.
+    Raw16,
+}
+
+/// Persisted preferences.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Settings {
+    /// Dataset opened last.
+    pub last_dataset: Option<PathBuf>,
+    /// Frame name shown last.
+    pub last_frame: Option<String>,
+    /// Number of panes shown (1..=3).
+    pub pane_count: usize,
+    /// What each pane shows.
+    pub panes: [PaneContent; 3],
+    /// Thermal palette.
+    pub palette: Palette,
+    /// 8-bit or raw thermal.
+    pub thermal_source: ThermalSource,
+    /// Lower percentile of the 16-bit stretch.
+    pub stretch_low_pct: f32,
+    /// Upper percentile of the 16-bit stretch.
+    pub stretch_high_pct: f32,
+    /// Show holes filled (display only).
+    pub fill_holes: bool,
+    /// Label fill opacity.
+    pub label_opacity: f32,
+    /// Draw label outlines only.
+    pub outline_only: bool,
+    /// Opacity of thermal over RGB.
+    pub thermal_blend: f32,
+    /// Brush radius in image pixels.
+    pub brush_radius: f32,
+    /// Paint mode.
+    pub paint_mode: PaintMode,
+    /// Save automatically when leaving a frame with unsaved changes.
+    pub autosave: bool,
+    /// Name recorded in the workflow history (asked on first run).
+    pub user_name: Option<String>,
+    /// Current workflow role.
+    pub role: Role,
+    /// Pixel-classifier settings (Learn panel).
+    pub learn: LearnSettings,
+    /// Magic wand source.
+    pub wand_source: crate::edit::assist::WandSource,
+    /// Magic wand tolerance at the click (dragging changes it).
+    pub wand_tolerance: u16,
+}
+
+/// Preferences of the Learn panel.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LearnSettings {
+    /// Retrain after every scribble stroke.
+    pub live: bool,
+    /// Feature sources.
+    pub modalities: crate::predict::forest::Modalities,
+    /// Thermal input of the features.
+    pub thermal: crate::predict::forest::ThermalInput,
+    /// Also train on labels of submitted and verified frames.
+    pub include_reviewed: bool,
+    /// Trees in the forest.
+    pub trees: usize,
+    /// Draw the prediction over the label panes.
+    pub prediction_over_labels: bool,
+    /// Opacity of that prediction layer.
+    pub prediction_opacity: f32,
+    /// Confidence below which the uncertainty pane marks pixels.
+    pub low_confidence: f32,
+    /// Accept only pixels at least this confident.
+    pub accept_min_confidence: f32,
+    /// Accept only where the label is still background.
+    pub accept_only_background: bool,
+    /// Network architecture the Load weights button reads.
+    pub network_architecture: crate::predict::network::Architecture,
+    /// Network inference backend.
+    pub network_backend: crate::predict::network::runtime::BackendChoice,
+    /// ONNX Runtime library to try first (else ORT_DYLIB_PATH, next to the program, a Python wheel).
+    pub ort_library: Option<std::path::PathBuf>,
+}
+
+impl Default for LearnSettings {
+    fn default() -> Self {
+        Self {
+            live: true,
+            modalities: crate::predict::forest::Modalities::Both,
+            thermal: crate::predict::forest::ThermalInput::Agc8,
+            include_reviewed: false,
+            trees: crate::predict::forest::ForestParams::default().trees,
+            prediction_over_labels: false,
+            prediction_opacity: 0.6,
+            low_confidence: 0.6,
+            accept_min_confidence: 0.0,
+            accept_only_background: false,
+            network_architecture: crate::predict::network::Architecture::Pstnet,
+            network_backend: crate::predict::network::runtime::BackendChoice::Auto,
+            ort_library: None,
+        }
+    }
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            last_dataset: None,
+            last_frame: None,
+            pane_count: 3,
+            panes: [PaneContent::Rgb, PaneContent::Thermal, PaneContent::LabelsOverRgb],
+            palette: Palette::Ironbow,
+            thermal_source: ThermalSource::Agc8,
+            stretch_low_pct: 1.0,
+            stretch_high_pct: 99.0,
+            fill_holes: false,
+            label_opacity: 0.5,
+            outline_only: false,
+            thermal_blend: 0.5,
+            brush_radius: 8.0,
+            paint_mode: PaintMode::Overwrite,
+            autosave: true,
+            user_name: None,
+            role: Role::Annotator,
+            learn: LearnSettings::default(),
+            wand_source: crate::edit::assist::WandSource::Rgb,
+            wand_tolerance: 12,
+        }
+    }
+}
+
+/// Errors reading or writing the settings file.
+#[derive(Debug, thiserror::Error)]
+pub enum SettingsError {
+    /// Read or write failed.
+    #[error("cannot access settings {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid settings JSON.
+    #[error("malformed settings {path}: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// Parser error.
+        source: serde_json::Error,
+    },
+}
+
+impl Settings {
+    /// The settings file: `$RGBT_LABEL_CONFIG_DIR/settings.json`, else
+    /// `$XDG_CONFIG_HOME/rgbt-label/settings.json`, else `~/.config/rgbt-label/settings.json`.
+    pub fn default_path() -> PathBuf {
+        let dir = std::env::var_os("RGBT_LABEL_CONFIG_DIR")
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("XDG_CONFIG_HOME").map(|d| PathBuf::from(d).join("rgbt-label")))
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config").join("rgbt-label")))
+            .unwrap_or_else(|| PathBuf::from(".rgbt-label"));
+        dir.join("settings.json")
+    }
+
+    /// Loads settings; a missing file gives the defaults.
+    pub fn load(path: &Path) -> Result<Self, SettingsError> {
+        match std::fs::read_to_string(path) {
+            Ok(text) => {
+                serde_json::from_str(&text).map_err(|source| SettingsError::Json { path: path.to_owned(), source })
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Self::default()),
+            Err(source) => Err(SettingsError::Io { path: path.to_owned(), source }),
+        }
+    }
+
+    /// Saves settings atomically, creating the folder.
+    pub fn save(&self, path: &Path) -> Result<(), SettingsError> {
+        let io = |source| SettingsError::Io { path: path.to_owned(), source };
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|source| SettingsError::Json { path: path.to_owned(), source })?;
+        crate::base::raster::write_file_atomic(path, text.as_bytes()).map_err(io)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_old_files_load_with_defaults() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub/settings.json");
+        assert_eq!(Settings::load(&path).unwrap(), Settings::default());
+        let s = Settings { brush_radius: 21.0, last_frame: Some("x".into()), ..Default::default() };
+        s.save(&path).unwrap();
+        assert_eq!(Settings::load(&path).unwrap(), s);
+        std::fs::write(&path, r#"{"brush_radius": 3.0}"#).unwrap();
+        let old = Settings::load(&path).unwrap();
+        assert_eq!(old.brush_radius, 3.0);
+        assert_eq!(old.pane_count, 3);
+        std::fs::write(&path, "{").unwrap();
+        assert!(Settings::load(&path).unwrap_err().to_string().contains("settings.json"));
+    }
+}

@@ -1,0 +1,511 @@
+//! Typed pixel buffers, PNG decoding with format checks, and atomic PNG saving.
+//!
+//! Every decoder names the file in its error and says what it found versus what it expected, so a
+//! 16-bit image where an 8-bit one belongs, or a truncated PNG, is reported instead of guessed at.
+
+use std::fs::{self, File};
+use std::io::{BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use image::{ColorType, DynamicImage, ImageDecoder, ImageEncoder};
+
+/// A pixel rectangle, `x0..x1` by `y0..y1` (exclusive ends).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelRect {
+    /// Left column.
+    pub x0: u32,
+    /// Top row.
+    pub y0: u32,
+    /// One past the right column.
+    pub x1: u32,
+    /// One past the bottom row.
+    pub y1: u32,
+}
+
+impl PixelRect {
+    /// The whole of a `width x height` image.
+    pub fn full(width: u32, height: u32) -> Self {
+        Self { x0: 0, y0: 0, x1: width, y1: height }
+    }
+
+    /// Smallest rectangle holding both.
+    pub fn union(self, other: Self) -> Self {
+        Self {
+            x0: self.x0.min(other.x0),
+            y0: self.y0.min(other.y0),
+            x1: self.x1.max(other.x1),
+            y1: self.y1.max(other.y1),
+        }
+    }
+
+    /// Union with an optional rectangle.
+    pub fn union_opt(a: Option<Self>, b: Option<Self>) -> Option<Self> {
+        match (a, b) {
+            (Some(a), Some(b)) => Some(a.union(b)),
+            (a, None) => a,
+            (None, b) => b,
+        }
+    }
+
+    /// Width in pixels.
+    pub fn width(&self) -> u32 {
+        self.x1 - self.x0
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> u32 {
+        self.y1 - self.y0
+    }
+
+    /// True when it holds no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.x1 <= self.x0 || self.y1 <= self.y0
+    }
+
+    /// The float rectangle `[x0, x1) x [y0, y1)` clipped to a `width x height` image.
+    pub(crate) fn clipped(x0: f32, y0: f32, x1: f32, y1: f32, width: u32, height: u32) -> Option<Self> {
+        let cx0 = x0.floor().max(0.0) as u32;
+        let cy0 = y0.floor().max(0.0) as u32;
+        let cx1 = (x1.ceil().max(0.0) as u32).min(width);
+        let cy1 = (y1.ceil().max(0.0) as u32).min(height);
+        let r = Self { x0: cx0, y0: cy0, x1: cx1, y1: cy1 };
+        (!r.is_empty()).then_some(r)
+    }
+}
+
+/// A rectangular buffer of pixels stored row by row, top row first.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Plane<T> {
+    width: u32,
+    height: u32,
+    pixels: Vec<T>,
+}
+
+/// 8-bit RGB colour image.
+pub type Rgb8 = Plane<[u8; 3]>;
+/// 8-bit single-channel image (thermal AGC).
+pub type Gray8 = Plane<u8>;
+/// 16-bit single-channel image (raw thermal counts, depth).
+pub type Gray16 = Plane<u16>;
+/// Per-pixel class ids.
+pub type Labels = Plane<u8>;
+
+impl<T: Copy> Plane<T> {
+    /// A plane of `width x height` pixels, all set to `value`.
+    pub fn filled(width: u32, height: u32, value: T) -> Self {
+        Self { width, height, pixels: vec![value; width as usize * height as usize] }
+    }
+
+    /// Wraps existing pixels; `None` when the length does not match the size.
+    pub fn from_pixels(width: u32, height: u32, pixels: Vec<T>) -> Option<Self> {
+        (pixels.len() == width as usize * height as usize).then_some(Self { width, height, pixels })
+    }
+
+    /// Width in pixels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// `(width, height)`.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// All pixels, row by row.
+    pub fn pixels(&self) -> &[T] {
+        &self.pixels
+    }
+
+    /// All pixels, mutable.
+    pub fn pixels_mut(&mut self) -> &mut [T] {
+        &mut self.pixels
+    }
+
+    /// Consumes the plane and returns its pixels.
+    pub fn into_pixels(self) -> Vec<T> {
+        self.pixels
+    }
+
+    /// The pixel at `(x, y)`, or `None` outside the plane.
+    pub fn get(&self, x: i64, y: i64) -> Option<T> {
+        if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
+            return None;
+        }
+        Some(self.pixels[y as usize * self.width as usize + x as usize])
+    }
+
+    /// Index of `(x, y)` in [`Plane::pixels`]; the caller guarantees it is inside.
+    #[inline]
+    pub fn index(&self, x: u32, y: u32) -> usize {
+        y as usize * self.width as usize + x as usize
+    }
+
+    /// One row of pixels.
+    pub fn row(&self, y: u32) -> &[T] {
+        let start = y as usize * self.width as usize;
+        &self.pixels[start..start + self.width as usize]
+    }
+}
+
+/// Errors from reading and writing image files. Each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RasterError {
+    /// The file could not be opened or read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not a decodable image (corrupt, truncated, not a PNG).
+    #[error("cannot decode image {path}: {message}")]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// What the decoder said.
+        message: String,
+    },
+    /// The image decoded but has the wrong pixel format for its role.
+    #[error("{path} is {found}, expected {expected}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// The pixel format found, e.g. "16-bit grey".
+        found: String,
+        /// What the role needs.
+        expected: &'static str,
+    },
+    /// A label map holds class ids outside the class set.
+    #[error("{path} holds class id {id} at pixel ({x}, {y}), but the class set only has ids 0..={max}")]
+    UnknownClass {
+        /// The file.
+        path: PathBuf,
+        /// The offending id.
+        id: u8,
+        /// Column of the first offending pixel.
+        x: u32,
+        /// Row of the first offending pixel.
+        y: u32,
+        /// Largest id the class set defines.
+        max: u8,
+    },
+    /// Writing failed; nothing already on disk was replaced.
+    #[error("cannot save {path}: {source}")]
+    Write {
+        /// The destination file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+fn describe(color: ColorType) -> String {
+    match color {
+        ColorType::L8 => "8-bit grey".into(),
+        ColorType::La8 => "8-bit grey with alpha".into(),
+        ColorType::Rgb8 => "8-bit RGB".into(),
+        ColorType::Rgba8 => "8-bit RGBA".into(),
+        ColorType::L16 => "16-bit grey".into(),
+        ColorType::La16 => "16-bit grey with alpha".into(),
+        ColorType::Rgb16 => "16-bit RGB".into(),
+        ColorType::Rgba16 => "16-bit RGBA".into(),
+        other => format!("{other:?}"),
+    }
+}
+
+fn decode(path: &Path) -> Result<DynamicImage, RasterError> {
+    let file = File::open(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    let decoder = image::codecs::png::PngDecoder::new(BufReader::with_capacity(1 << 16, file))
+        .map_err(|e| RasterError::Decode { path: path.to_owned(), message: e.to_string() })?;
+    DynamicImage::from_decoder(decoder)
+        .map_err(|e| RasterError::Decode { path: path.to_owned(), message: e.to_string() })
+}
+
+fn plane<T: Copy>(path: &Path, w: u32, h: u32, pixels: Vec<T>) -> Result<Plane<T>, RasterError> {
+    Plane::from_pixels(w, h, pixels).ok_or_else(|| RasterError::Decode {
+        path: path.to_owned(),
+        message: "pixel count does not match the header".into(),
+    })
+}
+
+fn read_gray8_direct(path: &Path) -> Result<Option<Gray8>, RasterError> {
+    read_gray8_direct_into(path, &mut Vec::new(), Vec::new())
+}
+
+/// Reads an 8-bit grey PNG reusing `file_buffer` for the file's bytes and `pixels` for the decoded
+/// image, so a batch job (evaluation) does not allocate and page-fault two buffers per file. Falls
+/// back to [`read_gray8`] for anything that is not plain 8-bit grey.
+pub fn read_gray8_reusing(path: &Path, file_buffer: &mut Vec<u8>, pixels: Vec<u8>) -> Result<Gray8, RasterError> {
+    match read_gray8_direct_into(path, file_buffer, pixels)? {
+        Some(plane) => Ok(plane),
+        None => read_gray8(path),
+    }
+}
+
+fn read_gray8_direct_into(path: &Path, bytes: &mut Vec<u8>, mut buf: Vec<u8>) -> Result<Option<Gray8>, RasterError> {
+    use std::io::Read;
+    bytes.clear();
+    File::open(path)
+        .and_then(|mut f| f.read_to_end(bytes))
+        .map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    let decode_err = |e: png::DecodingError| RasterError::Decode { path: path.to_owned(), message: e.to_string() };
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes[..]));
+    decoder.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = decoder.read_info().map_err(decode_err)?;
+    let info = reader.info();
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+        return Ok(None);
+    }
+    let (w, h) = (info.width, info.height);
+    buf.resize(w as usize * h as usize, 0);
+    let frame = reader.next_frame(&mut buf).map_err(decode_err)?;
+    if frame.line_size != w as usize {
+        return Ok(None);
+    }
+    plane(path, w, h, buf).map(Some)
+}
+
+/// Reads only the PNG header: `(width, height, colour type)`.
+pub fn read_png_header(path: &Path) -> Result<(u32, u32, ColorType), RasterError> {
+    let file = File::open(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    let decoder = image::codecs::png::PngDecoder::new(BufReader::new(file))
+        .map_err(|e| RasterError::Decode { path: path.to_owned(), message: e.to_string() })?;
+    let (w, h) = decoder.dimensions();
+    Ok((w, h, decoder.color_type()))
+}
+
+/// Describes a colour type the way error messages do ("16-bit grey").
+pub fn describe_color(color: ColorType) -> String {
+    describe(color)
+}
+
+/// Reads an 8-bit RGB image. RGBA drops alpha; anything else is an error.
+pub fn read_rgb8(path: &Path) -> Result<Rgb8, RasterError> {
+    let img = decode(path)?;
+    let (w, h) = (img.width(), img.height());
+    let bytes = match img {
+        DynamicImage::ImageRgb8(buf) => buf.into_raw(),
+        DynamicImage::ImageRgba8(buf) => buf.into_raw().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+        other => {
+            return Err(RasterError::Format {
+                path: path.to_owned(),
+                found: describe(other.color()),
+                expected: "8-bit RGB",
+            });
+        }
+    };
+    plane(path, w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect())
+}
+
+/// Reads an 8-bit grey image (thermal AGC or labels). Label maps are the most-read files (review,
+/// evaluation), so grey 8-bit PNGs are decoded straight into their buffer with the `png` crate;
+/// anything else goes through `image` for a precise error.
+pub fn read_gray8(path: &Path) -> Result<Gray8, RasterError> {
+    if let Some(plane) = read_gray8_direct(path)? {
+        return Ok(plane);
+    }
+    match decode(path)? {
+        DynamicImage::ImageLuma8(buf) => {
+            let (w, h) = buf.dimensions();
+            plane(path, w, h, buf.into_raw())
+        }
+        other => {
+            Err(RasterError::Format { path: path.to_owned(), found: describe(other.color()), expected: "8-bit grey" })
+        }
+    }
+}
+
+/// Reads a 16-bit grey image unchanged (no scaling). 8-bit grey is refused: a raw thermal or depth
+/// file must keep its counts.
+pub fn read_gray16(path: &Path) -> Result<Gray16, RasterError> {
+    match decode(path)? {
+        DynamicImage::ImageLuma16(buf) => {
+            let (w, h) = buf.dimensions();
+            plane(path, w, h, buf.into_raw())
+        }
+        other => {
+            Err(RasterError::Format { path: path.to_owned(), found: describe(other.color()), expected: "16-bit grey" })
+        }
+    }
+}
+
+/// Reads an MFNet RGBA image: colour in RGB, thermal in the alpha channel.
+pub fn read_rgbt(path: &Path) -> Result<(Rgb8, Gray8), RasterError> {
+    match decode(path)? {
+        DynamicImage::ImageRgba8(buf) => {
+            let (w, h) = buf.dimensions();
+            let raw = buf.into_raw();
+            let rgb = raw.chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect();
+            let thermal = raw.chunks_exact(4).map(|p| p[3]).collect();
+            Ok((plane(path, w, h, rgb)?, plane(path, w, h, thermal)?))
+        }
+        other => Err(RasterError::Format {
+            path: path.to_owned(),
+            found: describe(other.color()),
+            expected: "8-bit RGBA (RGB + thermal in alpha)",
+        }),
+    }
+}
+
+/// Reads a label map and checks every id is at most `max_class_id`.
+pub fn read_labels(path: &Path, max_class_id: u8) -> Result<Labels, RasterError> {
+    let labels = read_gray8(path)?;
+    if max_class_id == u8::MAX {
+        return Ok(labels);
+    }
+    if let Some(i) = labels.pixels().iter().position(|&id| id > max_class_id) {
+        let w = labels.width() as usize;
+        return Err(RasterError::UnknownClass {
+            path: path.to_owned(),
+            id: labels.pixels()[i],
+            x: (i % w) as u32,
+            y: (i / w) as u32,
+            max: max_class_id,
+        });
+    }
+    Ok(labels)
+}
+
+/// Writes what `write` produces to `path` atomically: a temporary file in the same folder is
+/// written, flushed to disk and renamed over the destination, so a crash leaves either the old or
+/// the new file, never a partial one. Every file the project writes goes through here.
+pub fn write_file_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<&File>) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let file_name = path.file_name().ok_or_else(|| std::io::Error::other("no file name"))?;
+    let tmp = dir.join(format!(".{}.{}.tmp", file_name.to_string_lossy(), std::process::id()));
+    let result = (|| {
+        let file = File::create(&tmp)?;
+        {
+            let mut out = BufWriter::with_capacity(1 << 16, &file);
+            write(&mut out)?;
+            out.flush()?;
+        }
+        file.sync_all()?;
+        fs::rename(&tmp, path)?;
+        // The rename is durable only once the directory entry is on disk.
+        if let Ok(d) = File::open(dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Writes `bytes` to `path` atomically (see [`write_file_atomic_with`]), creating its folder.
+pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        fs::create_dir_all(dir)?;
+    }
+    write_file_atomic_with(path, |out| out.write_all(bytes))
+}
+
+/// [`write_file_atomic_with`] with the error naming the file as a [`RasterError`].
+pub fn write_atomic(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<&File>) -> std::io::Result<()>,
+) -> Result<(), RasterError> {
+    write_file_atomic_with(path, write).map_err(|source| RasterError::Write { path: path.to_owned(), source })
+}
+
+fn encode_png(
+    out: &mut impl Write,
+    width: u32,
+    height: u32,
+    bytes: &[u8],
+    color: image::ExtendedColorType,
+) -> std::io::Result<()> {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Adaptive)
+        .write_image(bytes, width, height, color)
+        .map_err(std::io::Error::other)
+}
+
+/// Saves a label map as a single-channel 8-bit PNG of class ids, atomically.
+pub fn save_labels(path: &Path, labels: &Labels) -> Result<(), RasterError> {
+    save_gray8(path, labels)
+}
+
+/// Saves an 8-bit grey PNG atomically.
+pub fn save_gray8(path: &Path, img: &Gray8) -> Result<(), RasterError> {
+    write_atomic(path, |out| encode_png(out, img.width, img.height, &img.pixels, image::ExtendedColorType::L8))
+}
+
+/// Saves a 16-bit grey PNG atomically.
+pub fn save_gray16(path: &Path, img: &Gray16) -> Result<(), RasterError> {
+    // The encoder takes native-endian samples and writes PNG's big-endian itself.
+    let native: Vec<u8> = img.pixels.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    write_atomic(path, |out| encode_png(out, img.width, img.height, &native, image::ExtendedColorType::L16))
+}
+
+/// Saves an 8-bit RGB PNG atomically.
+pub fn save_rgb8(path: &Path, img: &Rgb8) -> Result<(), RasterError> {
+    let bytes: Vec<u8> = img.pixels.iter().flatten().copied().collect();
+    write_atomic(path, |out| encode_png(out, img.width, img.height, &bytes, image::ExtendedColorType::Rgb8))
+}
+
+/// Saves an 8-bit RGBA PNG atomically (used for screenshots and MFNet-style test data).
+pub fn save_rgba8(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<(), RasterError> {
+    write_atomic(path, |out| encode_png(out, width, height, rgba, image::ExtendedColorType::Rgba8))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_round_trip_and_unknown_ids_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("l.png");
+        let labels = Plane::from_pixels(3, 2, vec![0, 1, 2, 3, 4, 0]).unwrap();
+        save_labels(&path, &labels).unwrap();
+        assert_eq!(read_labels(&path, 4).unwrap(), labels);
+        let err = read_labels(&path, 3).unwrap_err().to_string();
+        assert!(err.contains("class id 4") && err.contains("(1, 1)") && err.contains("l.png"), "{err}");
+    }
+
+    #[test]
+    fn sixteen_bit_round_trips_and_is_refused_as_eight_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("raw.png");
+        let raw = Plane::from_pixels(2, 2, vec![0u16, 300, 65535, 22000]).unwrap();
+        save_gray16(&path, &raw).unwrap();
+        assert_eq!(read_gray16(&path).unwrap(), raw);
+        let err = read_gray8(&path).unwrap_err().to_string();
+        assert!(err.contains("16-bit grey") && err.contains("expected 8-bit grey"), "{err}");
+    }
+
+    #[test]
+    fn truncated_png_is_a_decode_error_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rgb.png");
+        save_rgb8(&path, &Plane::filled(64, 64, [10, 20, 30])).unwrap();
+        let bytes = fs::read(&path).unwrap();
+        fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let err = read_rgb8(&path).unwrap_err();
+        assert!(matches!(err, RasterError::Decode { .. }), "{err}");
+        assert!(err.to_string().contains("rgb.png"));
+    }
+
+    #[test]
+    fn failed_atomic_write_keeps_the_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("l.png");
+        fs::write(&path, b"old").unwrap();
+        let result = write_atomic(&path, |_| Err(std::io::Error::other("disk full")));
+        assert!(result.is_err());
+        assert_eq!(fs::read(&path).unwrap(), b"old");
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1, "temp file left behind");
+    }
+}

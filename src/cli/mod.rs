@@ -1,0 +1,510 @@
+//! Command-line interface. Every command calls the same core functions the GUI uses.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+
+mod learn;
+
+pub use learn::{Arch, ExportOnnxArgs, InferArgs, LearnArgs, PrelabelArgs};
+
+use crate::dataset::synth::{self, SynthOptions};
+use crate::dataset::{Dataset, DatasetInfo};
+use crate::workflow::ops;
+use crate::workflow::{self, Action, FrameState, Role};
+
+/// Build and audit RGB-thermal segmentation datasets (PST900, MFNet).
+#[derive(Debug, Parser)]
+#[command(name = "rgbt-label", version, about)]
+pub struct Cli {
+    /// What to do; with none, the GUI opens on the last dataset or the bundled sample.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// Your name in the workflow history (the GUI remembers it; `workflow` needs it).
+    #[arg(long, global = true)]
+    pub user: Option<String>,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Open a dataset in the GUI.
+    Open {
+        /// Dataset folder (PST900 root, one PST900 split, or MFNet root).
+        path: PathBuf,
+        /// Frame to show first (file stem).
+        #[arg(long)]
+        frame: Option<String>,
+    },
+    /// Write a synthetic PST900-layout dataset with ground-truth labels.
+    Synth {
+        /// Output folder.
+        out: PathBuf,
+        /// Number of frames.
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
+        /// Frame width.
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        /// Frame height.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Seed; the same seed writes the same files.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Describe a dataset: format, splits, modalities, sizes, labelled frames and problems.
+    Info {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Also decode every image (slower): finds corrupt pixels data and label ids outside the class set.
+        #[arg(long)]
+        decode: bool,
+    },
+    /// Workflow progress: frames per state, per annotator and verifier, rejection rate, open issues.
+    Status {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Take a workflow action on one frame (exit status 0 when done, non-zero with the reason when refused).
+    Workflow {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Frame name (file stem), or split/name.
+        frame: String,
+        /// start, submit, resubmit, verify, reject or reopen.
+        action: Action,
+        /// Role: annotator or verifier (default: the role the action belongs to).
+        #[arg(long)]
+        role: Option<Role>,
+        /// Note for the history.
+        #[arg(long, default_value = "")]
+        note: String,
+        /// Issue to add, KIND@X,Y[,W,H][:CLASS][:COMMENT]; KIND is wrong_class, missed_artifact, boundary or other. Repeatable.
+        #[arg(long)]
+        issue: Vec<String>,
+        /// Take over someone else's expired lease on the frame.
+        #[arg(long)]
+        take_over: bool,
+    },
+    /// Evaluate predictions against labels (IoU by a named convention, as the papers compute it).
+    Eval {
+        /// Dataset whose labels are the reference (use with --pred-set), instead of --gt.
+        path: Option<PathBuf>,
+        /// Folder of prediction PNGs (class ids).
+        #[arg(long)]
+        pred: Option<PathBuf>,
+        /// Folder of label PNGs.
+        #[arg(long)]
+        gt: Option<PathBuf>,
+        /// Name of a prediction set stored in the dataset (`<split>/predictions/<NAME>/`).
+        #[arg(long)]
+        pred_set: Option<String>,
+        /// pst900, rtfnet or mfnet.
+        #[arg(long, default_value = "pst900")]
+        convention: crate::eval::metrics::Convention,
+        /// Number of classes (default: the convention's, 5 or 9).
+        #[arg(long)]
+        classes: Option<usize>,
+        /// Label id to leave out (e.g. 255).
+        #[arg(long)]
+        ignore: Option<u8>,
+        /// Pair files by name or by sorted order.
+        #[arg(long, value_enum, default_value = "name")]
+        pair_by: PairByArg,
+        /// Compare at the prediction's size (labels resized by nearest) or the label's.
+        #[arg(long, value_enum, default_value = "prediction")]
+        at: EvalAtArg,
+        /// Also print per-frame IoU.
+        #[arg(long)]
+        per_frame: bool,
+        /// Skip unreadable or mismatched files (listed) instead of stopping.
+        #[arg(long)]
+        skip_bad: bool,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Dataset statistics (the PST900 paper's Table I) and ENet class weights.
+    Stats {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// `ini` prints the class weights in the PST900 toolkit's [ClassWeights] layout.
+        #[arg(long)]
+        format: Option<String>,
+        /// Smallest connected component (pixels) counted as an object.
+        #[arg(long, default_value_t = crate::eval::stats::DEFAULT_MIN_AREA)]
+        min_area: u32,
+    },
+    /// Copy the frames in one state (default: verified) into a clean dataset with a manifest.
+    Export {
+        /// Dataset folder.
+        path: PathBuf,
+        /// Output folder (must not exist or be empty).
+        out: PathBuf,
+        /// Workflow state of the frames to copy.
+        #[arg(long, default_value = "verified")]
+        only: String,
+    },
+    /// Train the RGB + thermal pixel forest from scribbles or labels and save it as a model file.
+    Learn(LearnArgs),
+    /// Predict frames of a dataset with a model and store the predictions (resumable).
+    Prelabel(PrelabelArgs),
+    /// Predict one frame given as image files.
+    Infer(InferArgs),
+    /// Write a network built from a checkpoint as an ONNX file (for ONNX Runtime, a Jetson, ...).
+    ExportOnnx(ExportOnnxArgs),
+}
+
+/// `--pair-by` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PairByArg {
+    /// Same file stem.
+    Name,
+    /// Sorted order.
+    Order,
+}
+
+/// `--at` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum EvalAtArg {
+    /// The prediction's size.
+    Prediction,
+    /// The label's size.
+    Label,
+}
+
+/// What `main` should do after the CLI ran.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// The command finished.
+    Done,
+    /// Open the GUI on this dataset (or the last / sample one) and frame.
+    Gui {
+        /// Dataset to open.
+        dataset: Option<PathBuf>,
+        /// Frame to select.
+        frame: Option<String>,
+        /// User name given with `--user`.
+        user: Option<String>,
+    },
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<Outcome> {
+    match cli.command {
+        None => Ok(Outcome::Gui { dataset: None, frame: None, user: cli.user }),
+        Some(Command::Open { path, frame }) => {
+            // Fail here, with a clear message, rather than in a window.
+            let dataset = Dataset::open(&path).with_context(|| format!("cannot open dataset {}", path.display()))?;
+            if let Some(name) = &frame
+                && dataset.find(name).is_none()
+            {
+                bail!("dataset {} has no frame named {name}", path.display());
+            }
+            Ok(Outcome::Gui { dataset: Some(path), frame, user: cli.user })
+        }
+        Some(Command::Synth { out, frames, width, height, seed }) => {
+            if width < 16 || height < 16 {
+                bail!("frames must be at least 16x16 pixels (got {width}x{height})");
+            }
+            if out.exists() && !out.is_dir() {
+                bail!("{} exists and is not a folder", out.display());
+            }
+            let started = std::time::Instant::now();
+            synth::generate(&out, &SynthOptions { frames, width, height, seed })
+                .with_context(|| format!("cannot write synthetic dataset to {}", out.display()))?;
+            eprintln!(
+                "wrote {frames} frames of {width}x{height} to {} in {:.1} s",
+                out.display(),
+                started.elapsed().as_secs_f32()
+            );
+            Ok(Outcome::Done)
+        }
+        Some(Command::Status { path, json }) => run_status(&path, json).map(|_| Outcome::Done),
+        Some(Command::Workflow { path, frame, action, role, note, issue, take_over }) => {
+            run_workflow(&path, &frame, action, cli.user, role, &note, &issue, take_over).map(|_| Outcome::Done)
+        }
+        Some(Command::Export { path, out, only }) => run_export(&path, &out, &only).map(|_| Outcome::Done),
+        Some(Command::Learn(args)) => learn::run_learn(&args).map(|_| Outcome::Done),
+        Some(Command::Prelabel(args)) => learn::run_prelabel(&args).map(|_| Outcome::Done),
+        Some(Command::Infer(args)) => learn::run_infer(&args).map(|_| Outcome::Done),
+        Some(Command::ExportOnnx(args)) => learn::run_export_onnx(&args).map(|_| Outcome::Done),
+        Some(Command::Eval {
+            path,
+            pred,
+            gt,
+            pred_set,
+            convention,
+            classes,
+            ignore,
+            pair_by,
+            at,
+            per_frame,
+            skip_bad,
+            json,
+        }) => {
+            let options = crate::eval::evaluate::EvalOptions {
+                convention,
+                classes: classes.unwrap_or(convention.default_classes()),
+                ignore,
+                pair_by: match pair_by {
+                    PairByArg::Name => crate::eval::evaluate::PairBy::Name,
+                    PairByArg::Order => crate::eval::evaluate::PairBy::Order,
+                },
+                size: match at {
+                    EvalAtArg::Prediction => crate::eval::evaluate::EvalSize::Prediction,
+                    EvalAtArg::Label => crate::eval::evaluate::EvalSize::Label,
+                },
+                skip_bad,
+            };
+            run_eval(path, pred, gt, pred_set, &options, per_frame, json).map(|_| Outcome::Done)
+        }
+        Some(Command::Stats { path, json, format, min_area }) => {
+            run_stats(&path, json, format.as_deref(), min_area).map(|_| Outcome::Done)
+        }
+        Some(Command::Info { path, json, decode }) => {
+            let dataset = Dataset::open(&path).with_context(|| format!("cannot open dataset {}", path.display()))?;
+            let mut info = DatasetInfo::gather(&dataset);
+            if decode {
+                info.add_decode_problems(&dataset);
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&info)?);
+            } else {
+                print!("{}", info_text(&info));
+            }
+            Ok(Outcome::Done)
+        }
+    }
+}
+
+fn open(path: &Path) -> Result<Dataset> {
+    Dataset::open(path).with_context(|| format!("cannot open dataset {}", path.display()))
+}
+
+fn run_status(path: &Path, json: bool) -> Result<()> {
+    let dataset = open(path)?;
+    let dash = ops::dashboard(&dataset);
+    if json {
+        let mut value = serde_json::to_value(&dash)?;
+        value["frames"] = dataset.frames().len().into();
+        println!("{}", serde_json::to_string_pretty(&value)?);
+        return Ok(());
+    }
+    println!("dataset   {} ({} frames)", dataset.root().display(), dataset.frames().len());
+    for state in FrameState::ALL {
+        let n = dash.states.get(state.name()).copied().unwrap_or(0);
+        println!("  {:<14} {n:>6}", state.name());
+    }
+    println!("open issues {}", dash.open_issues);
+    if dash.changed_after_verification > 0 {
+        println!("changed after verification {}", dash.changed_after_verification);
+    }
+    println!("rejection rate {:.1} %", dash.rejection_rate * 100.0);
+    for (user, n) in &dash.per_annotator {
+        println!("  annotator {user}: {n} frames submitted");
+    }
+    for (user, c) in &dash.per_verifier {
+        println!("  verifier {user}: {} verified, {} rejected", c.verified, c.rejected);
+    }
+    for d in &dash.damaged {
+        println!("  damaged: {d}");
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_workflow(
+    path: &Path,
+    frame: &str,
+    action: Action,
+    user: Option<String>,
+    role: Option<Role>,
+    note: &str,
+    issues: &[String],
+    take_over_expired: bool,
+) -> Result<()> {
+    let user = user.filter(|u| !u.trim().is_empty()).context("workflow needs --user NAME")?;
+    let dataset = open(path)?;
+    let index = ops::find_frame(&dataset, frame)
+        .with_context(|| format!("dataset {} has no frame named {frame}", path.display()))?;
+    let issues = issues
+        .iter()
+        .map(|spec| workflow::parse_issue_spec(spec).map_err(anyhow::Error::msg))
+        .collect::<Result<Vec<_>>>()?;
+    let max = dataset.classes().max_id();
+    if let Some(class) = issues.iter().find_map(|i| i.2.filter(|&c| c > max)) {
+        bail!("issue names class {class}, but the class set only has ids 0..={max}");
+    }
+    let role = role.unwrap_or(action.role());
+    let state =
+        ops::act(&dataset, index, ops::ActionRequest { action, user: &user, role, note, issues, take_over_expired })?;
+    println!("{}: {action} by {user} ({role}) -> {state}", dataset.frames()[index].name);
+    Ok(())
+}
+
+fn run_export(path: &Path, out: &Path, only: &str) -> Result<()> {
+    let dataset = open(path)?;
+    let wanted = FrameState::ALL.into_iter().find(|s| s.name() == only).with_context(|| {
+        format!("unknown state {only:?}; one of {}", FrameState::ALL.map(FrameState::name).join(", "))
+    })?;
+    if out.exists()
+        && std::fs::read_dir(out).with_context(|| format!("cannot read {}", out.display()))?.next().is_some()
+    {
+        bail!("{} is not empty; export writes into a new folder", out.display());
+    }
+    let statuses = ops::all_status(&dataset);
+    let report = crate::workflow::export::export(&dataset, &statuses, wanted, out)?;
+    println!("exported {} {only} frames to {} (manifest {})", report.frames, out.display(), report.manifest.display());
+    Ok(())
+}
+
+fn run_eval(
+    dataset: Option<PathBuf>,
+    pred: Option<PathBuf>,
+    gt: Option<PathBuf>,
+    pred_set: Option<String>,
+    options: &crate::eval::evaluate::EvalOptions,
+    per_frame: bool,
+    json: bool,
+) -> Result<()> {
+    let pairs = match (dataset, pred, gt, pred_set) {
+        (None, Some(pred), Some(gt), None) => crate::eval::evaluate::pair(&pred, &gt, options.pair_by)?,
+        (Some(path), None, None, Some(name)) => {
+            let d = open(&path)?;
+            let mut pairs = Vec::new();
+            for f in d.frames().iter().filter(|f| f.labelled) {
+                let (p, _) = f.prediction_paths(&name);
+                if p.exists() {
+                    pairs.push((p, f.label_path.clone()));
+                }
+            }
+            if pairs.is_empty() {
+                bail!(
+                    "no predictions named {name} in {} (expected <split>/predictions/{name}/<frame>.png)",
+                    path.display()
+                );
+            }
+            pairs
+        }
+        _ => bail!("give either --pred DIR --gt DIR, or a dataset PATH with --pred-set NAME"),
+    };
+    let mut report = crate::eval::evaluate::evaluate(&pairs, options)?;
+    if !per_frame {
+        report.per_frame.clear();
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    let fmt = |v: Option<f64>| v.map_or_else(|| "   NaN".to_owned(), |v| format!("{v:.4}"));
+    println!(
+        "convention {} | {} | {} frames | paired by {:?}",
+        report.convention.name(),
+        report.resolution,
+        report.frames,
+        report.pair_by
+    );
+    let header: Vec<String> = (0..report.per_class_iou.len()).map(|c| format!("{c:>6}")).collect();
+    println!("class   {}    mIoU", header.join(" "));
+    let ious: Vec<String> = report.per_class_iou.iter().map(|v| fmt(*v)).collect();
+    println!("IoU     {}  {}", ious.join(" "), fmt(report.miou));
+    if report.miou != report.miou_ignoring_nan {
+        println!("mIoU over classes present: {}", fmt(report.miou_ignoring_nan));
+    }
+    let row = |values: &[Option<f64>]| values.iter().map(|v| fmt(*v)).collect::<Vec<_>>().join(" ");
+    println!("prec    {}", row(&report.precision));
+    println!("recall  {}", row(&report.recall));
+    println!("pixel accuracy {:.4}", report.pixel_accuracy);
+    for f in &report.per_frame {
+        println!("{}  {:.4}", f.prediction, f.miou);
+    }
+    if !report.skipped.is_empty() {
+        println!("skipped {}:", report.skipped.len());
+        for s in &report.skipped {
+            println!("  {s}");
+        }
+    }
+    Ok(())
+}
+
+fn run_stats(path: &Path, json: bool, format: Option<&str>, min_area: u32) -> Result<()> {
+    let d = open(path)?;
+    let stats = crate::eval::stats::dataset_stats(&d, min_area);
+    match format {
+        Some("ini") => {
+            print!("{}", crate::eval::stats::weights_ini(&stats, d.classes().name == "pst900"));
+            return Ok(());
+        }
+        Some(other) => bail!("unknown --format {other:?} (ini)"),
+        None => {}
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+        return Ok(());
+    }
+    for (split, g) in &stats.groups {
+        println!(
+            "{split}: {} labelled frames, {} without objects, {:.2} objects per frame",
+            g.frames, g.frames_without_objects, g.objects_per_frame
+        );
+        println!(
+            "  {:<20} {:>9} {:>10} {:>8}  objects (min / median / max px)",
+            "class", "pixels %", "frames %", "weight"
+        );
+        for (i, name) in stats.classes.iter().enumerate() {
+            let sizes = g
+                .object_sizes
+                .get(i)
+                .and_then(Option::as_ref)
+                .map_or(String::new(), |s| format!("{} ({} / {} / {})", s.count, s.min, s.median, s.max));
+            println!(
+                "  {:<20} {:>9.3} {:>10.1} {:>8.3}  {sizes}",
+                name, g.pixel_share[i], g.instance_share[i], g.class_weights[i]
+            );
+        }
+    }
+    for p in &stats.problems {
+        println!("problem: {p}");
+    }
+    Ok(())
+}
+
+fn info_text(info: &DatasetInfo) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(s, "dataset   {}", info.root);
+    let _ = writeln!(s, "format    {}", info.format.name());
+    let _ = writeln!(s, "frames    {} ({} labelled)", info.frames, info.labelled);
+    let splits: Vec<String> = info.splits.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let _ = writeln!(s, "splits    {}", splits.join(", "));
+    let mods: Vec<String> = info.modalities.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let _ = writeln!(s, "modalities {}", mods.join(", "));
+    let sizes: Vec<String> = info.sizes.iter().map(|(k, v)| format!("{k} ({v} frames)")).collect();
+    let _ = writeln!(s, "sizes     {}", sizes.join(", "));
+    let classes: Vec<String> = info.classes.classes.iter().map(|c| format!("{}={}", c.id, c.name)).collect();
+    let _ = writeln!(s, "classes   {} [{}]", info.classes.name, classes.join(", "));
+    if info.read_only {
+        let _ = writeln!(s, "read-only: labels cannot be saved here");
+    }
+    let _ = writeln!(s, "warnings  {}", info.warnings.len());
+    for w in &info.warnings {
+        let _ = writeln!(s, "  - {w}");
+    }
+    let _ = writeln!(s, "problems  {}", info.problems.len());
+    for p in &info.problems {
+        let _ = writeln!(s, "  - {p}");
+    }
+    s
+}

@@ -1,0 +1,105 @@
+//! Decoding one frame: every modality's PNG in parallel, with the size checks that tie them together.
+
+use std::path::{Path, PathBuf};
+
+use super::layout::{DatasetError, Format, FrameEntry};
+use crate::base::classes::ClassSet;
+use crate::base::raster::{self, Gray8, Gray16, Labels, Plane, RasterError, Rgb8};
+
+/// A frame's decoded images. Planes that are absent on disk are `None`; labels always exist (an
+/// unlabelled frame starts as all background).
+#[derive(Clone, Debug)]
+pub struct FrameData {
+    /// Colour.
+    pub rgb: Option<Rgb8>,
+    /// 8-bit thermal.
+    pub thermal: Option<Gray8>,
+    /// Raw 16-bit thermal.
+    pub thermal_raw: Option<Gray16>,
+    /// Depth (value / 2560 = metres).
+    pub depth: Option<Gray16>,
+    /// Labels as on disk (or all background).
+    pub labels: Labels,
+    /// Frame size.
+    pub width: u32,
+    /// Frame size.
+    pub height: u32,
+}
+
+/// Decodes the files of one frame entry and checks that their sizes agree.
+pub fn load_entry(entry: &FrameEntry, format: Format, classes: &ClassSet) -> Result<FrameData, DatasetError> {
+    fn opt<T: Send>(
+        path: Option<&PathBuf>,
+        read: fn(&Path) -> Result<T, RasterError>,
+    ) -> Result<Option<T>, RasterError> {
+        path.map(|p| read(p)).transpose()
+    }
+    let max_id = classes.max_id();
+    let label_path = entry.labelled.then_some(&entry.label_path);
+    // Decode the modalities in parallel: PNG inflate dominates and the files are independent.
+    let ((rgbt, thermal), (raw, (depth, labels))) = rayon::join(
+        || {
+            rayon::join(
+                || match format {
+                    Format::Mfnet => {
+                        opt(entry.rgb.as_ref(), raster::read_rgbt).map(|o| o.map(|(rgb, t)| (rgb, Some(t))))
+                    }
+                    Format::Pst900 => opt(entry.rgb.as_ref(), raster::read_rgb8).map(|o| o.map(|rgb| (rgb, None))),
+                },
+                || opt(entry.thermal.as_ref(), raster::read_gray8),
+            )
+        },
+        || {
+            rayon::join(
+                || opt(entry.thermal_raw.as_ref(), raster::read_gray16),
+                || {
+                    rayon::join(
+                        || opt(entry.depth.as_ref(), raster::read_gray16),
+                        || label_path.map(|p| raster::read_labels(p, max_id)).transpose(),
+                    )
+                },
+            )
+        },
+    );
+    let (rgb, alpha_thermal) = match rgbt? {
+        Some((rgb, t)) => (Some(rgb), t),
+        None => (None, None),
+    };
+    let thermal = thermal?.or(alpha_thermal);
+    let (raw, depth, labels) = (raw?, depth?, labels?);
+    let thermal_path = entry.thermal.as_ref().or(entry.rgb.as_ref());
+    type Sized<'a> = (Option<&'a PathBuf>, Option<(u32, u32)>);
+    let sized: [Sized; 5] = [
+        (entry.rgb.as_ref(), rgb.as_ref().map(Plane::size)),
+        (thermal_path, thermal.as_ref().map(Plane::size)),
+        (entry.thermal_raw.as_ref(), raw.as_ref().map(Plane::size)),
+        (entry.depth.as_ref(), depth.as_ref().map(Plane::size)),
+        (label_path, labels.as_ref().map(Plane::size)),
+    ];
+    let mut reference: Option<(&PathBuf, (u32, u32))> = None;
+    for (path, size) in sized {
+        let (Some(path), Some(size)) = (path, size) else { continue };
+        match reference {
+            None => reference = Some((path, size)),
+            Some((rp, rs)) if rs != size => {
+                return Err(DatasetError::SizeMismatch {
+                    a: rp.clone(),
+                    aw: rs.0,
+                    ah: rs.1,
+                    b: path.clone(),
+                    bw: size.0,
+                    bh: size.1,
+                });
+            }
+            _ => {}
+        }
+    }
+    let Some((_, (width, height))) = reference else {
+        return Err(DatasetError::NoImage { name: entry.name.clone() });
+    };
+    if rgb.is_none() && thermal.is_none() && raw.is_none() {
+        return Err(DatasetError::NoImage { name: entry.name.clone() });
+    }
+    let labels = labels.unwrap_or_else(|| Plane::filled(width, height, 0));
+    Ok(FrameData { rgb, thermal, thermal_raw: raw, depth, labels, width, height })
+}

@@ -1,0 +1,152 @@
+//! What `rgbt-label info` reports: the layout, counts, sizes and every problem a header check (and
+//! optionally a full decode) finds.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use super::layout::{Dataset, DatasetError, Format};
+use crate::base::classes::ClassSet;
+use crate::base::raster;
+
+impl Dataset {
+    /// Checks every frame's PNG headers (size and pixel format) without decoding pixels.
+    /// Returns one message per problem. Runs in parallel.
+    pub fn check_headers(&self) -> (Vec<String>, BTreeMap<String, usize>) {
+        use rayon::prelude::*;
+        let results: Vec<(Vec<String>, Option<String>)> = self
+            .frames
+            .par_iter()
+            .map(|f| {
+                let mut problems = Vec::new();
+                let mut size: Option<(u32, u32, PathBuf)> = None;
+                let checks: [(Option<&PathBuf>, &[image::ColorType], &str); 5] = [
+                    (
+                        f.rgb.as_ref(),
+                        if self.format == Format::Mfnet {
+                            &[image::ColorType::Rgba8]
+                        } else {
+                            &[image::ColorType::Rgb8, image::ColorType::Rgba8]
+                        },
+                        if self.format == Format::Mfnet { "8-bit RGBA" } else { "8-bit RGB" },
+                    ),
+                    (f.thermal.as_ref(), &[image::ColorType::L8], "8-bit grey"),
+                    (f.thermal_raw.as_ref(), &[image::ColorType::L16], "16-bit grey"),
+                    (f.depth.as_ref(), &[image::ColorType::L16], "16-bit grey"),
+                    (f.labelled.then_some(&f.label_path), &[image::ColorType::L8], "8-bit grey"),
+                ];
+                for (path, allowed, expected) in checks {
+                    let Some(path) = path else { continue };
+                    match raster::read_png_header(path) {
+                        Err(e) => problems.push(e.to_string()),
+                        Ok((w, h, color)) => {
+                            if !allowed.contains(&color) {
+                                problems.push(format!(
+                                    "{} is {}, expected {expected}",
+                                    path.display(),
+                                    raster::describe_color(color)
+                                ));
+                            }
+                            match &size {
+                                None => size = Some((w, h, path.clone())),
+                                Some((sw, sh, sp)) if (*sw, *sh) != (w, h) => problems.push(
+                                    DatasetError::SizeMismatch {
+                                        a: sp.clone(),
+                                        aw: *sw,
+                                        ah: *sh,
+                                        b: path.clone(),
+                                        bw: w,
+                                        bh: h,
+                                    }
+                                    .to_string(),
+                                ),
+                                _ => {}
+                            }
+                        }
+                    }
+                }
+                (problems, size.map(|(w, h, _)| format!("{w}x{h}")))
+            })
+            .collect();
+        let mut problems = Vec::new();
+        let mut sizes = BTreeMap::new();
+        for (p, s) in results {
+            problems.extend(p);
+            if let Some(s) = s {
+                *sizes.entry(s).or_insert(0) += 1;
+            }
+        }
+        (problems, sizes)
+    }
+}
+
+/// What `rgbt-label info` reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct DatasetInfo {
+    /// Dataset root.
+    pub root: String,
+    /// "pst900" or "mfnet".
+    pub format: Format,
+    /// Number of frames.
+    pub frames: usize,
+    /// Frames per split.
+    pub splits: BTreeMap<String, usize>,
+    /// Frames that have each modality.
+    pub modalities: BTreeMap<String, usize>,
+    /// Frames with a label file.
+    pub labelled: usize,
+    /// Frame sizes and how many frames have each.
+    pub sizes: BTreeMap<String, usize>,
+    /// Class set name and classes.
+    pub classes: ClassSet,
+    /// Whether labels can be saved.
+    pub read_only: bool,
+    /// Frames missing a modality, split lists naming absent files.
+    pub warnings: Vec<String>,
+    /// Files that fail to decode or have the wrong size or pixel format.
+    pub problems: Vec<String>,
+}
+
+impl DatasetInfo {
+    /// Gathers the report; reads every PNG header (not the pixels).
+    pub fn gather(dataset: &Dataset) -> Self {
+        let mut splits = BTreeMap::new();
+        let mut modalities = BTreeMap::new();
+        for f in dataset.frames() {
+            *splits.entry(f.split.clone()).or_insert(0) += 1;
+            for m in f.modalities(dataset.format()) {
+                *modalities.entry(m.folder().to_owned()).or_insert(0) += 1;
+            }
+        }
+        let (problems, sizes) = dataset.check_headers();
+        Self {
+            root: dataset.root().display().to_string(),
+            format: dataset.format(),
+            frames: dataset.frames().len(),
+            splits,
+            modalities,
+            labelled: dataset.frames().iter().filter(|f| f.labelled).count(),
+            sizes,
+            classes: dataset.classes().clone(),
+            read_only: dataset.is_read_only(),
+            warnings: dataset.warnings().to_vec(),
+            problems,
+        }
+    }
+
+    /// Decodes every frame (in parallel) and adds the failures that headers alone cannot show:
+    /// corrupt pixel data and label ids outside the class set.
+    pub fn add_decode_problems(&mut self, dataset: &Dataset) {
+        use rayon::prelude::*;
+        let failures: Vec<String> = (0..dataset.frames().len())
+            .into_par_iter()
+            .filter_map(|i| dataset.load_frame(i).err().map(|e| e.to_string()))
+            .collect();
+        for f in failures {
+            if !self.problems.contains(&f) {
+                self.problems.push(f);
+            }
+        }
+    }
+}

@@ -1,0 +1,601 @@
+//! Dataset layouts (PST900, MFNet), the frame index, and saving labels.
+//!
+//! Opening a dataset only lists folders: no image is decoded, so ten thousand frames open in a few
+//! milliseconds. Frames are decoded on demand (see [`crate::dataset::cache`]).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::frame::{FrameData, load_entry};
+use super::store::DatasetConfig;
+use crate::base::classes::{ClassSet, ClassSetError};
+use crate::base::raster::{self, Labels, RasterError};
+
+/// The on-disk layout of a dataset.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// `<split>/{rgb,thermal,thermal_raw,depth,labels}/<name>.png`.
+    Pst900,
+    /// `images/<name>.png` (RGBA, thermal in alpha), `labels/<name>.png`, split lists.
+    Mfnet,
+}
+
+impl Format {
+    /// Lower-case name as printed by `info`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Pst900 => "pst900",
+            Format::Mfnet => "mfnet",
+        }
+    }
+}
+
+/// An image modality a frame may have.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Modality {
+    /// Colour.
+    Rgb,
+    /// 8-bit AGC thermal.
+    Thermal,
+    /// Raw 16-bit thermal counts.
+    ThermalRaw,
+    /// 16-bit depth, metres = value / 2560.
+    Depth,
+    /// Class-id label map.
+    Labels,
+}
+
+impl Modality {
+    /// Every modality, in display order.
+    pub const ALL: [Modality; 5] =
+        [Modality::Rgb, Modality::Thermal, Modality::ThermalRaw, Modality::Depth, Modality::Labels];
+
+    /// PST900 folder name.
+    pub fn folder(self) -> &'static str {
+        match self {
+            Modality::Rgb => "rgb",
+            Modality::Thermal => "thermal",
+            Modality::ThermalRaw => "thermal_raw",
+            Modality::Depth => "depth",
+            Modality::Labels => "labels",
+        }
+    }
+}
+
+/// Depth PNG value per metre (PST900 `DEPTH_SCALING`).
+pub const DEPTH_UNITS_PER_METRE: f32 = 2560.0;
+
+/// Where one frame's files are.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FrameEntry {
+    /// File stem shared by all modalities.
+    pub name: String,
+    /// Split the frame belongs to ("train", "test", ...).
+    pub split: String,
+    /// Colour image (for MFNet: the RGBA file, also the thermal source).
+    pub rgb: Option<PathBuf>,
+    /// 8-bit thermal (PST900 only; MFNet thermal is the RGBA file's alpha).
+    pub thermal: Option<PathBuf>,
+    /// Raw 16-bit thermal.
+    pub thermal_raw: Option<PathBuf>,
+    /// Depth.
+    pub depth: Option<PathBuf>,
+    /// Where the label file is or will be written.
+    pub label_path: PathBuf,
+    /// Whether the label file existed when the dataset was opened.
+    pub labelled: bool,
+}
+
+impl FrameEntry {
+    /// Modalities present on disk.
+    pub fn modalities(&self, format: Format) -> Vec<Modality> {
+        let mut m = Vec::new();
+        if self.rgb.is_some() {
+            m.push(Modality::Rgb);
+        }
+        if self.thermal.is_some() || (format == Format::Mfnet && self.rgb.is_some()) {
+            m.push(Modality::Thermal);
+        }
+        if self.thermal_raw.is_some() {
+            m.push(Modality::ThermalRaw);
+        }
+        if self.depth.is_some() {
+            m.push(Modality::Depth);
+        }
+        if self.labelled {
+            m.push(Modality::Labels);
+        }
+        m
+    }
+}
+
+/// Errors opening a dataset or loading a frame.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// The path does not exist or is not readable.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The folder matches no known layout.
+    #[error(
+        "{path} is not a PST900 or MFNet dataset: expected train/ or test/ with rgb/ thermal/ labels/ inside, a split folder with rgb/ etc., or images/ + labels/ (MFNet)"
+    )]
+    UnknownLayout {
+        /// The folder.
+        path: PathBuf,
+    },
+    /// A file sits where a folder belongs.
+    #[error("{path} should be a folder but is a file")]
+    NotAFolder {
+        /// The path.
+        path: PathBuf,
+    },
+    /// The class-set override is bad.
+    #[error(transparent)]
+    Classes(#[from] ClassSetError),
+    /// An image failed to decode or had the wrong format.
+    #[error(transparent)]
+    Raster(#[from] RasterError),
+    /// Two modalities of one frame differ in size.
+    #[error("size mismatch: {a} is {aw}x{ah} but {b} is {bw}x{bh}")]
+    SizeMismatch {
+        /// First file.
+        a: PathBuf,
+        /// Its width.
+        aw: u32,
+        /// Its height.
+        ah: u32,
+        /// Second file.
+        b: PathBuf,
+        /// Its width.
+        bw: u32,
+        /// Its height.
+        bh: u32,
+    },
+    /// The frame has no image at all to show.
+    #[error("frame {name} has no RGB or thermal image")]
+    NoImage {
+        /// Frame name.
+        name: String,
+    },
+    /// The dataset is read-only.
+    #[error("the dataset is read-only; cannot save {path}")]
+    ReadOnly {
+        /// File that could not be written.
+        path: PathBuf,
+    },
+    /// Frame index out of range.
+    #[error("no frame with index {0}")]
+    NoSuchFrame(usize),
+}
+
+/// An opened dataset: its layout, classes and frame index.
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    root: PathBuf,
+    pub(super) format: Format,
+    classes: ClassSet,
+    config: DatasetConfig,
+    pub(super) frames: Vec<FrameEntry>,
+    splits: Vec<String>,
+    warnings: Vec<String>,
+    read_only: bool,
+}
+
+fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
+    let mut out: Vec<PathBuf> = fs::read_dir(dir)
+        .map_err(|source| DatasetError::Io { path: dir.to_owned(), source })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    out.sort();
+    Ok(out)
+}
+
+/// `stem -> path` of every `.png` in `dir` (empty when `dir` is absent).
+fn list_pngs(dir: &Path) -> Result<BTreeMap<String, PathBuf>, DatasetError> {
+    if !dir.exists() {
+        return Ok(BTreeMap::new());
+    }
+    if !dir.is_dir() {
+        return Err(DatasetError::NotAFolder { path: dir.to_owned() });
+    }
+    let mut map = BTreeMap::new();
+    for entry in fs::read_dir(dir).map_err(|source| DatasetError::Io { path: dir.to_owned(), source })? {
+        let entry = entry.map_err(|source| DatasetError::Io { path: dir.to_owned(), source })?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        // Temp files of an interrupted atomic save start with a dot; they are not frames.
+        if name.starts_with('.') {
+            continue;
+        }
+        if let Some(stem) = name.strip_suffix(".png").or_else(|| name.strip_suffix(".PNG")) {
+            map.insert(stem.to_owned(), entry.path());
+        }
+    }
+    Ok(map)
+}
+
+/// A PST900 split has at least one image folder (`labels/` alone also occurs in MFNet roots).
+fn is_pst_split(dir: &Path) -> bool {
+    [Modality::Rgb, Modality::Thermal, Modality::ThermalRaw, Modality::Depth]
+        .iter()
+        .any(|m| dir.join(m.folder()).exists())
+}
+
+/// Whether new files can be created in `dir` (or, if it does not exist yet, its parent).
+fn is_writable(dir: &Path) -> bool {
+    let probe_dir = if dir.is_dir() { dir } else { dir.parent().unwrap_or(dir) };
+    let probe = probe_dir.join(format!(".rgbt-label-write-probe.{}", std::process::id()));
+    match fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = fs::remove_file(&probe);
+            true
+        }
+        Err(_) => false,
+    }
+}
+
+impl Dataset {
+    /// Opens the dataset at `path`, detecting its layout. Lists files only.
+    pub fn open(path: &Path) -> Result<Self, DatasetError> {
+        let meta = fs::metadata(path).map_err(|source| DatasetError::Io { path: path.to_owned(), source })?;
+        if !meta.is_dir() {
+            return Err(DatasetError::NotAFolder { path: path.to_owned() });
+        }
+        let root = path.to_owned();
+        let config = DatasetConfig::load(&root)?;
+        let mut dataset = if root.join("images").exists() && !is_pst_split(&root) {
+            Self::open_mfnet(&root)?
+        } else if is_pst_split(&root) {
+            // A single split folder opened directly.
+            let split = root.file_name().map_or_else(|| "split".to_owned(), |n| n.to_string_lossy().into_owned());
+            let mut d = Self::empty(root.clone(), Format::Pst900, ClassSet::pst900());
+            d.add_pst_split(&root, &split)?;
+            d
+        } else {
+            let mut d = Self::empty(root.clone(), Format::Pst900, ClassSet::pst900());
+            for dir in read_dir_sorted(&root)? {
+                if dir.is_dir() && is_pst_split(&dir) {
+                    let split = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                    d.add_pst_split(&dir, &split)?;
+                }
+            }
+            if d.splits.is_empty() {
+                return Err(DatasetError::UnknownLayout { path: root });
+            }
+            d.sort_splits();
+            d
+        };
+        if let Some(classes) = config.classes.clone() {
+            dataset.classes = classes;
+        }
+        dataset.config = config;
+        let label_dir = dataset.frames.first().and_then(|f| f.label_path.parent().map(Path::to_owned));
+        dataset.read_only = !is_writable(label_dir.as_deref().unwrap_or(&dataset.root));
+        Ok(dataset)
+    }
+
+    fn empty(root: PathBuf, format: Format, classes: ClassSet) -> Self {
+        Self {
+            root,
+            format,
+            classes,
+            config: DatasetConfig::default(),
+            frames: Vec::new(),
+            splits: Vec::new(),
+            warnings: Vec::new(),
+            read_only: false,
+        }
+    }
+
+    /// Puts train first, then test, then the rest alphabetically, and orders frames to match.
+    fn sort_splits(&mut self) {
+        let rank = |s: &str| match s {
+            "train" => 0,
+            "val" => 1,
+            "test" => 2,
+            _ => 3,
+        };
+        self.splits.sort_by(|a, b| rank(a).cmp(&rank(b)).then(a.cmp(b)));
+        let order: BTreeMap<&String, usize> = self.splits.iter().enumerate().map(|(i, s)| (s, i)).collect();
+        self.frames.sort_by(|a, b| order[&a.split].cmp(&order[&b.split]).then(a.name.cmp(&b.name)));
+    }
+
+    fn add_pst_split(&mut self, dir: &Path, split: &str) -> Result<(), DatasetError> {
+        let rgb = list_pngs(&dir.join("rgb"))?;
+        let thermal = list_pngs(&dir.join("thermal"))?;
+        let raw = list_pngs(&dir.join("thermal_raw"))?;
+        let depth = list_pngs(&dir.join("depth"))?;
+        let labels = list_pngs(&dir.join("labels"))?;
+        let names: BTreeSet<&String> =
+            rgb.keys().chain(thermal.keys()).chain(raw.keys()).chain(depth.keys()).chain(labels.keys()).collect();
+        let has = |m: &BTreeMap<String, PathBuf>| !m.is_empty();
+        let expected = [
+            (Modality::Rgb, has(&rgb)),
+            (Modality::Thermal, has(&thermal)),
+            (Modality::ThermalRaw, has(&raw)),
+            (Modality::Depth, has(&depth)),
+        ];
+        for name in names {
+            let entry = FrameEntry {
+                name: name.clone(),
+                split: split.to_owned(),
+                rgb: rgb.get(name).cloned(),
+                thermal: thermal.get(name).cloned(),
+                thermal_raw: raw.get(name).cloned(),
+                depth: depth.get(name).cloned(),
+                label_path: labels.get(name).cloned().unwrap_or_else(|| dir.join("labels").join(format!("{name}.png"))),
+                labelled: labels.contains_key(name),
+            };
+            // A modality is missing when the split has that folder populated but not this frame.
+            let missing: Vec<&str> = expected
+                .iter()
+                .filter(|(m, present_in_split)| *present_in_split && !entry.modalities(Format::Pst900).contains(m))
+                .map(|(m, _)| m.folder())
+                .collect();
+            if !missing.is_empty() {
+                self.warnings.push(format!("{split}/{name}: missing {}", missing.join(", ")));
+            }
+            self.frames.push(entry);
+        }
+        self.splits.push(split.to_owned());
+        Ok(())
+    }
+
+    fn open_mfnet(root: &Path) -> Result<Self, DatasetError> {
+        let mut d = Self::empty(root.to_owned(), Format::Mfnet, ClassSet::mfnet());
+        let images = list_pngs(&root.join("images"))?;
+        let labels = list_pngs(&root.join("labels"))?;
+        let mut split_of: BTreeMap<String, String> = BTreeMap::new();
+        for split in ["train", "val", "test"] {
+            let list = root.join(format!("{split}.txt"));
+            if !list.exists() {
+                continue;
+            }
+            let text = fs::read_to_string(&list).map_err(|source| DatasetError::Io { path: list.clone(), source })?;
+            for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
+                let name = line.strip_suffix(".png").unwrap_or(line);
+                if !images.contains_key(name) {
+                    d.warnings.push(format!("{}: lists {name}, which has no image", list.display()));
+                }
+                split_of.entry(name.to_owned()).or_insert_with(|| split.to_owned());
+            }
+        }
+        let names: BTreeSet<&String> = images.keys().chain(labels.keys()).collect();
+        for name in names {
+            let split = split_of.get(name).cloned().unwrap_or_else(|| "unlisted".to_owned());
+            if !images.contains_key(name) {
+                d.warnings.push(format!("{name}: has a label but no image"));
+            }
+            d.frames.push(FrameEntry {
+                name: name.clone(),
+                split: split.clone(),
+                rgb: images.get(name).cloned(),
+                thermal: None,
+                thermal_raw: None,
+                depth: None,
+                label_path: labels
+                    .get(name)
+                    .cloned()
+                    .unwrap_or_else(|| root.join("labels").join(format!("{name}.png"))),
+                labelled: labels.contains_key(name),
+            });
+            if !d.splits.contains(&split) {
+                d.splits.push(split);
+            }
+        }
+        d.sort_splits();
+        Ok(d)
+    }
+
+    /// Root folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Display name: the root folder's name.
+    pub fn name(&self) -> String {
+        self.root
+            .canonicalize()
+            .unwrap_or_else(|_| self.root.clone())
+            .file_name()
+            .map_or_else(|| self.root.display().to_string(), |n| n.to_string_lossy().into_owned())
+    }
+
+    /// Layout.
+    pub fn format(&self) -> Format {
+        self.format
+    }
+
+    /// The root's `rgbt-label.json`, as parsed when the dataset opened.
+    pub fn config(&self) -> &DatasetConfig {
+        &self.config
+    }
+
+    /// Class set (the format's, or the root's `rgbt-label.json` override).
+    pub fn classes(&self) -> &ClassSet {
+        &self.classes
+    }
+
+    /// All frames, grouped by split, sorted by name within a split.
+    pub fn frames(&self) -> &[FrameEntry] {
+        &self.frames
+    }
+
+    /// One frame.
+    pub fn frame(&self, index: usize) -> Result<&FrameEntry, DatasetError> {
+        self.frames.get(index).ok_or(DatasetError::NoSuchFrame(index))
+    }
+
+    /// Index of the frame with this name (first split that has it).
+    pub fn find(&self, name: &str) -> Option<usize> {
+        self.frames.iter().position(|f| f.name == name)
+    }
+
+    /// Split names.
+    pub fn splits(&self) -> &[String] {
+        &self.splits
+    }
+
+    /// Problems found while listing (missing modalities, split lists naming absent files).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// True when labels cannot be written.
+    pub fn is_read_only(&self) -> bool {
+        self.read_only
+    }
+
+    /// Marks a frame as labelled after its label was saved.
+    pub fn set_labelled(&mut self, index: usize) {
+        if let Some(f) = self.frames.get_mut(index) {
+            f.labelled = true;
+        }
+    }
+
+    /// Decodes every modality of a frame and checks that their sizes agree.
+    pub fn load_frame(&self, index: usize) -> Result<FrameData, DatasetError> {
+        let entry = self.frame(index)?;
+        load_entry(entry, self.format, &self.classes)
+    }
+
+    /// Saves a frame's labels atomically. The first time an existing label file is overwritten, its
+    /// original is copied to `labels_orig/`. Returns the written path.
+    pub fn save_labels(&mut self, index: usize, labels: &Labels) -> Result<PathBuf, DatasetError> {
+        let entry = self.frame(index)?.clone();
+        let path = entry.label_path.clone();
+        if self.read_only {
+            return Err(DatasetError::ReadOnly { path });
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        fs::create_dir_all(dir).map_err(|source| RasterError::Write { path: path.clone(), source })?;
+        if path.exists() {
+            let original = entry.original_label_path();
+            if !original.exists() {
+                let bytes = fs::read(&path).map_err(|source| RasterError::Io { path: path.clone(), source })?;
+                raster::write_file_atomic(&original, &bytes)
+                    .map_err(|source| RasterError::Write { path: original.clone(), source })?;
+            }
+        }
+        raster::save_labels(&path, labels)?;
+        self.set_labelled(index);
+        Ok(path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::base::raster::Plane;
+
+    fn touch_png(path: &Path, w: u32, h: u32, kind: &str) {
+        fs::create_dir_all(path.parent().unwrap()).unwrap();
+        match kind {
+            "rgb" => raster::save_rgb8(path, &Plane::filled(w, h, [1, 2, 3])).unwrap(),
+            "l8" => raster::save_gray8(path, &Plane::filled(w, h, 1)).unwrap(),
+            "l16" => raster::save_gray16(path, &Plane::filled(w, h, 1000)).unwrap(),
+            "rgba" => raster::save_rgba8(path, w, h, &vec![9; (w * h * 4) as usize]).unwrap(),
+            _ => unreachable!(),
+        }
+    }
+
+    #[test]
+    fn pst_layout_pairs_by_stem_and_warns_about_missing_modalities() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = dir.path();
+        for name in ["a", "b"] {
+            touch_png(&r.join(format!("train/rgb/{name}.png")), 8, 4, "rgb");
+            touch_png(&r.join(format!("train/thermal/{name}.png")), 8, 4, "l8");
+        }
+        touch_png(&r.join("train/labels/a.png"), 8, 4, "l8");
+        touch_png(&r.join("test/rgb/c.png"), 8, 4, "rgb");
+        touch_png(&r.join("train/rgb/d.png"), 8, 4, "rgb");
+        let d = Dataset::open(r).unwrap();
+        assert_eq!(d.format(), Format::Pst900);
+        assert_eq!(d.splits(), ["train", "test"]);
+        let names: Vec<_> = d.frames().iter().map(|f| format!("{}/{}", f.split, f.name)).collect();
+        assert_eq!(names, ["train/a", "train/b", "train/d", "test/c"]);
+        assert_eq!(d.warnings(), ["train/d: missing thermal"]);
+        assert!(d.frames()[0].labelled && !d.frames()[1].labelled);
+        let b = d.load_frame(1).unwrap();
+        assert!(b.labels.pixels().iter().all(|&v| v == 0), "unlabelled frame starts as background");
+        // A single split folder opens directly.
+        let single = Dataset::open(&r.join("train")).unwrap();
+        assert_eq!(single.splits(), ["train"]);
+        assert_eq!(single.frames().len(), 3);
+    }
+
+    #[test]
+    fn size_mismatch_names_both_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = dir.path();
+        touch_png(&r.join("train/rgb/a.png"), 8, 4, "rgb");
+        touch_png(&r.join("train/thermal/a.png"), 8, 5, "l8");
+        let d = Dataset::open(r).unwrap();
+        let err = d.load_frame(0).unwrap_err().to_string();
+        assert!(err.contains("rgb/a.png") && err.contains("thermal/a.png") && err.contains("8x5"), "{err}");
+        let (problems, _) = d.check_headers();
+        assert_eq!(problems.len(), 1, "{problems:?}");
+    }
+
+    #[test]
+    fn mfnet_layout_reads_splits_and_alpha_thermal() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = dir.path();
+        touch_png(&r.join("images/00001D.png"), 6, 4, "rgba");
+        touch_png(&r.join("images/00002N.png"), 6, 4, "rgba");
+        touch_png(&r.join("labels/00001D.png"), 6, 4, "l8");
+        fs::write(r.join("train.txt"), "00001D\n").unwrap();
+        fs::write(r.join("test.txt"), "00002N\n00003D\n").unwrap();
+        let d = Dataset::open(r).unwrap();
+        assert_eq!(d.format(), Format::Mfnet);
+        assert_eq!(d.splits(), ["train", "test"]);
+        assert_eq!(d.warnings().len(), 1, "{:?}", d.warnings());
+        let f = d.load_frame(0).unwrap();
+        assert_eq!(f.thermal.unwrap().pixels()[0], 9);
+        assert_eq!(d.classes().len(), 9);
+    }
+
+    #[test]
+    fn file_where_folder_belongs_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = dir.path();
+        touch_png(&r.join("train/thermal/a.png"), 8, 4, "l8");
+        fs::write(r.join("train/rgb"), b"oops").unwrap();
+        let err = Dataset::open(r).unwrap_err().to_string();
+        assert!(err.contains("train/rgb") && err.contains("should be a folder"), "{err}");
+        assert!(matches!(Dataset::open(&r.join("nothing")), Err(DatasetError::Io { .. })));
+        let empty = tempfile::tempdir().unwrap();
+        assert!(matches!(Dataset::open(empty.path()), Err(DatasetError::UnknownLayout { .. })));
+    }
+
+    #[test]
+    fn saving_keeps_the_first_original() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = dir.path();
+        touch_png(&r.join("train/rgb/a.png"), 4, 2, "rgb");
+        touch_png(&r.join("train/labels/a.png"), 4, 2, "l8");
+        let mut d = Dataset::open(r).unwrap();
+        let mut labels = d.load_frame(0).unwrap().labels;
+        labels.pixels_mut()[0] = 3;
+        d.save_labels(0, &labels).unwrap();
+        labels.pixels_mut()[1] = 4;
+        d.save_labels(0, &labels).unwrap();
+        let orig = raster::read_gray8(&r.join("train/labels_orig/a.png")).unwrap();
+        assert!(orig.pixels().iter().all(|&v| v == 1), "original kept, not the first edit");
+        let now = raster::read_gray8(&r.join("train/labels/a.png")).unwrap();
+        assert_eq!(&now.pixels()[..2], &[3, 4]);
+        // Reopening does not list labels_orig as a split.
+        assert_eq!(Dataset::open(r).unwrap().splits(), ["train"]);
+    }
+}

@@ -1,0 +1,200 @@
+//! The one home of every on-disk path rgbt-label reads or writes beside a frame's images, and of
+//! the dataset config file, which is parsed once when the dataset opens.
+//!
+//! ```text
+//! <root>/rgbt-label.json                          DatasetConfig: classes, allow_self_verify
+//! <split>/labels/<name>.png                        FrameEntry::label_path
+//! <split>/labels_orig/<name>.png                   the first original of an overwritten label
+//! <split>/review/<name>.json                       review sidecar
+//! <split>/review/<name>.lock                       edit lease
+//! <split>/review/versions/<name>/<sha>.png         label kept at each submit / resubmit / verify
+//! <split>/predictions/<model>/<name>.png           stored prediction (class ids)
+//! <split>/predictions/<model>/confidence/<name>.png  its top-class confidence
+//! <split>/scribbles/<name>.png                     the GUI's training scribbles
+//! ```
+//!
+//! `<split>` is the folder that holds `labels/` (for MFNet, the dataset root).
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::layout::FrameEntry;
+use crate::base::classes::{Class, ClassSet, ClassSetError};
+
+/// Name of the optional per-dataset settings file at the root.
+pub const DATASET_CONFIG_FILE: &str = "rgbt-label.json";
+/// Folder beside `labels/` that holds sidecars, leases and kept label versions.
+pub const REVIEW_DIR: &str = "review";
+/// Folder beside `labels/` that holds stored prediction sets, one folder per model.
+pub const PREDICTIONS_DIR: &str = "predictions";
+/// Folder beside `labels/` that holds the GUI's training scribbles.
+pub const SCRIBBLES_DIR: &str = "scribbles";
+/// Folder beside `labels/` where the first original of an overwritten label is kept.
+pub const LABELS_ORIG_DIR: &str = "labels_orig";
+
+impl FrameEntry {
+    /// The folder that holds this frame's `labels/` (for MFNet, the dataset root).
+    pub fn split_dir(&self) -> PathBuf {
+        self.label_path.parent().and_then(Path::parent).unwrap_or(Path::new(".")).to_owned()
+    }
+
+    fn file_png(&self) -> String {
+        format!("{}.png", self.name)
+    }
+
+    /// `<split>/labels_orig/<name>.png`: the first original of an overwritten label.
+    pub fn original_label_path(&self) -> PathBuf {
+        self.split_dir().join(LABELS_ORIG_DIR).join(self.label_path.file_name().unwrap_or_default())
+    }
+
+    /// `<split>/review/<name>.json`: the frame's review sidecar.
+    pub fn sidecar_path(&self) -> PathBuf {
+        self.split_dir().join(REVIEW_DIR).join(format!("{}.json", self.name))
+    }
+
+    /// `<split>/review/<name>.lock`: the frame's edit lease.
+    pub fn lease_path(&self) -> PathBuf {
+        self.split_dir().join(REVIEW_DIR).join(format!("{}.lock", self.name))
+    }
+
+    /// `<split>/review/versions/<name>/<hash>.png`: the label as it was at a submit or verify.
+    pub fn version_path(&self, hash: &str) -> PathBuf {
+        self.split_dir().join(REVIEW_DIR).join("versions").join(&self.name).join(format!("{hash}.png"))
+    }
+
+    /// `<split>/predictions/<model>/<name>.png` and `.../confidence/<name>.png`: where `model`'s
+    /// prediction and confidence for this frame are stored.
+    pub fn prediction_paths(&self, model: &str) -> (PathBuf, PathBuf) {
+        let dir = predictions_dir(&self.split_dir()).join(model);
+        (dir.join(self.file_png()), dir.join("confidence").join(self.file_png()))
+    }
+
+    /// `<split>/scribbles/<name>.png`: where the GUI keeps this frame's training scribbles.
+    pub fn scribble_path(&self) -> PathBuf {
+        self.split_dir().join(SCRIBBLES_DIR).join(self.file_png())
+    }
+}
+
+/// `<split>/predictions/`: the folder whose subfolders are stored prediction sets.
+pub fn predictions_dir(split_dir: &Path) -> PathBuf {
+    split_dir.join(PREDICTIONS_DIR)
+}
+
+/// The dataset's `rgbt-label.json`, every key optional. Read once by [`super::Dataset::open`].
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct DatasetConfig {
+    /// A class set replacing the format's, when the file has `classes`.
+    pub classes: Option<ClassSet>,
+    /// Verifiers may verify labels they submitted themselves (default false).
+    pub allow_self_verify: bool,
+}
+
+impl DatasetConfig {
+    /// Reads `<root>/rgbt-label.json`; the default config when the file does not exist. Malformed
+    /// JSON, a wrong type or an invalid class set is an error naming the file.
+    pub fn load(root: &Path) -> Result<Self, ClassSetError> {
+        let path = root.join(DATASET_CONFIG_FILE);
+        if !path.exists() {
+            return Ok(Self::default());
+        }
+        Self::read(&path)
+    }
+
+    /// Parses one config file.
+    pub fn read(path: &Path) -> Result<Self, ClassSetError> {
+        #[derive(Deserialize)]
+        struct ConfigFile {
+            #[serde(default)]
+            name: Option<String>,
+            #[serde(default)]
+            classes: Option<Vec<Class>>,
+            #[serde(default)]
+            allow_self_verify: bool,
+        }
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ClassSetError::Io { path: path.to_owned(), source })?;
+        let parsed: ConfigFile =
+            serde_json::from_str(&text).map_err(|source| ClassSetError::Json { path: path.to_owned(), source })?;
+        let classes = parsed
+            .classes
+            .map(|classes| ClassSet::from_classes(parsed.name.unwrap_or_else(|| "custom".into()), classes))
+            .transpose()
+            .map_err(|reason| ClassSetError::Invalid { path: path.to_owned(), reason })?;
+        Ok(Self { classes, allow_self_verify: parsed.allow_self_verify })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(root: &Path) -> FrameEntry {
+        FrameEntry {
+            name: "f1".into(),
+            split: "test".into(),
+            rgb: None,
+            thermal: None,
+            thermal_raw: None,
+            depth: None,
+            label_path: root.join("test/labels/f1.png"),
+            labelled: false,
+        }
+    }
+
+    #[test]
+    fn every_path_hangs_off_the_split_folder() {
+        let e = entry(Path::new("/d"));
+        assert_eq!(e.split_dir(), Path::new("/d/test"));
+        assert_eq!(e.original_label_path(), Path::new("/d/test/labels_orig/f1.png"));
+        assert_eq!(e.sidecar_path(), Path::new("/d/test/review/f1.json"));
+        assert_eq!(e.lease_path(), Path::new("/d/test/review/f1.lock"));
+        assert_eq!(e.version_path("ab"), Path::new("/d/test/review/versions/f1/ab.png"));
+        let (labels, confidence) = e.prediction_paths("forest");
+        assert_eq!(labels, Path::new("/d/test/predictions/forest/f1.png"));
+        assert_eq!(confidence, Path::new("/d/test/predictions/forest/confidence/f1.png"));
+        assert_eq!(e.scribble_path(), Path::new("/d/test/scribbles/f1.png"));
+    }
+
+    #[test]
+    fn config_keys_are_optional_and_errors_name_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(DatasetConfig::load(dir.path()).unwrap(), DatasetConfig::default());
+        let path = dir.path().join(DATASET_CONFIG_FILE);
+        std::fs::write(&path, r#"{"allow_self_verify": true}"#).unwrap();
+        let config = DatasetConfig::load(dir.path()).unwrap();
+        assert!(config.allow_self_verify && config.classes.is_none());
+        std::fs::write(&path, r#"{"classes":[{"id":0,"name":"bg","color":[0,0,0]}]}"#).unwrap();
+        let config = DatasetConfig::load(dir.path()).unwrap();
+        assert_eq!(config.classes.unwrap().name, "custom");
+        assert!(!config.allow_self_verify);
+        // A wrong type is an error, never a silent "not allowed".
+        std::fs::write(&path, r#"{"allow_self_verify": "yes"}"#).unwrap();
+        let err = DatasetConfig::load(dir.path()).unwrap_err().to_string();
+        assert!(err.contains("malformed JSON") && err.contains(DATASET_CONFIG_FILE), "{err}");
+    }
+
+    #[test]
+    fn override_file_is_validated() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rgbt-label.json");
+        std::fs::write(
+            &path,
+            r#"{"classes":[{"id":1,"name":"a","color":[1,2,3]},{"id":0,"name":"bg","color":[0,0,0]}]}"#,
+        )
+        .unwrap();
+        let set = DatasetConfig::read(&path).map(|c| c.classes.unwrap()).unwrap();
+        assert_eq!(set.classes[0].name, "bg");
+        std::fs::write(
+            &path,
+            r#"{"classes":[{"id":0,"name":"bg","color":[0,0,0]},{"id":2,"name":"a","color":[1,2,3]}]}"#,
+        )
+        .unwrap();
+        assert!(
+            DatasetConfig::read(&path).map(|c| c.classes.unwrap()).unwrap_err().to_string().contains("without gaps")
+        );
+        std::fs::write(&path, "{ not json").unwrap();
+        let err = DatasetConfig::read(&path).map(|c| c.classes.unwrap()).unwrap_err().to_string();
+        assert!(err.contains("malformed JSON") && err.contains("rgbt-label.json"), "{err}");
+    }
+}

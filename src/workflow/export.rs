@@ -1,0 +1,136 @@
+//! Export of the frames in one workflow state (normally `verified`) into a clean dataset of the same
+//! layout, with a manifest of what was copied and the label hash each copy had.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::dataset::{Dataset, Format, Modality};
+use crate::workflow::ops::FrameStatus;
+use crate::workflow::{self, FrameState};
+
+/// What an export wrote.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExportReport {
+    /// Frames copied.
+    pub frames: usize,
+    /// The manifest file.
+    pub manifest: PathBuf,
+}
+
+#[derive(Serialize)]
+struct ManifestEntry {
+    split: String,
+    name: String,
+    state: FrameState,
+    label_sha256: Option<String>,
+    files: Vec<String>,
+}
+
+#[derive(Serialize)]
+struct Manifest {
+    source: String,
+    format: Format,
+    only: FrameState,
+    exported: String,
+    frames: Vec<ManifestEntry>,
+}
+
+/// Errors of an export.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// Copy or write failed.
+    #[error("cannot export {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+}
+
+fn copy(from: &Path, to: &Path) -> Result<(), ExportError> {
+    let io = |source| ExportError::Io { path: from.to_owned(), source };
+    if let Some(dir) = to.parent() {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    std::fs::copy(from, to).map(|_| ()).map_err(io)
+}
+
+/// Copies every frame whose effective state is `only` into `out`, keeping the layout (PST900:
+/// `<split>/<modality>/<name>.png`; MFNet: `images/`, `labels/` and split lists), and writes
+/// `manifest.json`.
+pub fn export(
+    dataset: &Dataset,
+    statuses: &[FrameStatus],
+    only: FrameState,
+    out: &Path,
+) -> Result<ExportReport, ExportError> {
+    let mut entries = Vec::new();
+    let mut split_lists: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+    for (frame, status) in dataset.frames().iter().zip(statuses) {
+        if status.damaged.is_some() || status.state.state != only {
+            continue;
+        }
+        let mut files = Vec::new();
+        let mut add = |from: &Path, rel: PathBuf| -> Result<(), ExportError> {
+            copy(from, &out.join(&rel))?;
+            files.push(rel.display().to_string());
+            Ok(())
+        };
+        let file = format!("{}.png", frame.name);
+        match dataset.format() {
+            Format::Pst900 => {
+                let sources = [
+                    (Modality::Rgb, frame.rgb.as_ref()),
+                    (Modality::Thermal, frame.thermal.as_ref()),
+                    (Modality::ThermalRaw, frame.thermal_raw.as_ref()),
+                    (Modality::Depth, frame.depth.as_ref()),
+                    (Modality::Labels, frame.labelled.then_some(&frame.label_path)),
+                ];
+                for (m, path) in sources {
+                    if let Some(p) = path {
+                        add(p, Path::new(&frame.split).join(m.folder()).join(&file))?;
+                    }
+                }
+            }
+            Format::Mfnet => {
+                if let Some(p) = &frame.rgb {
+                    add(p, Path::new("images").join(&file))?;
+                }
+                if frame.labelled {
+                    add(&frame.label_path, Path::new("labels").join(&file))?;
+                }
+                split_lists.entry(frame.split.clone()).or_default().push(frame.name.clone());
+            }
+        }
+        entries.push(ManifestEntry {
+            split: frame.split.clone(),
+            name: frame.name.clone(),
+            state: status.state.state,
+            label_sha256: workflow::label_hash(&frame.label_path).ok().flatten(),
+            files,
+        });
+    }
+    for (split, names) in split_lists {
+        let path = out.join(format!("{split}.txt"));
+        let text: String = names.iter().map(|n| format!("{n}\n")).collect();
+        crate::base::raster::write_file_atomic(&path, text.as_bytes())
+            .map_err(|source| ExportError::Io { path: path.clone(), source })?;
+    }
+    let manifest_path = out.join("manifest.json");
+    let manifest = Manifest {
+        source: dataset.root().display().to_string(),
+        format: dataset.format(),
+        only,
+        exported: workflow::utc_now(),
+        frames: entries,
+    };
+    let frames = manifest.frames.len();
+    std::fs::create_dir_all(out).map_err(|source| ExportError::Io { path: out.to_owned(), source })?;
+    let text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| ExportError::Io { path: manifest_path.clone(), source: std::io::Error::other(e) })?;
+    crate::base::raster::write_file_atomic(&manifest_path, text.as_bytes())
+        .map_err(|source| ExportError::Io { path: manifest_path.clone(), source })?;
+    Ok(ExportReport { frames, manifest: manifest_path })
+}
