@@ -53,9 +53,11 @@ fn window_comes_up_under_xvfb() {
     )
     .unwrap();
     // `-displayfd` makes Xvfb pick a free display itself and print its number: no race with other
-    // X servers (another test run, a developer's session).
+    // X servers (another test run, a developer's session). `-noreset`: by default the server resets
+    // when its last client leaves, and refuses connections while it does; the readiness probe below
+    // is such a client, and the app connecting during that reset failed to open the display.
     let mut xvfb = Command::new("Xvfb")
-        .args(["-displayfd", "1", "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
+        .args(["-displayfd", "1", "-noreset", "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()

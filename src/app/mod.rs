@@ -322,7 +322,7 @@ impl WorkbenchApp {
             Command::ShowChanges => self.review.show_changes = !self.review.show_changes,
             Command::Dashboard => self.review.dashboard.open = !self.review.dashboard.open,
             Command::ModelReview => self.eval.open = !self.eval.open,
-            Command::Statistics => self.eval.stats_open = !self.eval.stats_open,
+            Command::Statistics => self.eval.stats.open = !self.eval.stats.open,
             Command::SendBack => self.send_back_error_region(),
             Command::Scribble => self.tool = Tool::Scribble,
             Command::Wand => self.tool = Tool::Wand,

@@ -1,0 +1,255 @@
+//! The Learn panel: the pixel classifier's settings and actions (train, clear scribbles, accept,
+//! apply to frames, save / load), and the network section (architecture, backend, load weights,
+//! predict, apply). It edits the learn settings in place, reads a [`LearnView`] and returns
+//! [`LearnIntent`]s.
+
+use std::path::PathBuf;
+
+use crate::app::Command;
+use crate::app::settings::LearnSettings;
+use crate::base::jobs::Progress;
+use crate::predict::ApplyScope;
+use crate::predict::forest::{self, Modalities, recipe};
+use crate::predict::network::runtime::BackendChoice;
+use crate::predict::network::{Architecture, Network};
+
+/// What the Learn panel asks for.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LearnIntent {
+    /// A command of the table (train, accept).
+    Command(Command),
+    /// Clear the current frame's scribbles (one undo step).
+    ClearScribbles,
+    /// Predict frames of the current split with the classifier.
+    ApplyModel {
+        /// Only frames without a label file.
+        only_unlabelled: bool,
+    },
+    /// Stop the running apply.
+    CancelApply,
+    /// Load network weights of this architecture.
+    LoadNetwork(Architecture, PathBuf),
+    /// Predict the current frame with the loaded network.
+    PredictWithNetwork,
+    /// Predict frames in this scope with the loaded network.
+    ApplyNetwork(ApplyScope),
+    /// Save the classifier to this file.
+    SaveModel(PathBuf),
+    /// Load a classifier file.
+    LoadModel(PathBuf),
+}
+
+/// What the panel shows.
+pub struct LearnView<'a> {
+    /// A classifier or network job runs.
+    pub busy: bool,
+    /// What the classifier did last.
+    pub status: &'a str,
+    /// The current prediction is at full resolution (`Some(false)`: the preview).
+    pub prediction_full: Option<bool>,
+    /// Class names of the dataset, by id.
+    pub class_names: &'a [String],
+    /// A classifier is trained or loaded.
+    pub has_model: bool,
+    /// Progress of the running apply.
+    pub applying: Option<&'a Progress>,
+    /// Network weights are loading.
+    pub network_loading: bool,
+    /// The loaded network.
+    pub network: Option<&'a Network>,
+}
+
+/// The panel's own state: which predicted classes "accept" copies.
+#[derive(Default)]
+pub struct LearnPanel {
+    /// Classes accept copies, by id (all when empty).
+    pub accept_classes: Vec<bool>,
+}
+
+impl LearnPanel {
+    /// The classes accept should copy, or `None` for all of them.
+    pub fn accepted_classes(&self) -> Option<Vec<bool>> {
+        (!self.accept_classes.is_empty() && self.accept_classes.iter().any(|c| !c)).then(|| self.accept_classes.clone())
+    }
+
+    /// Lays the panel out.
+    pub fn ui(&mut self, ui: &mut egui::Ui, view: &LearnView<'_>, settings: &mut LearnSettings) -> Vec<LearnIntent> {
+        let mut out = Vec::new();
+        egui::CollapsingHeader::new("Learn (pixel classifier)").default_open(true).show(ui, |ui| {
+            ui.horizontal(|ui| {
+                ui.checkbox(&mut settings.live, "Live").on_hover_text(Command::ToggleLive.help());
+                egui::ComboBox::new("learn-features", "features")
+                    .selected_text(match settings.modalities {
+                        Modalities::Both => "RGB + thermal",
+                        Modalities::Rgb => "RGB only",
+                        Modalities::Thermal => "thermal only",
+                    })
+                    .show_ui(ui, |ui| {
+                        ui.selectable_value(&mut settings.modalities, Modalities::Both, "RGB + thermal");
+                        ui.selectable_value(&mut settings.modalities, Modalities::Rgb, "RGB only");
+                        ui.selectable_value(&mut settings.modalities, Modalities::Thermal, "thermal only");
+                    });
+            });
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut settings.thermal, forest::ThermalInput::Agc8, "thermal 8-bit");
+                ui.selectable_value(&mut settings.thermal, forest::ThermalInput::Raw16, "raw 16-bit");
+            });
+            ui.checkbox(&mut settings.include_reviewed, "Also learn from submitted / verified labels").on_hover_text(
+                format!("Adds up to {} reviewed frames, sampled per class", recipe::MAX_REVIEWED_FRAMES),
+            );
+            ui.add(egui::Slider::new(&mut settings.trees, 4..=200).logarithmic(true).text("trees"));
+            ui.horizontal(|ui| {
+                let text = format!("{} ({})", Command::Train.text(), Command::Train.shortcut_text());
+                if ui.button(text).on_hover_text(Command::Train.help()).clicked() {
+                    out.push(LearnIntent::Command(Command::Train));
+                }
+                if ui.button("Clear scribbles").clicked() {
+                    out.push(LearnIntent::ClearScribbles);
+                }
+            });
+            if view.busy {
+                ui.horizontal(|ui| {
+                    ui.spinner();
+                    ui.label(view.status);
+                });
+            } else if !view.status.is_empty() {
+                ui.label(view.status);
+            }
+            if let Some(full) = view.prediction_full {
+                ui.weak(if full { "prediction: full resolution" } else { "prediction: preview (1/4 resolution)" });
+            }
+            ui.separator();
+            ui.checkbox(&mut settings.prediction_over_labels, "Prediction over label panes");
+            ui.add(egui::Slider::new(&mut settings.prediction_opacity, 0.0..=1.0).text("prediction opacity"));
+            ui.add(egui::Slider::new(&mut settings.low_confidence, 0.0..=1.0).text("low-confidence mark"));
+            ui.separator();
+            ui.label("Accept prediction");
+            ui.add(egui::Slider::new(&mut settings.accept_min_confidence, 0.0..=1.0).text("min confidence"));
+            ui.checkbox(&mut settings.accept_only_background, "only where label is background");
+            if !view.class_names.is_empty() {
+                if self.accept_classes.len() != view.class_names.len() {
+                    self.accept_classes = vec![true; view.class_names.len()];
+                }
+                ui.horizontal_wrapped(|ui| {
+                    for (keep, name) in self.accept_classes.iter_mut().zip(view.class_names) {
+                        ui.checkbox(keep, name);
+                    }
+                });
+            }
+            let accept = Command::AcceptPrediction;
+            if ui
+                .button(format!("{} ({})", accept.text(), accept.shortcut_text()))
+                .on_hover_text(accept.help())
+                .clicked()
+            {
+                out.push(LearnIntent::Command(accept));
+            }
+            ui.separator();
+            let has_model = view.has_model;
+            if let Some(progress) = view.applying {
+                ui.horizontal(|ui| {
+                    let (done, total) = progress.get();
+                    ui.add(egui::ProgressBar::new(progress.fraction()).text(format!("{done}/{total} frames")));
+                    if ui.button("Cancel").clicked() {
+                        out.push(LearnIntent::CancelApply);
+                    }
+                });
+            } else {
+                ui.add_enabled_ui(has_model, |ui| {
+                    ui.horizontal(|ui| {
+                        if ui
+                            .button("Apply to split")
+                            .on_hover_text("Predict every frame of this split into predictions/forest/")
+                            .clicked()
+                        {
+                            out.push(LearnIntent::ApplyModel { only_unlabelled: false });
+                        }
+                        if ui.button("Apply to unlabelled").clicked() {
+                            out.push(LearnIntent::ApplyModel { only_unlabelled: true });
+                        }
+                    });
+                });
+            }
+            ui.separator();
+            ui.label("Network (PSTNet, MFNet, ONNX)");
+            let arch = &mut settings.network_architecture;
+            egui::ComboBox::from_label("Architecture")
+                .selected_text(arch.name())
+                .show_ui(ui, |ui| {
+                    for a in Architecture::ALL {
+                        ui.selectable_value(arch, a, a.name()).on_hover_text(a.describe());
+                    }
+                })
+                .response
+                .on_hover_text(arch.describe());
+            let backend = &mut settings.network_backend;
+            egui::ComboBox::from_label("Backend")
+                .selected_text(backend.label())
+                .show_ui(ui, |ui| {
+                    for b in BackendChoice::ALL {
+                        ui.selectable_value(backend, b, b.label()).on_hover_text(b.describe());
+                    }
+                })
+                .response
+                .on_hover_text(backend.describe());
+            ui.horizontal(|ui| {
+                let architecture = settings.network_architecture;
+                let (filter, extensions): (&str, &[&str]) = if architecture == Architecture::Onnx {
+                    ("ONNX graph", &["onnx"])
+                } else {
+                    ("checkpoint", &["pth", "pt", "safetensors"])
+                };
+                if ui
+                    .add_enabled(!view.network_loading, egui::Button::new("Load weights..."))
+                    .on_hover_text(architecture.describe())
+                    .clicked()
+                    && let Some(path) = rfd::FileDialog::new().add_filter(filter, extensions).pick_file()
+                {
+                    out.push(LearnIntent::LoadNetwork(architecture, path));
+                }
+                if ui.add_enabled(view.network.is_some(), egui::Button::new("Predict frame")).clicked() {
+                    out.push(LearnIntent::PredictWithNetwork);
+                }
+            });
+            if let Some(net) = view.network {
+                ui.weak(format!(
+                    "{}: {} classes, input {}x{}x{}, {}",
+                    net.architecture.name(),
+                    net.classes,
+                    net.input.channels,
+                    net.input_size.0,
+                    net.input_size.1,
+                    net.backend.name()
+                ));
+            }
+            let has_net = view.network.is_some() && view.applying.is_none();
+            ui.add_enabled_ui(has_net, |ui| {
+                ui.horizontal(|ui| {
+                    ui.label("Network: apply to");
+                    if ui.button("split").on_hover_text("Every frame of this split").clicked() {
+                        out.push(LearnIntent::ApplyNetwork(ApplyScope::Split));
+                    }
+                    if ui.button("unlabelled").on_hover_text("Frames of this split without a label").clicked() {
+                        out.push(LearnIntent::ApplyNetwork(ApplyScope::UnlabelledInSplit));
+                    }
+                    if ui.button("all").on_hover_text("Every frame of every split").clicked() {
+                        out.push(LearnIntent::ApplyNetwork(ApplyScope::All));
+                    }
+                });
+            });
+            ui.horizontal(|ui| {
+                if ui.add_enabled(has_model, egui::Button::new("Save model...")).clicked()
+                    && let Some(path) = rfd::FileDialog::new().set_file_name("forest.rgbtrf").save_file()
+                {
+                    out.push(LearnIntent::SaveModel(path));
+                }
+                if ui.button("Load model...").clicked()
+                    && let Some(path) = rfd::FileDialog::new().add_filter("rgbt-label forest", &["rgbtrf"]).pick_file()
+                {
+                    out.push(LearnIntent::LoadModel(path));
+                }
+            });
+        });
+        out
+    }
+}
