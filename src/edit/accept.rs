@@ -2,7 +2,8 @@
 //! class and the label allow, honouring the paint rule, as one undoable gesture.
 
 use crate::base::raster::Labels;
-use crate::edit::paint::{self, Gesture, PaintRule, PixelRect};
+use crate::edit::gesture::Gesture;
+use crate::edit::paint::{self, PaintRule, PixelRect};
 use crate::predict::Prediction;
 
 /// Which predicted pixels "accept" copies into the label.

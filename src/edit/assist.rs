@@ -9,7 +9,8 @@
 
 use crate::base::raster::{Labels, Plane};
 use crate::dataset::FrameData;
-use crate::edit::paint::{self, Gesture, PaintRule, PixelRect};
+use crate::edit::gesture::Gesture;
+use crate::edit::paint::{self, PaintRule, PixelRect};
 
 /// Which image the wand compares.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]

@@ -4,7 +4,8 @@
 use std::collections::VecDeque;
 
 use crate::base::raster::Labels;
-use crate::edit::paint::{Edit, PixelRect};
+use crate::base::raster::PixelRect;
+use crate::edit::gesture::Edit;
 
 /// Default memory budget for one frame's history: 256 MiB holds well over a thousand typical strokes.
 pub const DEFAULT_BUDGET_BYTES: usize = 256 << 20;
@@ -115,7 +116,8 @@ impl History {
 mod tests {
     use super::*;
     use crate::base::raster::Plane;
-    use crate::edit::paint::{Gesture, PaintRule, brush_dab};
+    use crate::edit::gesture::Gesture;
+    use crate::edit::paint::{PaintRule, brush_dab};
     use proptest::prelude::*;
 
     fn stroke(l: &mut Labels, x: f32, y: f32, class: u8) -> Edit {

@@ -6,8 +6,9 @@ use std::sync::Arc;
 
 use crate::base::raster::Labels;
 use crate::dataset::FrameData;
+use crate::edit::gesture::Gesture;
 use crate::edit::history::History;
-use crate::edit::paint::{self, Gesture, PaintRule, PixelRect};
+use crate::edit::paint::{self, PaintRule, PixelRect};
 
 /// Number of decoded frames kept in memory.
 pub const CACHE_FRAMES: usize = 12;
