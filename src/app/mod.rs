@@ -295,27 +295,13 @@ impl WorkbenchApp {
             }
             Command::Help => self.show_help = !self.show_help,
             Command::Submit => {
-                let action = if self
-                    .review
-                    .record
-                    .as_ref()
-                    .is_some_and(|r| r.state == crate::workflow::FrameState::NeedsRelabel)
-                {
-                    crate::workflow::Action::Resubmit
-                } else {
-                    crate::workflow::Action::Submit
-                };
-                self.do_action(action);
+                let state = self.review.record.as_ref().map_or(crate::workflow::FrameState::Unlabeled, |r| r.state);
+                self.do_action(crate::workflow::submit_action(state));
             }
             Command::Verify => self.do_action(crate::workflow::Action::Verify),
             Command::Reject => {
-                let action =
-                    if self.review.record.as_ref().is_some_and(|r| r.state == crate::workflow::FrameState::Verified) {
-                        crate::workflow::Action::Reopen
-                    } else {
-                        crate::workflow::Action::Reject
-                    };
-                self.do_action(action);
+                let state = self.review.record.as_ref().map_or(crate::workflow::FrameState::Unlabeled, |r| r.state);
+                self.do_action(crate::workflow::reject_action(state));
             }
             Command::NextTask => self.next_task(),
             Command::IssueTool => self.tool = Tool::Issue,
@@ -335,9 +321,8 @@ impl WorkbenchApp {
                 };
             }
             Command::Train => {
-                let has_scribbles = self.workbench.as_ref().and_then(Workbench::current).is_some_and(|s| {
-                    s.scribbles().pixels().iter().any(|&v| v != crate::predict::forest::NOT_ANNOTATED)
-                });
+                let has_scribbles =
+                    self.workbench.as_ref().and_then(Workbench::current).is_some_and(|s| s.has_scribbles());
                 if has_scribbles || self.settings.learn.include_reviewed {
                     self.request_training();
                 } else {

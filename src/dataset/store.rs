@@ -34,6 +34,21 @@ pub const SCRIBBLES_DIR: &str = "scribbles";
 pub const LABELS_ORIG_DIR: &str = "labels_orig";
 
 impl FrameEntry {
+    /// An entry with no image files and its label at `<root>/<split>/labels/<name>.png`: tests.
+    #[cfg(test)]
+    pub(crate) fn bare(root: &Path, split: &str, name: &str) -> Self {
+        FrameEntry {
+            name: name.into(),
+            split: split.into(),
+            rgb: None,
+            thermal: None,
+            thermal_raw: None,
+            depth: None,
+            label_path: root.join(split).join("labels").join(format!("{name}.png")),
+            labelled: false,
+        }
+    }
+
     /// The folder that holds this frame's `labels/` (for MFNet, the dataset root).
     pub fn split_dir(&self) -> PathBuf {
         self.label_path.parent().and_then(Path::parent).unwrap_or(Path::new(".")).to_owned()
@@ -129,22 +144,9 @@ impl DatasetConfig {
 mod tests {
     use super::*;
 
-    fn entry(root: &Path) -> FrameEntry {
-        FrameEntry {
-            name: "f1".into(),
-            split: "test".into(),
-            rgb: None,
-            thermal: None,
-            thermal_raw: None,
-            depth: None,
-            label_path: root.join("test/labels/f1.png"),
-            labelled: false,
-        }
-    }
-
     #[test]
     fn every_path_hangs_off_the_split_folder() {
-        let e = entry(Path::new("/d"));
+        let e = FrameEntry::bare(Path::new("/d"), "test", "f1");
         assert_eq!(e.split_dir(), Path::new("/d/test"));
         assert_eq!(e.original_label_path(), Path::new("/d/test/labels_orig/f1.png"));
         assert_eq!(e.sidecar_path(), Path::new("/d/test/review/f1.json"));

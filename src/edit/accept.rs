@@ -52,15 +52,9 @@ mod tests {
     use super::*;
     use crate::base::raster::Plane;
 
-    fn prediction(classes: &[u8], confidence: &[u8], w: u32) -> Prediction {
-        let h = classes.len() as u32 / w;
-        let c = Plane::from_pixels(w, h, confidence.to_vec()).unwrap();
-        Prediction { labels: Plane::from_pixels(w, h, classes.to_vec()).unwrap(), margin: c.clone(), confidence: c }
-    }
-
     #[test]
     fn accept_honours_threshold_classes_background_and_protection() {
-        let p = prediction(&[1, 2, 3, 1, 2, 3], &[255, 100, 255, 255, 255, 255], 3);
+        let p = Prediction::from_literal(&[1, 2, 3, 1, 2, 3], &[255, 100, 255, 255, 255, 255], 3);
         let start = Plane::from_pixels(3, 2, vec![0, 0, 0, 4, 0, 4]).unwrap();
         let run = |options: AcceptOptions, rule: PaintRule| {
             let mut l = start.clone();
@@ -82,7 +76,7 @@ mod tests {
 
     #[test]
     fn accept_is_one_undoable_edit() {
-        let p = prediction(&[1; 200 * 100], &[255; 200 * 100], 200);
+        let p = Prediction::from_literal(&[1; 200 * 100], &[255; 200 * 100], 200);
         let mut l = Plane::filled(200, 100, 0u8);
         let mut g = Gesture::new(&l);
         assert!(accept(&mut l, &mut g, &p, &AcceptOptions::default(), &PaintRule::default()).is_some());

@@ -109,6 +109,11 @@ impl FrameSession {
         self.history.is_dirty() || self.gesture.as_ref().is_some_and(|(l, g)| *l == Layer::Labels && !g.is_empty())
     }
 
+    /// True when any pixel is scribbled (there is something to train on).
+    pub fn has_scribbles(&self) -> bool {
+        self.scribbles.pixels().iter().any(|&v| v != crate::predict::forest::NOT_ANNOTATED)
+    }
+
     /// True when the scribbles differ from the saved ones.
     pub fn scribbles_dirty(&self) -> bool {
         self.scribble_history.is_dirty()

@@ -27,6 +27,15 @@ pub struct Prediction {
 }
 
 impl Prediction {
+    /// A `w`-wide prediction from literal class ids and confidences (margin = confidence): tests.
+    #[cfg(test)]
+    pub(crate) fn from_literal(classes: &[u8], confidence: &[u8], w: u32) -> Self {
+        let h = classes.len() as u32 / w;
+        let c = crate::base::raster::Plane::from_pixels(w, h, confidence.to_vec()).unwrap();
+        let labels = crate::base::raster::Plane::from_pixels(w, h, classes.to_vec()).unwrap();
+        Self { labels, margin: c.clone(), confidence: c }
+    }
+
     /// Frame size.
     pub fn size(&self) -> (u32, u32) {
         self.labels.size()

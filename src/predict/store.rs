@@ -67,26 +67,11 @@ pub fn load(entry: &FrameEntry, model: &str, classes: usize) -> Result<Option<St
 mod tests {
     use super::*;
 
-    fn prediction(classes: &[u8], confidence: &[u8], w: u32) -> Prediction {
-        let h = classes.len() as u32 / w;
-        let c = Plane::from_pixels(w, h, confidence.to_vec()).unwrap();
-        Prediction { labels: Plane::from_pixels(w, h, classes.to_vec()).unwrap(), margin: c.clone(), confidence: c }
-    }
-
     #[test]
     fn saved_predictions_load_back_and_names_are_checked() {
         let dir = tempfile::tempdir().unwrap();
-        let entry = FrameEntry {
-            name: "f1".into(),
-            split: "test".into(),
-            rgb: None,
-            thermal: None,
-            thermal_raw: None,
-            depth: None,
-            label_path: dir.path().join("test/labels/f1.png"),
-            labelled: false,
-        };
-        let p = prediction(&[0, 1, 2, 3], &[10, 20, 30, 40], 2);
+        let entry = FrameEntry::bare(dir.path(), "test", "f1");
+        let p = Prediction::from_literal(&[0, 1, 2, 3], &[10, 20, 30, 40], 2);
         save(&entry, "forest", &p).unwrap();
         let back = load(&entry, "forest", 5).unwrap().unwrap();
         assert_eq!(back.labels, p.labels);
