@@ -52,7 +52,7 @@ impl Samples {
         self.y.push(class);
     }
 
-    /// Adds annotated pixels of `map` (ids below `classes`; [`NOT_ANNOTATED`] and other ids are
+    /// Adds annotated pixels of `map` (ids below `classes`; [`super::NOT_ANNOTATED`] and other ids are
     /// skipped), at most `max_per_class` per class, chosen uniformly with `seed`. Returns the count.
     pub fn add_map(
         &mut self,

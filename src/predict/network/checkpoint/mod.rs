@@ -1,7 +1,7 @@
 //! Reading published PyTorch weights without PyTorch: the legacy (pre-1.6) `torch.save` format,
 //! the zip format, and safetensors, into one flat [`StateDict`] of f32 tensors.
 //!
-//! A checkpoint is data, never code: the pickle reader ([`pickle`]) is a small stack machine that
+//! A checkpoint is data, never code: the pickle reader (`pickle.rs`) is a small stack machine that
 //! understands only what tensor storage needs and refuses every other global. Every count read
 //! from a file is checked against the bytes that remain before anything is allocated, so a hostile
 //! header cannot make it allocate gigabytes.
