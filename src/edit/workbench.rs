@@ -11,7 +11,7 @@ use super::session::{CACHE_FRAMES, FrameSession, PREFETCH_RADIUS};
 use crate::base::raster::Labels;
 use crate::dataset::cache::FrameCache;
 use crate::dataset::{Dataset, DatasetError};
-use crate::workflow::Role;
+use crate::workflow::{Action, Role};
 
 /// What happened when leaving a frame with unsaved changes.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -115,6 +115,15 @@ impl Workbench {
     /// True when any frame has edits not on disk.
     pub fn has_unsaved(&self) -> bool {
         !self.parked.is_empty() || self.current.as_ref().is_some_and(FrameSession::is_dirty)
+    }
+
+    /// Whether the current frame must be saved before `action` is recorded, so that the recorded
+    /// label hash is that of what the person sees: it has unsaved edits, or it has no label file
+    /// yet and is being submitted (what is shown, all background, is what gets submitted).
+    pub fn needs_save_before(&self, action: Action) -> bool {
+        let Some(s) = self.current.as_ref() else { return false };
+        let no_file = self.dataset.frames().get(s.index).is_some_and(|e| !e.label_path.exists());
+        s.is_dirty() || (no_file && matches!(action, Action::Submit | Action::Resubmit))
     }
 
     /// Writes labels of frame `index`, drops its cached decode, and records the save in the review
@@ -386,6 +395,19 @@ mod tests {
         std::fs::remove_file(&labels_dir).unwrap();
         assert!(wb.save_all().is_empty());
         assert!(!wb.has_unsaved());
+    }
+
+    #[test]
+    fn a_frame_is_saved_before_an_action_when_edited_or_submitted_without_a_file() {
+        let (_dir, mut wb) = bench();
+        wb.go_to(0).unwrap();
+        assert!(!wb.needs_save_before(Action::Submit), "labelled and clean");
+        wb.current_mut().unwrap().fill((1, 1), 2, &PaintRule::default());
+        assert!(wb.needs_save_before(Action::Verify), "unsaved edits");
+        wb.save_current().unwrap();
+        std::fs::remove_file(&wb.dataset().frames()[0].label_path).unwrap();
+        assert!(wb.needs_save_before(Action::Submit) && wb.needs_save_before(Action::Resubmit));
+        assert!(!wb.needs_save_before(Action::Start), "starting needs no file");
     }
 
     #[test]

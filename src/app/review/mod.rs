@@ -228,11 +228,7 @@ impl WorkbenchApp {
                 None => {}
             }
         }
-        let dirty = self.workbench.as_ref().and_then(|w| w.current()).is_some_and(|s| s.is_dirty());
-        // Submitting a frame that has no label file yet submits what is shown (all background):
-        // write it, so the submission has a file and a hash to bind to.
-        let no_file = self.current_entry().is_some_and(|e| !e.label_path.exists());
-        if dirty || (no_file && matches!(action, Action::Submit | Action::Resubmit)) {
+        if self.workbench.as_ref().is_some_and(|w| w.needs_save_before(action)) {
             self.save();
         }
         let Some(wb) = &self.workbench else { return };
