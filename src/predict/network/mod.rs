@@ -1,6 +1,9 @@
-//! Running a network on frames: preprocessing as the reference code, two backends (tract, always
-//! there; ONNX Runtime, loaded at run time when its library is found), logits to prediction
-//! (argmax, top softmax probability, margin), as a [`FramePredictor`] for `prelabel` and `infer`.
+//! Segmentation networks from published PyTorch checkpoints: reading the weights ([`checkpoint`]),
+//! building one ONNX graph per architecture from the state dict ([`graph`], [`params`], [`mfnet`],
+//! [`pstnet`]), and, here, running it on frames: preprocessing as the reference code
+//! ([`preprocess`]), two backends ([`runtime`]: tract, always there, with [`rewrite`]; ONNX Runtime,
+//! loaded at run time when its library is found), logits to prediction (argmax, top softmax
+//! probability, margin), as a [`FramePredictor`] for `prelabel` and `infer`.
 
 pub mod checkpoint;
 pub mod graph;
@@ -17,12 +20,12 @@ use std::sync::Mutex;
 use tract_onnx::prelude::*;
 
 use checkpoint::CheckpointError;
+use runtime::{Backend, BackendChoice};
 
 use crate::base::jobs::Cancel;
 use crate::base::raster::Plane;
 use crate::dataset::FrameData;
 use crate::predict::{FramePredictor, Prediction};
-use runtime::{Backend, BackendChoice};
 
 /// The networks rgbt-label runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
