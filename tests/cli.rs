@@ -191,6 +191,23 @@ fn info_names_a_truncated_png() {
 }
 
 #[test]
+fn a_png_declaring_ten_billion_pixels_is_a_clear_error_in_bounded_time() {
+    let (_dir, ds) = bad_dataset();
+    let label = first_file(&ds.join("train/labels"));
+    fs::write(&label, rgbt_label::base::raster::declared_size_png(100_000, 100_000, 0, 8)).unwrap();
+    let rgb = first_file(&ds.join("train/rgb"));
+    fs::write(&rgb, rgbt_label::base::raster::declared_size_png(100_000, 100_000, 2, 8)).unwrap();
+    // Before the fix this allocated 9.8 GB in 17 s; now it reads two headers and stops.
+    let v = info_json(&ds, &["--decode"]);
+    let problems = v["problems"].to_string();
+    for file in [&label, &rgb] {
+        let name = file.file_name().unwrap().to_str().unwrap();
+        assert!(problems.contains(name), "{name} not named: {problems}");
+    }
+    assert!(problems.contains("declares 100000x100000"), "{problems}");
+}
+
+#[test]
 fn info_names_wrong_bit_depth_wrong_size_and_unknown_class_ids() {
     let (_d, ds) = bad_dataset();
     // 16-bit where 8-bit thermal belongs.

@@ -234,7 +234,7 @@ impl Settings {
 
     /// Loads settings; a missing file gives the defaults.
     pub fn load(path: &Path) -> Result<Self, SettingsError> {
-        match std::fs::read_to_string(path) {
+        match crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE) {
             Ok(text) => {
                 serde_json::from_str(&text).map_err(|source| SettingsError::Json { path: path.to_owned(), source })
             }

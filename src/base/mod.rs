@@ -4,5 +4,6 @@
 
 pub mod bytes;
 pub mod classes;
+pub mod files;
 pub mod jobs;
 pub mod raster;

@@ -2,12 +2,43 @@
 //!
 //! Every decoder names the file in its error and says what it found versus what it expected, so a
 //! 16-bit image where an 8-bit one belongs, or a truncated PNG, is reported instead of guessed at.
+//! Every decoder checks the size a PNG header declares against [`max_pixels`] before allocating
+//! anything for it: 68 bytes can declare 100000x100000.
 
 use std::fs::{self, File};
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use image::{ColorType, DynamicImage, ImageDecoder, ImageEncoder};
+
+use super::files;
+
+/// Default of [`max_pixels`]: 100 million pixels (a 10000x10000 frame; PST900's are 0.9 million).
+pub const DEFAULT_MAX_PIXELS: u64 = 100_000_000;
+
+/// The largest image, in pixels, that any decoder here will decode: `RGBT_LABEL_MAX_PIXELS` when
+/// set to a number, else [`DEFAULT_MAX_PIXELS`]. Read once per process.
+pub fn max_pixels() -> u64 {
+    static LIMIT: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *LIMIT.get_or_init(|| {
+        std::env::var("RGBT_LABEL_MAX_PIXELS").ok().and_then(|v| v.trim().parse().ok()).unwrap_or(DEFAULT_MAX_PIXELS)
+    })
+}
+
+/// Bytes a decoder may allocate: the largest image at 8 bytes a pixel (16-bit RGBA), plus slack
+/// for its working buffers.
+fn max_decode_bytes() -> u64 {
+    max_pixels().saturating_mul(8).saturating_add(64 << 20)
+}
+
+/// Refuses a declared size above [`max_pixels`], naming the file.
+fn check_size(path: &Path, width: u32, height: u32) -> Result<(), RasterError> {
+    let limit = max_pixels();
+    if u64::from(width) * u64::from(height) > limit {
+        return Err(RasterError::TooLarge { path: path.to_owned(), width, height, limit });
+    }
+    Ok(())
+}
 
 /// A pixel rectangle, `x0..x1` by `y0..y1` (exclusive ends).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -195,6 +226,20 @@ pub enum RasterError {
         /// Largest id the class set defines.
         max: u8,
     },
+    /// The image declares more pixels than rgbt-label decodes (see [`max_pixels`]).
+    #[error(
+        "{path} declares {width}x{height} pixels, more than the {limit} rgbt-label decodes (set RGBT_LABEL_MAX_PIXELS to raise the limit)"
+    )]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// Declared width.
+        width: u32,
+        /// Declared height.
+        height: u32,
+        /// The limit in pixels.
+        limit: u64,
+    },
     /// Writing failed; nothing already on disk was replaced.
     #[error("cannot save {path}: {source}")]
     Write {
@@ -220,11 +265,15 @@ fn describe(color: ColorType) -> String {
 }
 
 fn decode(path: &Path) -> Result<DynamicImage, RasterError> {
-    let file = File::open(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
-    let decoder = image::codecs::png::PngDecoder::new(BufReader::with_capacity(1 << 16, file))
-        .map_err(|e| RasterError::Decode { path: path.to_owned(), message: e.to_string() })?;
-    DynamicImage::from_decoder(decoder)
-        .map_err(|e| RasterError::Decode { path: path.to_owned(), message: e.to_string() })
+    let file = files::open_regular(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(max_decode_bytes());
+    let decode_err = |e: image::ImageError| RasterError::Decode { path: path.to_owned(), message: e.to_string() };
+    let decoder = image::codecs::png::PngDecoder::with_limits(BufReader::with_capacity(1 << 16, file), limits)
+        .map_err(decode_err)?;
+    let (w, h) = decoder.dimensions();
+    check_size(path, w, h)?;
+    DynamicImage::from_decoder(decoder).map_err(decode_err)
 }
 
 fn plane<T: Copy>(path: &Path, w: u32, h: u32, pixels: Vec<T>) -> Result<Plane<T>, RasterError> {
@@ -249,13 +298,13 @@ pub fn read_gray8_reusing(path: &Path, file_buffer: &mut Vec<u8>, pixels: Vec<u8
 }
 
 fn read_gray8_direct_into(path: &Path, bytes: &mut Vec<u8>, mut buf: Vec<u8>) -> Result<Option<Gray8>, RasterError> {
-    use std::io::Read;
-    bytes.clear();
-    File::open(path)
-        .and_then(|mut f| f.read_to_end(bytes))
+    // A compressed file is never larger than its pixels plus a little, so the pixel limit bounds
+    // the file too.
+    files::read_bounded_into(path, max_decode_bytes(), bytes)
         .map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
     let decode_err = |e: png::DecodingError| RasterError::Decode { path: path.to_owned(), message: e.to_string() };
-    let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes[..]));
+    let limits = png::Limits { bytes: usize::try_from(max_decode_bytes()).unwrap_or(usize::MAX) };
+    let mut decoder = png::Decoder::new_with_limits(std::io::Cursor::new(&bytes[..]), limits);
     decoder.set_transformations(png::Transformations::IDENTITY);
     let mut reader = decoder.read_info().map_err(decode_err)?;
     let info = reader.info();
@@ -263,6 +312,7 @@ fn read_gray8_direct_into(path: &Path, bytes: &mut Vec<u8>, mut buf: Vec<u8>) ->
         return Ok(None);
     }
     let (w, h) = (info.width, info.height);
+    check_size(path, w, h)?;
     buf.resize(w as usize * h as usize, 0);
     let frame = reader.next_frame(&mut buf).map_err(decode_err)?;
     if frame.line_size != w as usize {
@@ -273,7 +323,7 @@ fn read_gray8_direct_into(path: &Path, bytes: &mut Vec<u8>, mut buf: Vec<u8>) ->
 
 /// Reads only the PNG header: `(width, height, colour type)`.
 pub fn read_png_header(path: &Path) -> Result<(u32, u32, ColorType), RasterError> {
-    let file = File::open(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    let file = files::open_regular(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
     let decoder = image::codecs::png::PngDecoder::new(BufReader::new(file))
         .map_err(|e| RasterError::Decode { path: path.to_owned(), message: e.to_string() })?;
     let (w, h) = decoder.dimensions();
@@ -460,9 +510,80 @@ pub fn save_rgba8(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<(
     write_atomic(path, |out| encode_png(out, width, height, rgba, image::ExtendedColorType::Rgba8))
 }
 
+/// A tiny PNG whose header declares `width x height` with `color_type` (0 grey, 2 RGB, 6 RGBA) at
+/// `bit_depth`, with one empty IDAT: a decompression bomb's header, for robustness tests and fuzz
+/// seeds (made here rather than committed as a blob). CRCs are valid, so only the size is hostile.
+pub fn declared_size_png(width: u32, height: u32, color_type: u8, bit_depth: u8) -> Vec<u8> {
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut crc = !0u32;
+        for &b in bytes {
+            crc ^= u32::from(b);
+            for _ in 0..8 {
+                crc = if crc & 1 == 1 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+            }
+        }
+        !crc
+    }
+    let chunk = |out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]| {
+        out.extend((data.len() as u32).to_be_bytes());
+        let body: Vec<u8> = kind.iter().chain(data).copied().collect();
+        out.extend(&body);
+        out.extend(crc32(&body).to_be_bytes());
+    };
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut ihdr = Vec::new();
+    ihdr.extend(width.to_be_bytes());
+    ihdr.extend(height.to_be_bytes());
+    ihdr.extend([bit_depth, color_type, 0, 0, 0]);
+    chunk(&mut png, b"IHDR", &ihdr);
+    // An empty zlib stream (stored, final): no pixel data at all.
+    chunk(&mut png, b"IDAT", &[0x78, 0x01, 0x01, 0x00, 0x00, 0xff, 0xff, 0x00, 0x00, 0x00, 0x01]);
+    chunk(&mut png, b"IEND", &[]);
+    png
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_header_declaring_ten_billion_pixels_is_refused_before_any_allocation() {
+        let dir = tempfile::tempdir().unwrap();
+        let cases: [(&str, u8, u8); 4] =
+            [("grey.png", 0, 8), ("rgb.png", 2, 8), ("raw.png", 0, 16), ("rgba.png", 6, 8)];
+        for (name, color, depth) in cases {
+            let path = dir.path().join(name);
+            std::fs::write(&path, declared_size_png(100_000, 100_000, color, depth)).unwrap();
+            let errors = [
+                read_gray8(&path).err(),
+                read_rgb8(&path).err(),
+                read_gray16(&path).err(),
+                read_rgbt(&path).err(),
+                read_labels(&path, 4).err(),
+            ];
+            for e in errors {
+                let e = e.expect("a bomb never decodes");
+                assert!(matches!(e, RasterError::TooLarge { width: 100_000, height: 100_000, .. }), "{name}: {e}");
+                assert!(e.to_string().contains(name) && e.to_string().contains("RGBT_LABEL_MAX_PIXELS"), "{e}");
+            }
+            // The header alone is fine to read: it is how `info` reports the size.
+            assert_eq!(read_png_header(&path).unwrap().0, 100_000);
+        }
+        // A 2^31 x 2^31 header (the product overflows 32 and 64-bit pixel counts as usize math).
+        let path = dir.path().join("huge.png");
+        std::fs::write(&path, declared_size_png(1 << 31, 1 << 31, 0, 8)).unwrap();
+        assert!(read_gray8(&path).is_err());
+    }
+
+    #[test]
+    fn special_files_are_refused_not_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let zero = dir.path().join("zero.png");
+        std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+        for e in [read_gray8(&zero).unwrap_err(), read_rgb8(&zero).unwrap_err()] {
+            assert!(e.to_string().contains("zero.png") && e.to_string().contains("device"), "{e}");
+        }
+    }
 
     #[test]
     fn labels_round_trip_and_unknown_ids_are_named() {

@@ -12,6 +12,7 @@ use serde::Serialize;
 use super::frame::{FrameData, load_entry};
 use super::store::DatasetConfig;
 use crate::base::classes::{ClassSet, ClassSetError};
+use crate::base::files;
 use crate::base::raster::{self, Labels, RasterError};
 
 /// The on-disk layout of a dataset.
@@ -361,7 +362,8 @@ impl Dataset {
             if !list.exists() {
                 continue;
             }
-            let text = fs::read_to_string(&list).map_err(|source| DatasetError::Io { path: list.clone(), source })?;
+            let text = files::read_bounded_text(&list, files::MAX_SMALL_FILE)
+                .map_err(|source| DatasetError::Io { path: list.clone(), source })?;
             for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
                 let name = line.strip_suffix(".png").unwrap_or(line);
                 if !images.contains_key(name) {
@@ -482,7 +484,8 @@ impl Dataset {
         if path.exists() {
             let original = entry.original_label_path();
             if !original.exists() {
-                let bytes = fs::read(&path).map_err(|source| RasterError::Io { path: path.clone(), source })?;
+                let bytes = files::read_bounded(&path, files::MAX_IMAGE_FILE)
+                    .map_err(|source| RasterError::Io { path: path.clone(), source })?;
                 raster::write_file_atomic(&original, &bytes)
                     .map_err(|source| RasterError::Write { path: original.clone(), source })?;
             }

@@ -127,8 +127,8 @@ impl DatasetConfig {
             #[serde(default)]
             allow_self_verify: bool,
         }
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ClassSetError::Io { path: path.to_owned(), source })?;
+        let text = crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE)
+            .map_err(|source| ClassSetError::Io { path: path.to_owned(), source })?;
         let parsed: ConfigFile =
             serde_json::from_str(&text).map_err(|source| ClassSetError::Json { path: path.to_owned(), source })?;
         let classes = parsed

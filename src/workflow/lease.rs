@@ -98,7 +98,7 @@ pub fn host_name() -> String {
 }
 
 fn read(path: &Path) -> Result<Option<Lease>, LeaseError> {
-    match fs::read_to_string(path) {
+    match crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE) {
         // A half-written or foreign file counts as an expired lease of nobody, so it can be taken over.
         Ok(text) => Ok(Some(serde_json::from_str(&text).unwrap_or(Lease {
             user: "?".into(),

@@ -189,7 +189,7 @@ fn keep_version(entry: &FrameEntry, hash: &str) -> Result<(), ReviewError> {
         return Ok(());
     }
     let err = |source| ReviewError::Label { path: entry.label_path.clone(), source };
-    let bytes = std::fs::read(&entry.label_path).map_err(err)?;
+    let bytes = crate::base::files::read_bounded(&entry.label_path, crate::base::files::MAX_IMAGE_FILE).map_err(err)?;
     crate::base::raster::write_file_atomic(&target, &bytes).map_err(err)
 }
 

@@ -12,7 +12,7 @@ use super::state::{Action, FrameState, Role, TransitionError, next_state};
 
 /// SHA-256 of a label file's bytes, hex, or `None` when it does not exist.
 pub fn label_hash(path: &Path) -> std::io::Result<Option<String>> {
-    match std::fs::read(path) {
+    match crate::base::files::read_bounded(path, crate::base::files::MAX_IMAGE_FILE) {
         Ok(bytes) => Ok(Some(hex(&Sha256::digest(&bytes)))),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(e),

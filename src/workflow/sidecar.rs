@@ -43,7 +43,7 @@ pub enum SidecarError {
 
 /// Reads a sidecar; `Ok(None)` when there is none yet.
 pub fn read_sidecar(path: &Path) -> Result<Option<ReviewRecord>, SidecarError> {
-    let text = match std::fs::read_to_string(path) {
+    let text = match crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(source) => return Err(SidecarError::Io { path: path.to_owned(), source }),
@@ -64,7 +64,7 @@ pub fn read_sidecar(path: &Path) -> Result<Option<ReviewRecord>, SidecarError> {
 
 /// Writes a sidecar atomically, refusing to replace one written by a newer schema.
 pub fn write_sidecar(path: &Path, review: &ReviewRecord) -> Result<(), SidecarError> {
-    if let Ok(text) = std::fs::read_to_string(path)
+    if let Ok(text) = crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE)
         && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
         && let Some(found) = v.get("schema").and_then(serde_json::Value::as_u64)
         && found > SCHEMA_VERSION as u64

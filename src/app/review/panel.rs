@@ -144,8 +144,8 @@ impl ReviewPanel {
             ui.colored_label(Color32::from_rgb(255, 120, 100), format!("Review record damaged: {err}"));
             // Show the raw file so the damage can be seen and fixed by hand; it is never overwritten.
             ui.collapsing("Inspect the sidecar", |ui| {
-                let mut text =
-                    std::fs::read_to_string(path).unwrap_or_else(|e| format!("cannot read {}: {e}", path.display()));
+                let mut text = crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE)
+                    .unwrap_or_else(|e| format!("cannot read {}: {e}", path.display()));
                 ui.label(path.display().to_string());
                 egui::ScrollArea::vertical().id_salt("sidecar-text").max_height(160.0).show(ui, |ui| {
                     ui.add(egui::TextEdit::multiline(&mut text).code_editor().interactive(false).desired_width(240.0));

@@ -2,7 +2,6 @@
 //! and the `.rgbtrf` model file (magic, JSON header, little-endian trees; every count checked
 //! against the bytes left).
 
-use std::io::Read as _;
 use std::path::Path;
 
 use rayon::prelude::*;
@@ -129,9 +128,7 @@ impl Classifier {
 
     /// Loads a model file, checking every index so that a damaged file cannot crash prediction.
     pub fn load(path: &Path) -> Result<Self, LearnError> {
-        let mut bytes = Vec::new();
-        std::fs::File::open(path)
-            .and_then(|mut f| f.read_to_end(&mut bytes))
+        let bytes = crate::base::files::read_bounded(path, crate::base::files::MAX_MODEL_FILE)
             .map_err(|source| LearnError::Io { path: path.to_owned(), source })?;
         Self::from_bytes(&bytes).map_err(|reason| LearnError::BadModel { path: path.to_owned(), reason })
     }

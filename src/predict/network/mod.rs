@@ -248,7 +248,8 @@ pub fn build_graph(
     let path = weights.display().to_string();
     let arch_error = |reason: String| NetworkError::Architecture { path: path.clone(), reason };
     if architecture == Architecture::Onnx {
-        let bytes = std::fs::read(weights).map_err(|e| arch_error(format!("cannot read: {e}")))?;
+        let bytes = crate::base::files::read_bounded(weights, crate::base::files::MAX_MODEL_FILE)
+            .map_err(|e| arch_error(format!("cannot read: {e}")))?;
         let proto: tract_onnx::pb::ModelProto =
             prost::Message::decode(bytes.as_slice()).map_err(|e| arch_error(format!("not an ONNX model: {e}")))?;
         let (channels, h, w, _) = graph_shapes(&proto).map_err(arch_error)?;

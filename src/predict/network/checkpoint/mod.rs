@@ -10,7 +10,6 @@ mod pickle;
 mod safetensors;
 
 use std::collections::BTreeMap;
-use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 /// Element types a checkpoint may store (all are converted to f32).
@@ -171,9 +170,7 @@ pub enum CheckpointError {
 
 /// Reads a `.pth` (legacy or zip) or `.safetensors` file, recognised by its first bytes.
 pub fn read(path: &Path) -> Result<StateDict, CheckpointError> {
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_to_end(&mut bytes))
+    let bytes = crate::base::files::read_bounded(path, crate::base::files::MAX_MODEL_FILE)
         .map_err(|source| CheckpointError::Io { path: path.to_owned(), source })?;
     parse(&bytes).map_err(|reason| CheckpointError::Invalid { path: path.to_owned(), reason })
 }
