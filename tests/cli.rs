@@ -533,6 +533,11 @@ fn eval_names_bad_files_and_skip_bad_goes_on() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("c.png") && err.contains("prediction id 9"), "{err}");
+    // A class count of a billion used to ask for 8e18 bytes of confusion matrix; ids are 8-bit.
+    let out = run(&["eval", "--pred", p.to_str().unwrap(), "--gt", g.to_str().unwrap(), "--classes", "1000000000"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--classes") && err.contains("1..=256"), "{err}");
     let out = run(&[
         "eval",
         "--pred",

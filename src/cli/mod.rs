@@ -110,9 +110,9 @@ pub enum Command {
         /// pst900, rtfnet or mfnet.
         #[arg(long, default_value = "pst900")]
         convention: crate::eval::metrics::Convention,
-        /// Number of classes (default: the convention's, 5 or 9).
-        #[arg(long)]
-        classes: Option<usize>,
+        /// Number of classes, 1 to 256 (label ids are 8-bit; default: the convention's, 5 or 9).
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+        classes: Option<u16>,
         /// Label id to leave out (e.g. 255).
         #[arg(long)]
         ignore: Option<u8>,
@@ -256,7 +256,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         }) => {
             let options = crate::eval::evaluate::EvalOptions {
                 convention,
-                classes: classes.unwrap_or(convention.default_classes()),
+                classes: classes.map_or(convention.default_classes(), usize::from),
                 ignore,
                 pair_by: match pair_by {
                     PairByArg::Name => crate::eval::evaluate::PairBy::Name,

@@ -113,7 +113,29 @@ pub enum IssueRegion {
     },
 }
 
+/// Largest coordinate an issue may name, in pixels (images are far smaller; beyond this a value
+/// is a typo or an attack, and JSON cannot hold NaN or infinity at all).
+pub const MAX_COORDINATE: f32 = 1.0e6;
+
 impl IssueRegion {
+    /// Checks that every coordinate is a finite number within [`MAX_COORDINATE`] and that a box
+    /// has a positive size; the error says which.
+    pub fn check(&self) -> Result<(), String> {
+        let values: &[f32] = match self {
+            IssueRegion::Point { x, y } => &[*x, *y],
+            IssueRegion::Box { x, y, w, h } => &[*x, *y, *w, *h],
+        };
+        if let Some(v) = values.iter().find(|v| !v.is_finite() || v.abs() > MAX_COORDINATE) {
+            return Err(format!("issue coordinate {v} is not a number within ±{MAX_COORDINATE}"));
+        }
+        if let IssueRegion::Box { w, h, .. } = self
+            && (*w <= 0.0 || *h <= 0.0)
+        {
+            return Err("an issue box needs a positive width and height".into());
+        }
+        Ok(())
+    }
+
     /// Centre of the region.
     pub fn center(&self) -> (f32, f32) {
         match *self {
@@ -175,6 +197,7 @@ pub fn parse_issue_spec(spec: &str) -> Result<(IssueKind, IssueRegion, Option<u8
         [x, y, w, h] if w > 0.0 && h > 0.0 => IssueRegion::Box { x, y, w, h },
         _ => return Err(format!("issue {spec:?}: give X,Y or X,Y,W,H with positive W and H")),
     };
+    region.check().map_err(|e| format!("issue {spec:?}: {e}"))?;
     let class = match parts.next() {
         Some("") | None => None,
         Some(c) => Some(c.parse::<u8>().map_err(|_| format!("issue {spec:?}: class {c:?} is not an id"))?),
@@ -298,6 +321,9 @@ impl ReviewRecord {
         new_issues: Vec<(IssueKind, IssueRegion, Option<u8>, String)>,
         allow_self_verify: bool,
     ) -> Result<FrameState, TransitionError> {
+        if let Some(e) = new_issues.iter().find_map(|(_, region, _, _)| region.check().err()) {
+            return Err(TransitionError::BadIssue { reason: e });
+        }
         let effective = self.effective_state(label_hash.as_deref()).state;
         let open = self.open_issues().count() + new_issues.len();
         let next = next_state(effective, action, role, open)?;
@@ -338,7 +364,10 @@ impl ReviewRecord {
         author: &str,
         time: &str,
     ) -> u32 {
-        let id = self.issues.iter().map(|i| i.id).max().unwrap_or(0) + 1;
+        // The next id after the largest; should that be u32::MAX (a hand-edited sidecar), the
+        // smallest free one, so ids stay unique instead of wrapping to 0.
+        let next = self.issues.iter().map(|i| i.id).max().unwrap_or(0).checked_add(1);
+        let id = next.unwrap_or_else(|| (1..).find(|id| self.issues.iter().all(|i| i.id != *id)).unwrap_or(0));
         self.issues.push(Issue {
             id,
             kind,
@@ -436,6 +465,29 @@ mod tests {
         assert_eq!(r.state, S::Relabeled);
         r.apply(Action::Verify, "ver", Role::Verifier, "", None, vec![], false).unwrap();
         assert_eq!(r.state, S::Verified);
+    }
+
+    #[test]
+    fn issue_coordinates_that_json_cannot_hold_are_refused_at_the_door() {
+        for bad in ["boundary@NaN,NaN", "boundary@inf,3", "boundary@1e39,2", "boundary@1,2,1e7,3"] {
+            let err = parse_issue_spec(bad).unwrap_err();
+            assert!(err.contains("not a number within"), "{bad}: {err}");
+        }
+        let mut r = ReviewRecord::new("f", "train", true);
+        let nan = (IssueKind::Boundary, IssueRegion::Point { x: f32::NAN, y: 0.0 }, None, String::new());
+        let refused = r.apply(Action::Reject, "ver", Role::Verifier, "", None, vec![nan], false);
+        assert!(matches!(refused, Err(TransitionError::BadIssue { .. })), "{refused:?}");
+        assert!(r.history.is_empty() && r.issues.is_empty(), "nothing recorded");
+    }
+
+    #[test]
+    fn issue_ids_never_wrap() {
+        let mut r = ReviewRecord::new("f", "train", true);
+        let first = r.add_issue(IssueKind::Other, point(), None, String::new(), "v", "t");
+        r.issues[0].id = u32::MAX;
+        let second = r.add_issue(IssueKind::Other, point(), None, String::new(), "v", "t");
+        assert_eq!(first, 1);
+        assert_eq!(second, 1, "the smallest free id, not u32::MAX + 1 = 0");
     }
 
     #[test]

@@ -194,6 +194,12 @@ pub enum TransitionError {
         /// The user.
         user: String,
     },
+    /// An issue brought with the action is not valid (coordinates not finite or out of range).
+    #[error("{reason}")]
+    BadIssue {
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 /// The state an action leads to from `state`, or why it cannot be taken. Pure: the table that the

@@ -181,8 +181,15 @@ impl Classifier {
         }
         header.features.validate().map_err(|e| e.to_string())?;
         let classes = header.class_names.len();
-        if header.feature_count != header.features.feature_count() || header.quantizer.len() != header.feature_count {
-            return Err("feature counts in the header disagree".into());
+        let q = &header.quantizer;
+        if header.feature_count != header.features.feature_count()
+            || q.lo.len() != header.feature_count
+            || q.hi.len() != header.feature_count
+        {
+            return Err("feature counts in the header disagree (features, quantizer lo and hi)".into());
+        }
+        if q.lo.iter().chain(&q.hi).any(|v| !v.is_finite()) {
+            return Err("the quantizer holds a value that is not a finite number".into());
         }
         let mut trees = Vec::new();
         for _ in 0..header.trees {
@@ -341,6 +348,18 @@ mod tests {
         let json_len = u32::from_le_bytes(huge[8..12].try_into().unwrap()) as usize;
         huge[12 + json_len..16 + json_len].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(Classifier::from_bytes(&huge).unwrap_err().contains("truncated"));
+        // A quantizer whose `hi` is shorter than `lo` used to load and then panic in prediction.
+        let mut short_hi = model.clone();
+        short_hi.quantizer.hi.pop();
+        assert!(Classifier::from_bytes(&short_hi.to_bytes()).unwrap_err().contains("quantizer"));
+        // Not a number (written as JSON null) is refused too.
+        let mut nan = model.clone();
+        nan.quantizer.lo[0] = f32::NAN;
+        assert!(Classifier::from_bytes(&nan.to_bytes()).is_err());
+        // A forest without trees used to load and predict background everywhere.
+        let mut empty = model.clone();
+        empty.forest.trees.clear();
+        assert!(Classifier::from_bytes(&empty.to_bytes()).unwrap_err().contains("no trees"));
     }
 
     #[test]

@@ -344,6 +344,10 @@ impl Forest {
         if self.classes == 0 || self.classes > 256 {
             return Err(format!("{} classes", self.classes));
         }
+        // A forest without trees would predict background everywhere, silently.
+        if self.trees.is_empty() {
+            return Err("the forest has no trees".into());
+        }
         for (t, tree) in self.trees.iter().enumerate() {
             let leaves = tree.leaf_probabilities.len() / self.classes;
             if tree.nodes.is_empty() || tree.leaf_probabilities.len() % self.classes != 0 {

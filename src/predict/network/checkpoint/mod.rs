@@ -191,15 +191,22 @@ pub fn parse(bytes: &[u8]) -> Result<StateDict, String> {
 /// One tensor view over a storage: element type, storage key, offset, shape and stride.
 pub(super) type TensorRef = (DType, String, usize, Vec<usize>, Vec<usize>);
 
-/// Copies a strided view out of its storage, after checking that every element it touches lies
-/// inside the storage.
-pub(super) fn materialise(name: &str, t: &TensorRef, storage: &[u8], storage_numel: usize) -> Result<Tensor, String> {
+/// Copies a strided view out of its storage (`storage` is its bytes), after checking that every
+/// element it touches lies inside the storage and that it is no larger than the storage: a saved
+/// tensor never holds more elements than the storage behind it, while a stride-0 view of a few
+/// bytes could otherwise ask for gigabytes.
+pub(super) fn materialise(name: &str, t: &TensorRef, storage: &[u8]) -> Result<Tensor, String> {
     let (dtype, _, offset, shape, stride) = t;
     let size = dtype.size();
-    let numel: usize = shape.iter().product();
+    let storage_numel = storage.len() / size;
     if shape.len() != stride.len() {
         return Err(format!("{name}: shape and stride disagree"));
     }
+    let numel = shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .filter(|&n| n <= storage_numel)
+        .ok_or_else(|| format!("{name}: view {shape:?} holds more elements than its storage of {storage_numel}"))?;
     // Largest element index the view touches must lie inside the storage.
     let last = shape.iter().zip(stride).map(|(n, s)| n.saturating_sub(1).saturating_mul(*s)).sum::<usize>();
     if numel > 0 && offset.saturating_add(last) >= storage_numel {
@@ -286,6 +293,21 @@ mod tests {
     }
 
     /// `tests/fixtures/tiny_*.pth`, written by PyTorch 2.5 (`pstnet_reference.py checkpoints`).
+    #[test]
+    fn a_stride_zero_view_larger_than_its_storage_is_refused() {
+        // Four floats viewed as 100000 x 100000 with stride 0: 40 GB from 16 bytes.
+        let view = (DType::F32, "k".to_owned(), 0, vec![100_000, 100_000], vec![0, 0]);
+        let err = materialise("w", &view, &[0u8; 16]).unwrap_err();
+        assert!(err.contains("more elements than its storage"), "{err}");
+        // A shape whose element count overflows is refused the same way, not a panic.
+        let huge = (DType::F32, "k".to_owned(), 0, vec![usize::MAX, 3], vec![0, 0]);
+        assert!(materialise("w", &huge, &[0u8; 16]).is_err());
+        // An ordinary transposed view of its whole storage is fine.
+        let t = (DType::F32, "k".to_owned(), 0, vec![2, 2], vec![1, 2]);
+        let data: Vec<u8> = [1f32, 2.0, 3.0, 4.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        assert_eq!(materialise("w", &t, &data).unwrap().data, vec![1.0, 3.0, 2.0, 4.0]);
+    }
+
     #[test]
     fn half_precision_conversion() {
         assert_eq!(half_to_f32(0x3c00), 1.0);

@@ -122,18 +122,102 @@ fn call(func: Value, args: Value) -> Result<Value, String> {
     }
 }
 
+/// Values one pickle may build per byte of pickle (every copy a memo lookup makes counts), with a
+/// floor for small pickles; a few hundred bytes of memo lookups can otherwise ask for gigabytes.
+const NODES_PER_BYTE: usize = 16;
+/// Floor of the value budget.
+const MIN_NODES: usize = 1 << 20;
+/// Deepest nesting of containers a pickle may build (a state dict nests three or four deep; values
+/// nested hundreds of thousands deep overflow the stack when dropped).
+const MAX_DEPTH: usize = 100;
+
+/// How big a value is: nodes in it, and its nesting depth.
+#[derive(Clone, Copy, Debug, Default)]
+struct Extent {
+    nodes: usize,
+    depth: usize,
+}
+
+/// The unpickler's stack with the extent of each entry, and what is left of the value budget.
+struct Machine {
+    stack: Vec<(Value, Extent)>,
+    budget: usize,
+}
+
+impl Machine {
+    fn charge(&mut self, nodes: usize) -> Result<(), String> {
+        self.budget = self.budget.checked_sub(nodes).ok_or("pickle builds too many values (a memo bomb?)")?;
+        Ok(())
+    }
+
+    fn push(&mut self, v: Value) -> Result<(), String> {
+        self.charge(1)?;
+        self.stack.push((v, Extent { nodes: 1, depth: 0 }));
+        Ok(())
+    }
+
+    /// Pushes a copy of a memoised value, paying for every node copied.
+    fn push_copy(&mut self, entry: &(Value, Extent)) -> Result<(), String> {
+        self.charge(entry.1.nodes)?;
+        self.stack.push(entry.clone());
+        Ok(())
+    }
+
+    fn pop(&mut self) -> Result<(Value, Extent), String> {
+        self.stack.pop().ok_or_else(|| "pickle stack underflow".to_string())
+    }
+
+    fn pop_mark(&mut self) -> Result<Vec<(Value, Extent)>, String> {
+        let m = self.stack.iter().rposition(|(v, _)| *v == Value::Mark).ok_or("MARK missing")?;
+        let items = self.stack.split_off(m + 1);
+        self.stack.pop();
+        Ok(items)
+    }
+
+    fn pop_n(&mut self, n: usize) -> Result<Vec<(Value, Extent)>, String> {
+        if self.stack.len() < n {
+            return Err("pickle stack underflow".into());
+        }
+        Ok(self.stack.split_off(self.stack.len() - n))
+    }
+
+    /// Pushes a container holding `items`.
+    fn push_container(&mut self, items: Vec<(Value, Extent)>, make: fn(Vec<Value>) -> Value) -> Result<(), String> {
+        let extent = container_extent(items.iter().map(|(_, e)| *e))?;
+        self.charge(1)?;
+        self.stack.push((make(items.into_iter().map(|(v, _)| v).collect()), extent));
+        Ok(())
+    }
+
+    /// The container on top, for APPEND / SETITEM, with its extent grown by what is added.
+    fn top_grown_by(&mut self, added: &[Extent]) -> Result<&mut Value, String> {
+        let (top, extent) = self.stack.last_mut().ok_or("pickle stack underflow")?;
+        let grown = container_extent(added.iter().copied().chain([Extent { nodes: extent.nodes, depth: 0 }]))?;
+        extent.nodes = grown.nodes - 1;
+        extent.depth = extent.depth.max(grown.depth);
+        Ok(top)
+    }
+}
+
+fn container_extent(items: impl Iterator<Item = Extent>) -> Result<Extent, String> {
+    let (mut nodes, mut depth) = (1usize, 0usize);
+    for e in items {
+        nodes = nodes.saturating_add(e.nodes);
+        depth = depth.max(e.depth + 1);
+    }
+    if depth > MAX_DEPTH {
+        return Err(format!("pickle nests containers more than {MAX_DEPTH} deep"));
+    }
+    Ok(Extent { nodes, depth })
+}
+
 /// Runs one pickle; returns the top object and where the pickle ended.
 fn unpickle(data: &[u8], start: usize) -> Result<(Value, usize), String> {
     let mut p = Pickle { r: crate::base::bytes::ByteReader::new(data, start) };
-    let mut stack: Vec<Value> = Vec::new();
-    let mut memo: BTreeMap<u32, Value> = BTreeMap::new();
-    let pop = |stack: &mut Vec<Value>| stack.pop().ok_or_else(|| "pickle stack underflow".to_string());
-    let pop_mark = |stack: &mut Vec<Value>| -> Result<Vec<Value>, String> {
-        let m = stack.iter().rposition(|v| *v == Value::Mark).ok_or("MARK missing")?;
-        let items = stack.split_off(m + 1);
-        stack.pop();
-        Ok(items)
-    };
+    let budget = data.len().saturating_sub(start).saturating_mul(NODES_PER_BYTE).max(MIN_NODES);
+    let mut m = Machine { stack: Vec::new(), budget };
+    let mut memo: BTreeMap<u32, (Value, Extent)> = BTreeMap::new();
+    let top = |m: &Machine, what: &str| m.stack.last().cloned().ok_or_else(|| format!("{what} on an empty stack"));
     loop {
         let op = p.u8()?;
         match op {
@@ -143,54 +227,48 @@ fn unpickle(data: &[u8], start: usize) -> Result<(Value, usize), String> {
             0x95 => {
                 p.take(8)?;
             } // FRAME
-            b'.' => return Ok((pop(&mut stack)?, p.r.position())),
-            b'(' => stack.push(Value::Mark),
-            b'}' => stack.push(Value::Dict(Vec::new())),
-            b']' => stack.push(Value::List(Vec::new())),
-            b')' => stack.push(Value::Tuple(Vec::new())),
+            b'.' => return Ok((m.pop()?.0, p.r.position())),
+            b'(' => m.push(Value::Mark)?,
+            b'}' => m.push(Value::Dict(Vec::new()))?,
+            b']' => m.push(Value::List(Vec::new()))?,
+            b')' => m.push(Value::Tuple(Vec::new()))?,
             b't' => {
-                let items = pop_mark(&mut stack)?;
-                stack.push(Value::Tuple(items));
+                let items = m.pop_mark()?;
+                m.push_container(items, Value::Tuple)?;
             }
             0x85..=0x87 => {
-                let n = (op - 0x84) as usize;
-                if stack.len() < n {
-                    return Err("pickle stack underflow".into());
-                }
-                let items = stack.split_off(stack.len() - n);
-                stack.push(Value::Tuple(items));
+                let items = m.pop_n((op - 0x84) as usize)?;
+                m.push_container(items, Value::Tuple)?;
             }
             b'X' => {
                 let n = p.u32()? as usize;
-                stack.push(Value::Str(p.string(n)?));
+                let s = p.string(n)?;
+                m.push(Value::Str(s))?;
             }
             0x8c => {
                 let n = p.u8()? as usize;
-                stack.push(Value::Str(p.string(n)?));
+                let s = p.string(n)?;
+                m.push(Value::Str(s))?;
             }
-            b'q' => {
-                let k = p.u8()? as u32;
-                memo.insert(k, stack.last().cloned().ok_or("BINPUT on an empty stack")?);
+            // Memo entries are copies of the top of the stack; storing one costs its size too.
+            b'q' | b'r' | 0x94 => {
+                let k = match op {
+                    b'q' => p.u8()? as u32,
+                    b'r' => p.u32()?,
+                    _ => memo.len() as u32,
+                };
+                let entry = top(&m, "memo PUT")?;
+                m.charge(entry.1.nodes)?;
+                memo.insert(k, entry);
             }
-            b'r' => {
-                let k = p.u32()?;
-                memo.insert(k, stack.last().cloned().ok_or("LONG_BINPUT on an empty stack")?);
+            b'h' | b'j' => {
+                let k = if op == b'h' { p.u8()? as u32 } else { p.u32()? };
+                let entry = memo.get(&k).ok_or("memo GET of an unknown entry")?;
+                m.push_copy(entry)?;
             }
-            0x94 => {
-                let k = memo.len() as u32;
-                memo.insert(k, stack.last().cloned().ok_or("MEMOIZE on an empty stack")?);
-            }
-            b'h' => {
-                let k = p.u8()? as u32;
-                stack.push(memo.get(&k).cloned().ok_or("BINGET of an unknown memo")?);
-            }
-            b'j' => {
-                let k = p.u32()?;
-                stack.push(memo.get(&k).cloned().ok_or("LONG_BINGET of an unknown memo")?);
-            }
-            b'J' => stack.push(Value::Int(p.u32()? as i32 as i64)),
-            b'K' => stack.push(Value::Int(p.u8()? as i64)),
-            b'M' => stack.push(Value::Int(p.u16()? as i64)),
+            b'J' => m.push(Value::Int(p.u32()? as i32 as i64))?,
+            b'K' => m.push(Value::Int(p.u8()? as i64))?,
+            b'M' => m.push(Value::Int(p.u16()? as i64))?,
             0x8a => {
                 let n = p.u8()? as usize;
                 let b = p.take(n)?;
@@ -204,35 +282,35 @@ fn unpickle(data: &[u8], start: usize) -> Result<(Value, usize), String> {
                 if n > 0 && n < 8 && b[n - 1] & 0x80 != 0 {
                     v -= 1i64 << (8 * n);
                 }
-                stack.push(Value::Int(v));
+                m.push(Value::Int(v))?;
             }
             b'G' => {
                 let b = p.take(8)?;
-                stack.push(Value::Float(f64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])));
+                m.push(Value::Float(f64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])))?;
             }
-            b'N' => stack.push(Value::None),
-            0x88 => stack.push(Value::Bool(true)),
-            0x89 => stack.push(Value::Bool(false)),
+            b'N' => m.push(Value::None)?,
+            0x88 => m.push(Value::Bool(true))?,
+            0x89 => m.push(Value::Bool(false))?,
             b'c' => {
                 let module = p.line()?.to_owned();
                 let name = p.line()?;
-                stack.push(global(&module, name)?);
+                m.push(global(&module, name)?)?;
             }
             0x93 => {
-                let name = pop(&mut stack)?;
-                let module = pop(&mut stack)?;
+                let (name, _) = m.pop()?;
+                let (module, _) = m.pop()?;
                 match (module, name) {
-                    (Value::Str(m), Value::Str(n)) => stack.push(global(&m, &n)?),
+                    (Value::Str(module), Value::Str(name)) => m.push(global(&module, &name)?)?,
                     _ => return Err("STACK_GLOBAL without names".into()),
                 }
             }
             b'R' => {
-                let args = pop(&mut stack)?;
-                let func = pop(&mut stack)?;
-                stack.push(call(func, args)?);
+                let (args, _) = m.pop()?;
+                let (func, _) = m.pop()?;
+                m.push(call(func, args)?)?;
             }
             b'Q' => {
-                let pid = pop(&mut stack)?;
+                let (pid, _) = m.pop()?;
                 let Value::Tuple(items) = pid else { return Err("persistent id is not a tuple".into()) };
                 match items.as_slice() {
                     [
@@ -244,48 +322,33 @@ fn unpickle(data: &[u8], start: usize) -> Result<(Value, usize), String> {
                         ..,
                     ] if kind == "storage" => {
                         let numel = usize::try_from(*numel).map_err(|_| "negative storage size")?;
-                        stack.push(Value::Storage(*dtype, key.clone(), numel));
+                        m.push(Value::Storage(*dtype, key.clone(), numel))?;
                     }
                     _ => return Err(format!("unsupported persistent id {items:?}")),
                 }
             }
-            b's' => {
-                let v = pop(&mut stack)?;
-                let k = pop(&mut stack)?;
-                match stack.last_mut() {
-                    Some(Value::Dict(d)) => d.push((k, v)),
-                    _ => return Err("SETITEM outside a dict".into()),
-                }
-            }
-            b'u' => {
-                let items = pop_mark(&mut stack)?;
-                let Some(Value::Dict(d)) = stack.last_mut() else { return Err("SETITEMS outside a dict".into()) };
-                let mut it = items.into_iter();
+            b's' | b'u' => {
+                let items = if op == b's' { m.pop_n(2)? } else { m.pop_mark()? };
+                let extents: Vec<Extent> = items.iter().map(|(_, e)| *e).collect();
+                let Value::Dict(d) = m.top_grown_by(&extents)? else { return Err("SETITEM outside a dict".into()) };
+                let mut it = items.into_iter().map(|(v, _)| v);
                 while let (Some(k), Some(v)) = (it.next(), it.next()) {
                     d.push((k, v));
                 }
             }
-            b'a' => {
-                let v = pop(&mut stack)?;
-                match stack.last_mut() {
-                    Some(Value::List(l)) => l.push(v),
-                    _ => return Err("APPEND outside a list".into()),
-                }
-            }
-            b'e' => {
-                let items = pop_mark(&mut stack)?;
-                match stack.last_mut() {
-                    Some(Value::List(l)) => l.extend(items),
-                    _ => return Err("APPENDS outside a list".into()),
-                }
+            b'a' | b'e' => {
+                let items = if op == b'a' { m.pop_n(1)? } else { m.pop_mark()? };
+                let extents: Vec<Extent> = items.iter().map(|(_, e)| *e).collect();
+                let Value::List(l) = m.top_grown_by(&extents)? else { return Err("APPEND outside a list".into()) };
+                l.extend(items.into_iter().map(|(v, _)| v));
             }
             b'b' => {
                 // BUILD sets object state (OrderedDict metadata, parameter hooks): not needed.
-                pop(&mut stack)?;
+                m.pop()?;
             }
             other => return Err(format!("unsupported pickle opcode 0x{other:02x} at byte {}", p.r.position() - 1)),
         }
-        if stack.len() > 1 << 20 {
+        if m.stack.len() > 1 << 20 {
             return Err("pickle stack too deep".into());
         }
     }
@@ -338,14 +401,18 @@ pub(super) fn read_legacy(bytes: &[u8]) -> Result<StateDict, String> {
         let len = numel.checked_mul(size).filter(|&l| l <= bytes.len() - at).ok_or_else(|| {
             format!("truncated: storage {k} claims {numel} elements, only {} bytes remain", bytes.len() - at)
         })?;
-        storages.insert(k.clone(), (at, numel));
+        storages.insert(k.clone(), (at, len));
         at += len;
     }
     let mut out = StateDict::default();
     for (name, t) in &tensors {
-        let &(start, numel) = storages.get(&t.1).ok_or_else(|| format!("{name}: its storage is not in the file"))?;
-        let tensor = materialise(name, t, &bytes[start..start + numel * t.0.size()], numel)?;
-        out.insert(name.clone(), tensor);
+        let &(start, len) = storages.get(&t.1).ok_or_else(|| format!("{name}: its storage is not in the file"))?;
+        // The storage was read with one element type; another would reinterpret (and overrun)
+        // its bytes.
+        if dtype_of.get(t.1.as_str()) != Some(&t.0) {
+            return Err(format!("{name}: storage {} is used with two element types", t.1));
+        }
+        out.insert(name.clone(), materialise(name, t, &bytes[start..start + len])?);
     }
     Ok(out)
 }
@@ -377,9 +444,7 @@ pub(super) fn read_zip(bytes: &[u8]) -> Result<StateDict, String> {
             let data = read_entry(&mut archive, &format!("{prefix}data/{}", t.1))?;
             cache.insert(t.1.clone(), data);
         }
-        let data = &cache[&t.1];
-        let numel = data.len() / t.0.size();
-        out.insert(name.clone(), materialise(name, t, data, numel)?);
+        out.insert(name.clone(), materialise(name, t, &cache[&t.1])?);
     }
     Ok(out)
 }
@@ -424,5 +489,70 @@ mod tests {
         let evil = b"\x80\x02cos\nsystem\nq\x00X\x02\x00\x00\x00lsq\x01\x85q\x02Rq\x03.";
         let err = unpickle(evil, 0).unwrap_err();
         assert!(err.contains("refuses os.system"), "{err}");
+    }
+
+    fn text(s: &str) -> Vec<u8> {
+        let mut out = vec![b'X'];
+        out.extend((s.len() as u32).to_le_bytes());
+        out.extend(s.as_bytes());
+        out
+    }
+
+    #[test]
+    fn a_memo_bomb_runs_out_of_budget_not_memory() {
+        // [] then 40 times: (memo[0], memo[0]) becomes memo[0]: 2^40 nodes from 290 bytes.
+        let mut bomb = b"\x80\x02]q\x00".to_vec();
+        for _ in 0..40 {
+            bomb.extend(b"(h\x00h\x00tq\x00");
+        }
+        bomb.push(b'.');
+        let err = unpickle(&bomb, 0).unwrap_err();
+        assert!(err.contains("too many values"), "{err}");
+    }
+
+    #[test]
+    fn nesting_four_hundred_thousand_deep_is_refused_not_a_stack_overflow() {
+        let mut deep = b"\x80\x02)".to_vec();
+        deep.extend(std::iter::repeat_n(0x85u8, 400_000));
+        deep.push(b'.');
+        let err = unpickle(&deep, 0).unwrap_err();
+        assert!(err.contains("deep"), "{err}");
+        // A state dict's ordinary depth is fine.
+        assert!(unpickle(b"\x80\x02)\x85\x85\x85.", 0).is_ok());
+    }
+
+    /// A legacy file whose tensors `a` (float) and `b` (double) share storage `k`.
+    fn legacy_with_one_storage_of_two_types() -> Vec<u8> {
+        let tensor = |dtype: &str| {
+            let mut t = b"ctorch._utils\n_rebuild_tensor_v2\n(".to_vec();
+            t.push(b'(');
+            t.extend(text("storage"));
+            t.extend(format!("ctorch\n{dtype}\n").as_bytes());
+            t.extend(text("k"));
+            t.extend(text("cpu"));
+            t.extend(b"K\x02tQK\x00K\x02\x85K\x01\x85tR");
+            t
+        };
+        let mut f = b"\x80\x02\x8a\x0a\x6c\xfc\x9c\x46\xf9\x20\x6a\xa8\x50\x19.".to_vec();
+        f.extend(b"\x80\x02K\xe9."); // protocol version
+        f.extend(b"\x80\x02N."); // system info
+        f.extend(b"\x80\x02}(");
+        f.extend(text("a"));
+        f.extend(tensor("FloatStorage"));
+        f.extend(text("b"));
+        f.extend(tensor("DoubleStorage"));
+        f.extend(b"u.");
+        f.extend(b"\x80\x02](");
+        f.extend(text("k"));
+        f.extend(b"e.");
+        f.extend(2i64.to_le_bytes());
+        f.extend([0u8; 16]);
+        f
+    }
+
+    #[test]
+    fn one_storage_used_with_two_element_types_is_an_error_not_a_panic() {
+        let err = read_legacy(&legacy_with_one_storage_of_two_types()).unwrap_err();
+        assert!(err.contains("two element types"), "{err}");
     }
 }

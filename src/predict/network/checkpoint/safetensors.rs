@@ -37,7 +37,7 @@ pub(super) fn read_safetensors(bytes: &[u8]) -> Result<StateDict, String> {
     for (a, name, dtype, shape, numel) in entries {
         let stride: Vec<usize> = (0..shape.len()).map(|i| shape[i + 1..].iter().product()).collect();
         let t = (dtype, String::new(), 0, shape, stride);
-        out.insert(name.clone(), materialise(&name, &t, &body[a..a + numel * dtype.size()], numel)?);
+        out.insert(name.clone(), materialise(&name, &t, &body[a..a + numel * dtype.size()])?);
     }
     Ok(out)
 }
