@@ -193,7 +193,7 @@ pub fn graph_shapes(proto: &tract_onnx::pb::ModelProto) -> Result<(usize, usize,
             .dim
             .iter()
             .map(|d| match d.value {
-                Some(Value::DimValue(n)) if n > 0 => Ok(n as usize),
+                Some(Value::DimValue(n)) if n > 0 => usize::try_from(n).map_err(|_| format!("{} is too large", v.name)),
                 _ => Err(format!("{} has a dynamic shape; export it with a fixed 1 x C x H x W size", v.name)),
             })
             .collect()
@@ -210,6 +210,13 @@ pub fn graph_shapes(proto: &tract_onnx::pb::ModelProto) -> Result<(usize, usize,
     let (i, o) = (dims(input)?, dims(output)?);
     match (i.as_slice(), o.as_slice()) {
         (&[1, c, h, w], &[1, k, oh, ow]) if (c == 3 || c == 4) && (2..=255).contains(&k) && (oh, ow) == (h, w) => {
+            // The input tensor is allocated at this size: a few bytes of graph can declare 120 GB.
+            let limit = crate::base::raster::max_pixels();
+            if (h as u64).saturating_mul(w as u64) > limit {
+                return Err(format!(
+                    "input {h} x {w} is more than the {limit} pixels rgbt-label runs (RGBT_LABEL_MAX_PIXELS)"
+                ));
+            }
             Ok((c, h, w, k))
         }
         _ => Err(format!(
@@ -326,6 +333,20 @@ impl Network {
                 input.len()
             )));
         }
+        // A graph may declare one output shape and produce another; reading the logits as the
+        // declared shape would then silently predict background.
+        let expected = self.classes * h * w;
+        let classes = self.classes;
+        let checked = move |logits: &[f32]| {
+            if logits.len() == expected {
+                Ok(f(logits))
+            } else {
+                Err(NetworkError::Backend(format!(
+                    "the graph produced {} values, but declares {classes} x {h} x {w} = {expected} logits",
+                    logits.len()
+                )))
+            }
+        };
         match &self.engine {
             Engine::Tract(plan) => {
                 let failed = |e: TractError| NetworkError::Backend(format!("{e:#}"));
@@ -333,13 +354,14 @@ impl Network {
                 let out = plan.run(tvec!(tensor.into())).map_err(failed)?;
                 let view = out[0].to_plain_array_view::<f32>().map_err(failed)?;
                 match view.as_slice() {
-                    Some(logits) => Ok(f(logits)),
-                    None => Ok(f(&view.iter().copied().collect::<Vec<f32>>())),
+                    Some(logits) => checked(logits),
+                    None => checked(&view.iter().copied().collect::<Vec<f32>>()),
                 }
             }
             Engine::Ort(session) => {
                 let mut session = session.lock().map_err(|_| NetworkError::Backend("a run panicked".into()))?;
-                runtime::ort_run_with(&mut session, [1, channels, h, w], input, f).map_err(NetworkError::Backend)
+                runtime::ort_run_with(&mut session, [1, channels, h, w], input, checked)
+                    .map_err(NetworkError::Backend)?
             }
         }
     }
@@ -479,5 +501,34 @@ mod tests {
             assert!((i32::from(p.confidence.pixels()[i]) - (top * 255.0).round() as i32).abs() <= 1, "pixel {i}");
         }
         assert_eq!(p.labels.size(), (9, 7));
+    }
+
+    /// A graph that passes its 3-channel input through and declares `output` as its output shape.
+    fn identity_graph(input: &[i64], output: &[i64]) -> tract_onnx::pb::ModelProto {
+        let mut g = graph::GraphBuilder::default();
+        g.node("Identity", &["input"], Vec::new());
+        g.rename_last_output("logits");
+        g.finish(("input", input), ("logits", output), "test")
+    }
+
+    #[test]
+    fn a_graph_declaring_a_huge_input_is_refused_before_allocating_it() {
+        let bomb = identity_graph(&[1, 3, 100_000, 100_000], &[1, 5, 100_000, 100_000]);
+        let err = graph_shapes(&bomb).unwrap_err();
+        assert!(err.contains("100000 x 100000") && err.contains("RGBT_LABEL_MAX_PIXELS"), "{err}");
+        // 2^31 x 2^31 used to overflow a capacity computation and panic.
+        let overflow = identity_graph(&[1, 3, 1 << 31, 1 << 31], &[1, 5, 1 << 31, 1 << 31]);
+        assert!(graph_shapes(&overflow).is_err());
+    }
+
+    #[test]
+    fn a_graph_producing_fewer_channels_than_it_declares_is_an_error_not_background() {
+        // Declares 5 classes, produces its 3 input channels.
+        let proto = identity_graph(&[1, 3, 4, 4], &[1, 5, 4, 4]);
+        let input = InputSpec { channels: 3, size: (4, 4), inpaint_thermal: false };
+        let options = LoadOptions { backend: BackendChoice::Tract, threads: 1, ort_library: None };
+        let net = Network::from_proto(Architecture::Onnx, proto, input, &options).unwrap();
+        let err = net.run(vec![0.5; 3 * 4 * 4]).unwrap_err().to_string();
+        assert!(err.contains("produced 48 values") && err.contains("5 x 4 x 4"), "{err}");
     }
 }
