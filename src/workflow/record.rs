@@ -293,6 +293,20 @@ impl ReviewRecord {
             .find_map(|h| h.label_hash.as_deref())
     }
 
+    /// Users who made the label as it is since it was last verified (or ever, when it never was):
+    /// everyone who submitted, resubmitted or saved it since. None of them may verify it.
+    pub fn label_authors(&self) -> Vec<&str> {
+        let since = self.history.iter().rposition(|h| h.action == Action::Verify).map_or(0, |i| i + 1);
+        let mut users: Vec<&str> = self.history[since..]
+            .iter()
+            .filter(|h| matches!(h.action, Action::Submit | Action::Resubmit | Action::Save))
+            .map(|h| h.user.as_str())
+            .collect();
+        users.sort_unstable();
+        users.dedup();
+        users
+    }
+
     /// Users who rejected or reopened this frame.
     pub fn rejected_by(&self) -> Vec<&str> {
         self.history
@@ -327,7 +341,7 @@ impl ReviewRecord {
         let effective = self.effective_state(label_hash.as_deref()).state;
         let open = self.open_issues().count() + new_issues.len();
         let next = next_state(effective, action, role, open)?;
-        if action == Action::Verify && !allow_self_verify && self.labelled_by() == Some(user) {
+        if action == Action::Verify && !allow_self_verify && self.label_authors().contains(&user) {
             return Err(TransitionError::SelfVerify { user: user.to_owned() });
         }
         let time = utc_now();
@@ -390,10 +404,20 @@ impl ReviewRecord {
         true
     }
 
-    /// Records a label save in the history.
+    /// Records a label save in the history. A save that changes the label of a frame waiting for
+    /// verification is an edit like any other: a submitted frame is in progress again, a
+    /// relabelled one needs relabelling (and resubmitting) again.
     pub fn record_save(&mut self, user: &str, role: Role, label_hash: Option<String>) {
         if self.last_hash() == label_hash.as_deref() && self.history.last().is_some_and(|h| h.action == Action::Save) {
             return;
+        }
+        let changed = self.last_hash().is_none_or(|h| Some(h) != label_hash.as_deref());
+        if changed {
+            match self.state {
+                FrameState::Submitted => self.state = FrameState::InProgress,
+                FrameState::Relabeled => self.state = FrameState::NeedsRelabel,
+                _ => {}
+            }
         }
         self.history.push(HistoryEntry {
             user: user.to_owned(),
@@ -478,6 +502,31 @@ mod tests {
         let refused = r.apply(Action::Reject, "ver", Role::Verifier, "", None, vec![nan], false);
         assert!(matches!(refused, Err(TransitionError::BadIssue { .. })), "{refused:?}");
         assert!(r.history.is_empty() && r.issues.is_empty(), "nothing recorded");
+    }
+
+    #[test]
+    fn whoever_changed_the_label_since_the_submit_cannot_verify_it() {
+        // A label made elsewhere (no record: submitted), edited and saved by ann, then ann as verifier.
+        let mut r = ReviewRecord::new("f", "train", true);
+        assert_eq!(r.state, S::Submitted);
+        r.record_save("ann", Role::Annotator, Some("edited".into()));
+        assert_eq!(r.state, S::InProgress, "a save of a submitted frame is an edit");
+        r.apply(Action::Submit, "bob", Role::Annotator, "", Some("edited".into()), vec![], false).unwrap();
+        let refused = r.apply(Action::Verify, "ann", Role::Verifier, "", Some("edited".into()), vec![], false);
+        assert_eq!(refused, Err(TransitionError::SelfVerify { user: "ann".into() }), "ann saved it since");
+        assert_eq!(r.label_authors(), ["ann", "bob"]);
+        assert!(r.apply(Action::Verify, "vera", Role::Verifier, "", Some("edited".into()), vec![], false).is_ok());
+        assert!(r.label_authors().is_empty(), "verified: nobody has changed it since");
+        // A verifier who fixes a relabelled frame sends it back to relabelling, and cannot verify it.
+        let mut r = ReviewRecord::new("g", "train", false);
+        r.apply(Action::Submit, "ann", Role::Annotator, "", Some("a".into()), vec![], false).unwrap();
+        let issue = (IssueKind::Boundary, point(), None, "edge".to_owned());
+        r.apply(Action::Reject, "vera", Role::Verifier, "", Some("a".into()), vec![issue], false).unwrap();
+        r.apply(Action::Resubmit, "ann", Role::Annotator, "", Some("b".into()), vec![], false).unwrap();
+        r.record_save("vera", Role::Verifier, Some("c".into()));
+        assert_eq!(r.state, S::NeedsRelabel);
+        r.record_save("vera", Role::Verifier, Some("c".into()));
+        assert_eq!(r.history.len(), 4, "saving the same label twice records one save");
     }
 
     #[test]
