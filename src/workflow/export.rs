@@ -39,6 +39,9 @@ struct Manifest {
 /// Errors of an export.
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
+    /// Frames in the state cannot be decoded: a clean export does not vouch for broken files.
+    #[error("not exporting: {} frame(s) cannot be read: {}", .0.len(), .0.join("; "))]
+    Unreadable(Vec<String>),
     /// Copy or write failed.
     #[error("cannot export {path}: {source}")]
     Io {
@@ -66,6 +69,16 @@ pub fn export(
     only: FrameState,
     out: &Path,
 ) -> Result<ExportReport, ExportError> {
+    use rayon::prelude::*;
+    // Decode every frame first: nothing is copied when one of them is broken.
+    let chosen: Vec<usize> = (0..dataset.frames().len())
+        .filter(|&i| statuses.get(i).is_some_and(|s| s.damaged.is_none() && s.state.state == only))
+        .collect();
+    let broken: Vec<String> =
+        chosen.par_iter().filter_map(|&i| dataset.load_frame(i).err().map(|e| e.to_string())).collect();
+    if !broken.is_empty() {
+        return Err(ExportError::Unreadable(broken));
+    }
     let mut entries = Vec::new();
     let mut split_lists: std::collections::BTreeMap<String, Vec<String>> = Default::default();
     for (frame, status) in dataset.frames().iter().zip(statuses) {

@@ -57,6 +57,14 @@ pub enum ReviewError {
     /// No frame with that name.
     #[error("no frame named {0}")]
     NoSuchFrame(String),
+    /// Verifying vouches for the frame, which cannot even be decoded.
+    #[error("{frame} cannot be verified: {reason}")]
+    Unreadable {
+        /// Frame name.
+        frame: String,
+        /// Why decoding failed (names the file).
+        reason: String,
+    },
 }
 
 /// Reads a frame's review record (a fresh one when it has no sidecar yet).
@@ -148,7 +156,7 @@ pub fn act(dataset: &Dataset, index: usize, request: ActionRequest<'_>) -> Resul
             }
         }
     }
-    let result = act_holding_lease(dataset, entry, &request);
+    let result = act_holding_lease(dataset, index, entry, &request);
     if request.action != Action::Start || result.is_err() {
         let _ = lease::release(&lease_file, request.user);
     }
@@ -157,10 +165,16 @@ pub fn act(dataset: &Dataset, index: usize, request: ActionRequest<'_>) -> Resul
 
 fn act_holding_lease(
     dataset: &Dataset,
+    index: usize,
     entry: &FrameEntry,
     request: &ActionRequest<'_>,
 ) -> Result<FrameState, ReviewError> {
     let mut review = load(entry)?;
+    if request.action == Action::Verify
+        && let Err(e) = dataset.load_frame(index)
+    {
+        return Err(ReviewError::Unreadable { frame: entry.name.clone(), reason: e.to_string() });
+    }
     let hash = workflow::label_hash(&entry.label_path)
         .map_err(|source| ReviewError::Label { path: entry.label_path.clone(), source })?;
     let next = review
@@ -433,6 +447,28 @@ mod tests {
         assert_eq!(r.history.len(), 1);
         assert_eq!(r.history[0].action, Action::Save);
         assert!(r.history[0].label_hash.is_some());
+    }
+
+    #[test]
+    fn a_frame_that_cannot_be_decoded_cannot_be_verified_or_exported() {
+        let (dir, d) = ds();
+        let rgb = d.frames()[0].rgb.clone().unwrap();
+        let bytes = std::fs::read(&rgb).unwrap();
+        std::fs::write(&rgb, &bytes[..bytes.len() / 2]).unwrap();
+        let err = act(&d, 0, req(Action::Verify, "ver", Role::Verifier)).unwrap_err().to_string();
+        assert!(
+            err.contains("cannot be verified") && err.contains(rgb.file_name().unwrap().to_str().unwrap()),
+            "{err}"
+        );
+        assert!(!d.frames()[0].sidecar_path().exists(), "nothing recorded");
+        // Frame 1 is fine and verifies; an export of the submitted frames (frame 0) refuses.
+        act(&d, 1, req(Action::Verify, "ver", Role::Verifier)).unwrap();
+        let statuses = all_status(&d);
+        let out = dir.path().join("export");
+        let err = crate::workflow::export::export(&d, &statuses, FrameState::Submitted, &out).unwrap_err();
+        assert!(err.to_string().contains("cannot be read"), "{err}");
+        assert!(!out.exists(), "nothing copied");
+        crate::workflow::export::export(&d, &statuses, FrameState::Verified, &out).unwrap();
     }
 
     #[test]
