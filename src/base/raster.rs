@@ -422,6 +422,49 @@ pub fn read_labels(path: &Path, max_class_id: u8) -> Result<Labels, RasterError>
     Ok(labels)
 }
 
+/// Creates the temporary file of an atomic write in `dir`: `.<name>.<pid>-<nonce>.tmp`, created
+/// exclusively (`create_new`: an existing file or a planted symlink of that name is never opened,
+/// let alone followed), with a fresh nonce on a clash.
+fn create_temp_file(dir: &Path, name: &str) -> std::io::Result<(PathBuf, File)> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    for _ in 0..64 {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        let nonce = (nanos as u64 ^ COUNTER.fetch_add(1, Ordering::Relaxed).wrapping_mul(0x9E37_79B9_7F4A_7C15)) as u32;
+        let tmp = dir.join(format!(".{name}.{}-{nonce:08x}.tmp", std::process::id()));
+        match fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
+            Ok(file) => return Ok((tmp, file)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    Err(std::io::Error::new(std::io::ErrorKind::AlreadyExists, "no free temporary file name"))
+}
+
+/// The process id in the name of an atomic write's temporary file (`.<name>.<pid>[-<nonce>].tmp`),
+/// or `None` for any other name.
+fn temp_file_pid(file_name: &str) -> Option<u32> {
+    let inner = file_name.strip_prefix('.')?.strip_suffix(".tmp")?;
+    let (_, last) = inner.rsplit_once('.')?;
+    last.split('-').next()?.parse().ok()
+}
+
+/// Removes the temporary files that atomic writes of processes no longer running left in `dir` (a
+/// write killed between create and rename). Returns how many it removed.
+pub fn sweep_stale_temp_files(dir: &Path) -> usize {
+    let Ok(entries) = fs::read_dir(dir) else { return 0 };
+    let alive = |pid: u32| pid == std::process::id() || Path::new("/proc").join(pid.to_string()).exists();
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = temp_file_pid(&name.to_string_lossy()) else { continue };
+        if !alive(pid) && e.file_type().is_ok_and(|t| t.is_file()) && fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Writes what `write` produces to `path` atomically: a temporary file in the same folder is
 /// written, flushed to disk and renamed over the destination, so a crash leaves either the old or
 /// the new file, never a partial one. Every file the project writes goes through here.
@@ -431,9 +474,8 @@ pub fn write_file_atomic_with(
 ) -> std::io::Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let file_name = path.file_name().ok_or_else(|| std::io::Error::other("no file name"))?;
-    let tmp = dir.join(format!(".{}.{}.tmp", file_name.to_string_lossy(), std::process::id()));
+    let (tmp, file) = create_temp_file(dir, &file_name.to_string_lossy())?;
     let result = (|| {
-        let file = File::create(&tmp)?;
         {
             let mut out = BufWriter::with_capacity(1 << 16, &file);
             write(&mut out)?;
@@ -573,6 +615,32 @@ mod tests {
         let path = dir.path().join("huge.png");
         std::fs::write(&path, declared_size_png(1 << 31, 1 << 31, 0, 8)).unwrap();
         assert!(read_gray8(&path).is_err());
+    }
+
+    #[test]
+    fn temp_files_are_never_written_through_a_planted_symlink_and_dead_ones_are_swept() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim.txt");
+        fs::write(&victim, b"precious").unwrap();
+        // Plant symlinks at the names an old scheme would use, for this pid and nearby.
+        let pid = std::process::id();
+        for name in [format!(".f.json.{pid}.tmp"), format!(".f.json.{pid}-00000000.tmp")] {
+            std::os::unix::fs::symlink(&victim, dir.path().join(name)).unwrap();
+        }
+        write_file_atomic(&dir.path().join("f.json"), b"new").unwrap();
+        assert_eq!(fs::read(&victim).unwrap(), b"precious", "the symlink's target is untouched");
+        assert_eq!(fs::read(dir.path().join("f.json")).unwrap(), b"new");
+        // Leftovers of a dead process go; ours, foreign names and symlinks stay.
+        let dead = dir.path().join(".label.png.4294967290-1234abcd.tmp");
+        fs::write(&dead, b"x").unwrap();
+        let old_style = dir.path().join(".label.png.4294967291.tmp");
+        fs::write(&old_style, b"x").unwrap();
+        let mine = dir.path().join(format!(".label.png.{pid}-00000001.tmp"));
+        fs::write(&mine, b"x").unwrap();
+        assert_eq!(sweep_stale_temp_files(dir.path()), 2);
+        assert!(!dead.exists() && !old_style.exists() && mine.exists() && victim.exists());
+        assert_eq!(temp_file_pid(".a.b.c.77-ff.tmp"), Some(77));
+        assert_eq!(temp_file_pid("a.77.tmp"), None);
     }
 
     #[test]

@@ -282,7 +282,29 @@ impl Dataset {
         dataset.config = config;
         let label_dir = dataset.frames.first().and_then(|f| f.label_path.parent().map(Path::to_owned));
         dataset.read_only = !is_writable(label_dir.as_deref().unwrap_or(&dataset.root));
+        if !dataset.read_only {
+            dataset.sweep_stale_temp_files();
+        }
         Ok(dataset)
+    }
+
+    /// Removes what atomic writes of killed processes left in the folders rgbt-label writes to
+    /// (labels, review records, scribbles, stored predictions). Returns how many files it removed.
+    pub fn sweep_stale_temp_files(&self) -> usize {
+        let splits: BTreeSet<PathBuf> = self.frames.iter().map(FrameEntry::split_dir).collect();
+        let mut dirs = Vec::new();
+        for split in splits {
+            dirs.extend(
+                ["labels", super::store::LABELS_ORIG_DIR, super::store::REVIEW_DIR, super::store::SCRIBBLES_DIR]
+                    .map(|d| split.join(d)),
+            );
+            let predictions = super::store::predictions_dir(&split);
+            for model in fs::read_dir(&predictions).into_iter().flatten().flatten() {
+                dirs.push(model.path().join("confidence"));
+                dirs.push(model.path());
+            }
+        }
+        dirs.iter().map(|d| raster::sweep_stale_temp_files(d)).sum()
     }
 
     fn empty(root: PathBuf, format: Format, classes: ClassSet) -> Self {
@@ -580,6 +602,23 @@ mod tests {
         assert!(matches!(Dataset::open(&r.join("nothing")), Err(DatasetError::Io { .. })));
         let empty = tempfile::tempdir().unwrap();
         assert!(matches!(Dataset::open(empty.path()), Err(DatasetError::UnknownLayout { .. })));
+    }
+
+    #[test]
+    fn opening_sweeps_temp_files_of_dead_writers() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = dir.path();
+        touch_png(&r.join("train/rgb/a.png"), 4, 2, "rgb");
+        touch_png(&r.join("train/labels/a.png"), 4, 2, "l8");
+        let leftovers =
+            [r.join("train/labels/.a.png.4294967290-0badf00d.tmp"), r.join("train/review/.a.json.4294967290-1.tmp")];
+        for l in &leftovers {
+            fs::create_dir_all(l.parent().unwrap()).unwrap();
+            fs::write(l, b"half").unwrap();
+        }
+        let d = Dataset::open(r).unwrap();
+        assert!(leftovers.iter().all(|l| !l.exists()));
+        assert_eq!(d.frames().len(), 1);
     }
 
     #[test]

@@ -91,6 +91,29 @@ impl FrameEntry {
     }
 }
 
+impl FrameEntry {
+    /// Checks that `<split>/review/` (where sidecars, leases and kept versions are written) does
+    /// not lead out of the split folder: in a shared dataset folder a symlink planted there would
+    /// make every workflow action write elsewhere. A `review/` that does not exist yet is fine.
+    pub fn check_review_dir(&self) -> std::io::Result<()> {
+        let split = self.split_dir();
+        let review = split.join(REVIEW_DIR);
+        let Ok(meta) = std::fs::symlink_metadata(&review) else { return Ok(()) };
+        if !meta.file_type().is_symlink() {
+            return Ok(());
+        }
+        let (inside, target) = (split.canonicalize()?, review.canonicalize()?);
+        if target.starts_with(&inside) {
+            Ok(())
+        } else {
+            Err(std::io::Error::new(
+                std::io::ErrorKind::PermissionDenied,
+                format!("{} is a symlink to {}, outside the dataset", review.display(), target.display()),
+            ))
+        }
+    }
+}
+
 /// `<split>/predictions/`: the folder whose subfolders are stored prediction sets.
 pub fn predictions_dir(split_dir: &Path) -> PathBuf {
     split_dir.join(PREDICTIONS_DIR)
@@ -156,6 +179,23 @@ mod tests {
         assert_eq!(labels, Path::new("/d/test/predictions/forest/f1.png"));
         assert_eq!(confidence, Path::new("/d/test/predictions/forest/confidence/f1.png"));
         assert_eq!(e.scribble_path(), Path::new("/d/test/scribbles/f1.png"));
+    }
+
+    #[test]
+    fn a_review_folder_leading_out_of_the_dataset_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let elsewhere = tempfile::tempdir().unwrap();
+        let e = FrameEntry::bare(dir.path(), "test", "f1");
+        std::fs::create_dir_all(e.split_dir()).unwrap();
+        assert!(e.check_review_dir().is_ok(), "absent: fine");
+        std::os::unix::fs::symlink(elsewhere.path(), e.split_dir().join(REVIEW_DIR)).unwrap();
+        let err = e.check_review_dir().unwrap_err().to_string();
+        assert!(err.contains("outside the dataset"), "{err}");
+        // A symlink within the split is fine.
+        std::fs::remove_file(e.split_dir().join(REVIEW_DIR)).unwrap();
+        std::fs::create_dir_all(e.split_dir().join("reviews-2026")).unwrap();
+        std::os::unix::fs::symlink("reviews-2026", e.split_dir().join(REVIEW_DIR)).unwrap();
+        assert!(e.check_review_dir().is_ok());
     }
 
     #[test]

@@ -60,14 +60,57 @@ fn copy(from: &Path, to: &Path) -> Result<(), ExportError> {
     std::fs::copy(from, to).map(|_| ()).map_err(io)
 }
 
-/// Copies every frame whose effective state is `only` into `out`, keeping the layout (PST900:
-/// `<split>/<modality>/<name>.png`; MFNet: `images/`, `labels/` and split lists), and writes
-/// `manifest.json`.
+/// Copies every frame whose effective state is `only` into `destination`, keeping the layout
+/// (PST900: `<split>/<modality>/<name>.png`; MFNet: `images/`, `labels/` and split lists), and writes
+/// `manifest.json`. Everything is written into a staging folder beside it
+/// (`.<name>.partial-<pid>`) that is renamed to `destination` at the end, so a killed export leaves
+/// no half-filled destination; staging folders of dead processes are removed by the next export.
 pub fn export(
     dataset: &Dataset,
     statuses: &[FrameStatus],
     only: FrameState,
+    destination: &Path,
+) -> Result<ExportReport, ExportError> {
+    fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ExportError + '_ {
+        move |source| ExportError::Io { path: path.to_owned(), source }
+    }
+    let parent = destination.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = destination.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "export".into());
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    remove_stale_staging(parent, &name);
+    let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(io(&staging))?;
+    }
+    let report = fill(dataset, statuses, only, &staging, destination)?;
+    // An empty destination folder (the CLI refuses a non-empty one) gives way to the staged one.
+    if destination.is_dir() {
+        std::fs::remove_dir(destination).map_err(io(destination))?;
+    }
+    std::fs::rename(&staging, destination).map_err(io(destination))?;
+    Ok(report)
+}
+
+/// Removes `.<name>.partial-<pid>` folders in `parent` whose process is gone.
+fn remove_stale_staging(parent: &Path, name: &str) {
+    let prefix = format!(".{name}.partial-");
+    let Ok(entries) = std::fs::read_dir(parent) else { return };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file.strip_prefix(&prefix).and_then(|p| p.parse::<u32>().ok()) else { continue };
+        if pid != std::process::id() && !std::path::Path::new("/proc").join(pid.to_string()).exists() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+/// The export proper, into `out` (the staging folder); paths in the report are under `destination`.
+fn fill(
+    dataset: &Dataset,
+    statuses: &[FrameStatus],
+    only: FrameState,
     out: &Path,
+    destination: &Path,
 ) -> Result<ExportReport, ExportError> {
     use rayon::prelude::*;
     // Decode every frame first: nothing is copied when one of them is broken.
@@ -145,5 +188,5 @@ pub fn export(
         .map_err(|e| ExportError::Io { path: manifest_path.clone(), source: std::io::Error::other(e) })?;
     crate::base::raster::write_file_atomic(&manifest_path, text.as_bytes())
         .map_err(|source| ExportError::Io { path: manifest_path.clone(), source })?;
-    Ok(ExportReport { frames, manifest: manifest_path })
+    Ok(ExportReport { frames, manifest: destination.join("manifest.json") })
 }

@@ -1,6 +1,9 @@
 //! Edit leases: a small JSON file per frame (`<split>/review/<name>.lock`) that says who is editing it
-//! until when. Created with `create_new`, so of two processes racing for a frame exactly one wins;
-//! an expired lease is taken over by renaming it away first, which also only one process can do.
+//! until when. Created with `create_new`, so of two processes racing for a frame exactly one wins.
+//! Taking over an expired lease happens under a guard file (`<name>.lock.takeover`, also
+//! `create_new`), so of several processes taking over at once exactly one replaces it. A lease
+//! whose process is gone (same host, dead pid) or whose file is not a lease at all is stale: it is
+//! replaced without asking, even by its owner.
 
 use std::fs::{self, OpenOptions};
 use std::io::Write;
@@ -39,6 +42,17 @@ impl Lease {
     /// True when it has expired.
     pub fn is_expired(&self) -> bool {
         self.expires_unix <= now_unix()
+    }
+
+    /// True when nobody can be holding it: the file was not a lease (empty, half-written,
+    /// foreign), or its process ran on this host and is gone (killed mid-action, say).
+    pub fn is_stale(&self) -> bool {
+        *self == Lease::garbled() || (self.host == host_name() && self.pid != 0 && !process_alive(self.pid))
+    }
+
+    /// What a file that is not a lease reads as: the lease of nobody, long expired.
+    fn garbled() -> Self {
+        Lease { user: "?".into(), host: "?".into(), pid: 0, expires_unix: 0 }
     }
 
     /// True when `user` on this machine holds it (any of their processes: a CLI `start` followed
@@ -82,6 +96,15 @@ pub enum LeaseError {
     },
 }
 
+/// Whether process `pid` runs on this machine (Linux `/proc`; without it, assume it does).
+fn process_alive(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    !proc.is_dir() || proc.join(pid.to_string()).exists()
+}
+
+/// A take-over guard older than this belongs to a process that died while taking over.
+const STALE_GUARD: Duration = Duration::from_secs(30);
+
 fn now_unix() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs())
 }
@@ -100,12 +123,7 @@ pub fn host_name() -> String {
 fn read(path: &Path) -> Result<Option<Lease>, LeaseError> {
     match crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE) {
         // A half-written or foreign file counts as an expired lease of nobody, so it can be taken over.
-        Ok(text) => Ok(Some(serde_json::from_str(&text).unwrap_or(Lease {
-            user: "?".into(),
-            host: "?".into(),
-            pid: 0,
-            expires_unix: 0,
-        }))),
+        Ok(text) => Ok(Some(serde_json::from_str(&text).unwrap_or_else(|_| Lease::garbled()))),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(source) => Err(LeaseError::Io { path: path.to_owned(), source }),
     }
@@ -127,8 +145,16 @@ fn create(path: &Path, lease: &Lease) -> Result<bool, LeaseError> {
     }
 }
 
-/// Tries to take the lease at `path` for `user`. Renews it when this process already holds it.
+/// Tries to take the lease at `path` for `user`. Renews it when this user on this machine holds
+/// it; replaces a stale one (see [`Lease::is_stale`]) at once.
 pub fn acquire(path: &Path, user: &str) -> Result<Acquire, LeaseError> {
+    match acquire_once(path, user)? {
+        Acquire::Expired(l) | Acquire::Held(l) if l.is_stale() => take_over(path, user),
+        other => Ok(other),
+    }
+}
+
+fn acquire_once(path: &Path, user: &str) -> Result<Acquire, LeaseError> {
     let mine = Lease::mine(user);
     if create(path, &mine)? {
         return Ok(Acquire::Acquired);
@@ -145,22 +171,42 @@ pub fn acquire(path: &Path, user: &str) -> Result<Acquire, LeaseError> {
     }
 }
 
-/// Replaces an expired lease (after the user confirmed). Exactly one of several racing processes
-/// succeeds: each first renames the expired file to a name of its own, and only one rename can.
+/// Replaces an expired or stale lease (after the user confirmed an expired one). Of several
+/// processes taking over at once exactly one succeeds: each must first create the take-over guard
+/// beside the lease, which only one can; the others see the winner's fresh lease.
 pub fn take_over(path: &Path, user: &str) -> Result<Acquire, LeaseError> {
+    let io = |source| LeaseError::Io { path: path.to_owned(), source };
     match read(path)? {
-        Some(l) if !l.is_expired() && !l.is_held_by(user) => return Ok(Acquire::Held(l)),
+        Some(l) if !l.is_expired() && !l.is_stale() && !l.is_held_by(user) => return Ok(Acquire::Held(l)),
         _ => {}
     }
-    let aside = path.with_extension(format!("lock.stale.{}", std::process::id()));
-    match fs::rename(path, &aside) {
-        Ok(()) => {
-            let _ = fs::remove_file(&aside);
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(source) => return Err(LeaseError::Io { path: path.to_owned(), source }),
+    let guard = path.with_extension("lock.takeover");
+    if fs::metadata(&guard).and_then(|m| m.modified()).is_ok_and(|t| t.elapsed().is_ok_and(|age| age > STALE_GUARD)) {
+        let _ = fs::remove_file(&guard);
     }
-    acquire(path, user)
+    match OpenOptions::new().write(true).create_new(true).open(&guard) {
+        Ok(_) => {}
+        // Someone else is taking over right now: theirs is (or will be) the live lease.
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            return Ok(Acquire::Held(read(path)?.unwrap_or_else(Lease::garbled)));
+        }
+        Err(e) => return Err(io(e)),
+    }
+    let result = (|| {
+        // Under the guard: nobody else replaces the lease, but a plain acquire may have won it.
+        match read(path)? {
+            Some(l) if !l.is_expired() && !l.is_stale() && !l.is_held_by(user) => return Ok(Acquire::Held(l)),
+            Some(_) => match fs::remove_file(path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io(e)),
+            },
+            None => {}
+        }
+        acquire_once(path, user)
+    })();
+    let _ = fs::remove_file(&guard);
+    result
 }
 
 /// Extends this process's lease (rewrites it atomically).
@@ -210,5 +256,49 @@ mod tests {
         assert!(!p.exists());
         let absurd = Lease { user: "x".into(), host: "y".into(), pid: 0, expires_unix: u64::MAX };
         assert_eq!(absurd.expires_text(), "the far future (invalid expiry)");
+    }
+
+    #[test]
+    fn a_garbled_lock_or_one_of_a_dead_process_here_is_replaced_without_asking() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("review/f.lock");
+        fs::create_dir_all(p.parent().unwrap()).unwrap();
+        for garbage in ["", "{ half"] {
+            fs::write(&p, garbage).unwrap();
+            assert_eq!(acquire(&p, "ann").unwrap(), Acquire::Acquired, "garbage {garbage:?} blocks nobody");
+            release(&p, "ann").unwrap();
+        }
+        // A live lease of bob's killed process on this host (pid beyond any real one).
+        let dead = Lease { user: "bob".into(), host: host_name(), pid: u32::MAX - 1, expires_unix: now_unix() + 600 };
+        assert!(dead.is_stale());
+        fs::write(&p, serde_json::to_string(&dead).unwrap()).unwrap();
+        assert_eq!(acquire(&p, "ann").unwrap(), Acquire::Acquired);
+        // A live lease of a live process is not stale.
+        assert!(!Lease::mine("ann").is_stale());
+    }
+
+    #[test]
+    fn of_many_processes_taking_over_one_expired_lease_exactly_one_wins() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("review/f.lock");
+        fs::create_dir_all(p.parent().unwrap()).unwrap();
+        for round in 0..20 {
+            let expired = Lease { user: "old".into(), host: "elsewhere".into(), pid: 1, expires_unix: 1 };
+            fs::write(&p, serde_json::to_string(&expired).unwrap()).unwrap();
+            // Threads stand in for processes: each with its own user name.
+            let winners: usize = std::thread::scope(|scope| {
+                let handles: Vec<_> = (0..8)
+                    .map(|i| {
+                        let p = &p;
+                        scope.spawn(move || take_over(p, &format!("u{round}-{i}")).unwrap() == Acquire::Acquired)
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().unwrap() as usize).sum()
+            });
+            assert_eq!(winners, 1, "round {round}");
+            let holder = holder(&p).unwrap().unwrap();
+            assert!(holder.user.starts_with(&format!("u{round}-")), "{holder:?}");
+            fs::remove_file(&p).unwrap();
+        }
     }
 }

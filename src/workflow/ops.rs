@@ -57,6 +57,9 @@ pub enum ReviewError {
     /// No frame with that name.
     #[error("no frame named {0}")]
     NoSuchFrame(String),
+    /// The review folder leads out of the dataset (see [`FrameEntry::check_review_dir`]).
+    #[error("refusing to write review records: {0}")]
+    UnsafeReviewDir(std::io::Error),
     /// Verifying vouches for the frame, which cannot even be decoded.
     #[error("{frame} cannot be verified: {reason}")]
     Unreadable {
@@ -143,6 +146,7 @@ pub struct ActionRequest<'a> {
 /// keeps the lease (the frame is now being worked on); other actions release it.
 pub fn act(dataset: &Dataset, index: usize, request: ActionRequest<'_>) -> Result<FrameState, ReviewError> {
     let entry = dataset.frame(index).map_err(|_| ReviewError::NoSuchFrame(index.to_string()))?;
+    entry.check_review_dir().map_err(ReviewError::UnsafeReviewDir)?;
     let lease_file = entry.lease_path();
     match lease::acquire(&lease_file, request.user)? {
         Acquire::Acquired => {}
@@ -220,6 +224,7 @@ pub fn record_save(
     role: Role,
     from_model: Option<&str>,
 ) -> Result<(), ReviewError> {
+    entry.check_review_dir().map_err(ReviewError::UnsafeReviewDir)?;
     let mut review = match workflow::read_sidecar(&entry.sidecar_path())? {
         Some(r) => r,
         None => ReviewRecord::new(&entry.name, &entry.split, was_labelled),
@@ -247,6 +252,7 @@ pub fn record_save(
 /// Updates a frame's review record with `change` (issue edits by the person holding the frame).
 pub fn update(dataset: &Dataset, index: usize, change: impl FnOnce(&mut ReviewRecord)) -> Result<(), ReviewError> {
     let entry = dataset.frame(index).map_err(|_| ReviewError::NoSuchFrame(index.to_string()))?;
+    entry.check_review_dir().map_err(ReviewError::UnsafeReviewDir)?;
     let mut review = load(entry)?;
     change(&mut review);
     workflow::write_sidecar(&entry.sidecar_path(), &review)?;
@@ -274,7 +280,10 @@ pub fn next_task(
     after: Option<usize>,
 ) -> Option<usize> {
     let free = |i: usize| {
-        lease::holder(&dataset.frames()[i].lease_path()).ok().flatten().is_none_or(|l| l.user == user || l.is_expired())
+        lease::holder(&dataset.frames()[i].lease_path())
+            .ok()
+            .flatten()
+            .is_none_or(|l| l.user == user || l.is_expired() || l.is_stale())
     };
     let order = |i: usize| (i + after.map_or(0, |a| dataset.frames().len() - a - 1)) % dataset.frames().len().max(1);
     let mut candidates: Vec<(u8, String, usize, usize)> = statuses
