@@ -563,4 +563,51 @@ mod tests {
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
         );
     }
+
+    use proptest::prelude::*;
+
+    /// One step of a session: who does what (or saves a new label) and with how many issues.
+    fn step() -> impl Strategy<Value = (usize, usize, u8, bool)> {
+        (0..3usize, 0..7usize, 0..4u8, any::<bool>())
+    }
+
+    proptest! {
+        /// Any sequence of actions and saves by three people leaves a record that reads back the
+        /// same, whose every transition the table allows from the state before it, by a role that
+        /// may take it, attributed to who took it; and nobody verified a label they authored.
+        #[test]
+        fn any_session_leaves_an_attributable_record_the_table_allows(steps in proptest::collection::vec(step(), 0..40)) {
+            let users = ["ann", "bob", "vera"];
+            let mut r = ReviewRecord::new("f", "train", true);
+            let mut hash = 0u8;
+            for (who, what, issues, save) in steps {
+                let user = users[who];
+                if save {
+                    hash = hash.wrapping_add(1);
+                    r.record_save(user, Role::Annotator, Some(format!("{hash:064}")));
+                    continue;
+                }
+                let action = Action::PERSON[what % Action::PERSON.len()];
+                let authors: Vec<String> = r.label_authors().into_iter().map(str::to_owned).collect();
+                let new: Vec<_> = (0..issues).map(|_| (IssueKind::Other, point(), None, String::new())).collect();
+                let before = r.effective_state(Some(&format!("{hash:064}"))).state;
+                let result = r.apply(action, user, action.role(), "", Some(format!("{hash:064}")), new, false);
+                if let Ok(next) = result {
+                    prop_assert!(next_state(before, action, action.role(), usize::MAX).is_ok(), "{before} {action}");
+                    prop_assert!(!(action == Action::Verify && authors.iter().any(|a| a == user)), "{user} verified own label");
+                    let last = r.history.last().unwrap();
+                    prop_assert_eq!(last.user.as_str(), user);
+                    prop_assert_eq!(last.action, action);
+                    prop_assert_eq!(last.state, next);
+                }
+            }
+            let text = serde_json::to_string_pretty(&r).unwrap();
+            let back: ReviewRecord = serde_json::from_str(&text).unwrap();
+            prop_assert_eq!(back, r.clone());
+            for h in &r.history {
+                prop_assert!(users.contains(&h.user.as_str()));
+                prop_assert_eq!(h.role, h.action.role());
+            }
+        }
+    }
 }

@@ -1,0 +1,149 @@
+//! Every reader of an outside file, fed mutations of a valid file: truncated, bytes overwritten,
+//! bytes inserted. Each must answer with a value or an error naming the file, never a panic. The
+//! seeds are made here (or are the committed torch fixtures), so the corpus replays on every
+//! `cargo test`; the size bombs and special files have their own tests next to their readers.
+
+mod common;
+
+use std::path::Path;
+
+use proptest::prelude::*;
+use rgbt_label::base::raster::{self, Plane};
+
+/// One mutation of a seed: cut it, overwrite bytes, insert bytes.
+#[derive(Clone, Debug)]
+enum Mutation {
+    Truncate(usize),
+    Overwrite(Vec<(usize, u8)>),
+    Insert(usize, Vec<u8>),
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    prop_oneof![
+        any::<usize>().prop_map(Mutation::Truncate),
+        proptest::collection::vec(any::<(usize, u8)>(), 1..16).prop_map(Mutation::Overwrite),
+        (any::<usize>(), proptest::collection::vec(any::<u8>(), 1..32)).prop_map(|(at, b)| Mutation::Insert(at, b)),
+    ]
+}
+
+fn mutate(seed: &[u8], m: &Mutation) -> Vec<u8> {
+    let mut out = seed.to_vec();
+    if out.is_empty() {
+        return out;
+    }
+    match m {
+        Mutation::Truncate(at) => out.truncate(at % out.len()),
+        Mutation::Overwrite(bytes) => {
+            for &(at, b) in bytes {
+                let n = out.len();
+                out[at % n] = b;
+            }
+        }
+        Mutation::Insert(at, bytes) => {
+            let at = at % out.len();
+            out.splice(at..at, bytes.iter().copied());
+        }
+    }
+    out
+}
+
+/// Writes `bytes` to a file called `name` and runs `read` on it.
+fn on_file<T, E: std::fmt::Display>(name: &str, bytes: &[u8], read: impl Fn(&Path) -> Result<T, E>) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(name);
+    std::fs::write(&path, bytes).unwrap();
+    if let Err(e) = read(&path) {
+        let text = e.to_string();
+        assert!(text.contains(name), "the error does not name {name}: {text}");
+    }
+}
+
+fn png_seed() -> Vec<u8> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("seed.png");
+    let labels = Plane::from_pixels(7, 5, (0..35).map(|i| (i % 5) as u8).collect()).unwrap();
+    raster::save_labels(&path, &labels).unwrap();
+    std::fs::read(path).unwrap()
+}
+
+fn sidecar_seed() -> Vec<u8> {
+    use rgbt_label::workflow::{Action, IssueKind, IssueRegion, ReviewRecord, Role};
+    let mut r = ReviewRecord::new("f", "train", false);
+    r.apply(Action::Submit, "ann", Role::Annotator, "done", Some("ab".repeat(32)), vec![], false).unwrap();
+    let issue = (IssueKind::Boundary, IssueRegion::Box { x: 1.0, y: 2.0, w: 3.0, h: 4.0 }, Some(2), "edge".into());
+    r.apply(Action::Reject, "ver", Role::Verifier, "", Some("ab".repeat(32)), vec![issue], false).unwrap();
+    serde_json::to_vec_pretty(&r).unwrap()
+}
+
+fn forest_seed() -> Vec<u8> {
+    use rgbt_label::base::jobs::Cancel;
+    use rgbt_label::predict::forest::{FeatureConfig, ForestParams, NOT_ANNOTATED, TrainingSet};
+    let f = rgbt_label::dataset::synth::synth_frame(32, 24, 3, 1);
+    let frame = rgbt_label::dataset::FrameData {
+        rgb: Some(f.rgb),
+        thermal: Some(f.thermal),
+        thermal_raw: None,
+        depth: None,
+        labels: f.labels,
+        width: 32,
+        height: 24,
+    };
+    let mut scribbles = Plane::filled(32, 24, NOT_ANNOTATED);
+    for (i, v) in scribbles.pixels_mut().iter_mut().enumerate().step_by(7) {
+        *v = (i % 2) as u8;
+    }
+    let cancel = Cancel::new();
+    let mut set = TrainingSet::new(FeatureConfig::default(), 5, None);
+    set.add_frame(&frame, &scribbles, 100, 1, &cancel).unwrap();
+    let params = ForestParams { trees: 2, ..ForestParams::default() };
+    set.train(vec!["c".into(); 5], &params, &cancel).unwrap().to_bytes()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    #[test]
+    fn png_readers_never_panic(m in mutation()) {
+        let bytes = mutate(&png_seed(), &m);
+        on_file("label.png", &bytes, |p| raster::read_labels(p, 4));
+        on_file("rgb.png", &bytes, raster::read_rgb8);
+        on_file("raw.png", &bytes, raster::read_gray16);
+        on_file("header.png", &bytes, raster::read_png_header);
+    }
+
+    #[test]
+    fn sidecar_lease_and_config_readers_never_panic(m in mutation()) {
+        on_file("f.json", &mutate(&sidecar_seed(), &m), rgbt_label::workflow::read_sidecar);
+        let lease = br#"{"user":"ann","host":"h","pid":12,"expires_unix":1900000000}"#;
+        on_file("f.lock", &mutate(lease, &m), rgbt_label::workflow::lease::holder);
+        let config = br#"{"name":"x","classes":[{"id":0,"name":"bg","color":[0,0,0]},{"id":1,"name":"a","color":[9,9,9]}],"allow_self_verify":true}"#;
+        on_file("rgbt-label.json", &mutate(config, &m), rgbt_label::dataset::DatasetConfig::read);
+    }
+
+    #[test]
+    fn checkpoint_readers_never_panic(m in mutation()) {
+        for seed in ["tiny_zip.pth", "tiny_legacy.pth"] {
+            let bytes = std::fs::read(common::fixtures().join(seed)).unwrap();
+            on_file(seed, &mutate(&bytes, &m), rgbt_label::predict::network::checkpoint::read);
+        }
+    }
+
+    #[test]
+    fn issue_specs_never_panic(spec in ".{0,40}", m in mutation()) {
+        let _ = rgbt_label::workflow::parse_issue_spec(&spec);
+        let seed = b"missed_artifact@10,20,30,40:4:randy";
+        if let Ok(text) = String::from_utf8(mutate(seed, &m)) {
+            let _ = rgbt_label::workflow::parse_issue_spec(&text);
+        }
+    }
+}
+
+proptest! {
+    // Training the seed model and loading networks cost more per case.
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn forest_model_reader_never_panics(m in mutation()) {
+        on_file("m.rgbtrf", &mutate(&forest_seed(), &m), rgbt_label::predict::forest::Classifier::load);
+    }
+}
