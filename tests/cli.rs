@@ -191,7 +191,29 @@ fn info_names_a_truncated_png() {
 }
 
 #[test]
-fn a_png_declaring_ten_billion_pixels_is_a_clear_error_in_bounded_time() {
+fn fifos_and_device_links_in_a_dataset_are_named_not_read() {
+    let (_dir, ds) = bad_dataset();
+    let names = frame_names(&ds);
+    let label = ds.join(format!("train/labels/{}.png", names[0]));
+    fs::remove_file(&label).unwrap();
+    if !Command::new("mkfifo").arg(&label).status().is_ok_and(|s| s.success()) {
+        println!("skipped: mkfifo is not available");
+        return;
+    }
+    let sidecar = ds.join(format!("train/review/{}.json", names[1]));
+    fs::create_dir_all(sidecar.parent().unwrap()).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &sidecar).unwrap();
+    // Before, `info` blocked forever on the FIFO and `status` read /dev/zero until memory ran out.
+    let v = info_json(&ds, &["--decode"]);
+    assert!(v["problems"].to_string().contains("not a regular file (a FIFO)"), "{}", v["problems"]);
+    let out = run(&["status", ds.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let status: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(status["damaged"].to_string().contains("a device"), "{}", status["damaged"]);
+}
+
+#[test]
+fn a_png_declaring_ten_billion_pixels_is_a_clear_error() {
     let (_dir, ds) = bad_dataset();
     let label = first_file(&ds.join("train/labels"));
     fs::write(&label, rgbt_label::base::raster::declared_size_png(100_000, 100_000, 0, 8)).unwrap();
