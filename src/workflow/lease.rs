@@ -129,20 +129,42 @@ fn read(path: &Path) -> Result<Option<Lease>, LeaseError> {
     }
 }
 
+/// Creates the lease file with its content in one step, or returns false when one exists. The
+/// content is written to a private file first and hard-linked into place (`link` fails when the
+/// name exists), so no reader ever sees a lease half-written: an empty or garbled lease file is
+/// then never a live one being written, and can be treated as stale.
 fn create(path: &Path, lease: &Lease) -> Result<bool, LeaseError> {
     let io = |source| LeaseError::Io { path: path.to_owned(), source };
-    if let Some(dir) = path.parent() {
-        fs::create_dir_all(dir).map_err(io)?;
-    }
-    match OpenOptions::new().write(true).create_new(true).open(path) {
-        Ok(mut f) => {
-            let text = serde_json::to_string_pretty(lease).map_err(|e| io(std::io::Error::other(e)))?;
-            f.write_all(text.as_bytes()).and_then(|_| f.sync_all()).map_err(io)?;
-            Ok(true)
-        }
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    fs::create_dir_all(dir).map_err(io)?;
+    let text = serde_json::to_string_pretty(lease).map_err(|e| io(std::io::Error::other(e)))?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    // Named like an atomic write's temp file, so a dataset sweep removes it after a kill.
+    let private = dir.join(format!(".{name}.{}-{:08x}.tmp", std::process::id(), now_nanos() as u32));
+    let written = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&private)
+        .and_then(|mut f| f.write_all(text.as_bytes()).and_then(|()| f.sync_all()));
+    let linked = written.and_then(|()| fs::hard_link(&private, path));
+    let _ = fs::remove_file(&private);
+    match linked {
+        Ok(()) => Ok(true),
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
-        Err(e) => Err(io(e)),
+        // A file system without hard links (some network shares): create and write in place.
+        Err(_) => match OpenOptions::new().write(true).create_new(true).open(path) {
+            Ok(mut f) => {
+                f.write_all(text.as_bytes()).and_then(|()| f.sync_all()).map_err(io)?;
+                Ok(true)
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+            Err(e) => Err(io(e)),
+        },
     }
+}
+
+fn now_nanos() -> u128 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos())
 }
 
 /// Tries to take the lease at `path` for `user`. Renews it when this user on this machine holds
