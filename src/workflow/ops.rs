@@ -143,7 +143,8 @@ pub struct ActionRequest<'a> {
 /// Applies an action to frame `index`: takes the frame's lease (refused when someone else holds a
 /// live one), reads the sidecar, checks and applies the transition bound to the label's current
 /// hash, keeps a copy of the label at submits and verifies, writes the sidecar atomically. `start`
-/// keeps the lease (the frame is now being worked on); other actions release it.
+/// keeps the lease (the frame is now being worked on) for as long as this process runs; other
+/// actions release it.
 pub fn act(dataset: &Dataset, index: usize, request: ActionRequest<'_>) -> Result<FrameState, ReviewError> {
     let entry = dataset.frame(index).map_err(|_| ReviewError::NoSuchFrame(index.to_string()))?;
     entry.check_review_dir().map_err(ReviewError::UnsafeReviewDir)?;
