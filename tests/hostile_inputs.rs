@@ -1,4 +1,5 @@
-//! Every reader of an outside file, fed mutations of a valid file: truncated, bytes overwritten,
+//! Every reader of an outside file (PNG, sidecar, lease, dataset config, checkpoint, forest model,
+//! ONNX graph, issue spec), fed mutations of a valid file: truncated, bytes overwritten,
 //! bytes inserted. Each must answer with a value or an error naming the file, never a panic. The
 //! seeds are made here (or are the committed torch fixtures), so the corpus replays on every
 //! `cargo test`; the size bombs and special files have their own tests next to their readers.
@@ -146,4 +147,39 @@ proptest! {
     fn forest_model_reader_never_panics(m in mutation()) {
         on_file("m.rgbtrf", &mutate(&forest_seed(), &m), rgbt_label::predict::forest::Classifier::load);
     }
+}
+
+/// A small valid ONNX graph: a 1x1 convolution from 3 channels to 2 classes at 8 x 8.
+fn onnx_seed() -> Vec<u8> {
+    use rgbt_label::predict::network::graph::GraphBuilder;
+    let mut g = GraphBuilder::default();
+    let w = g.constant("w", &[2, 3, 1, 1], vec![0.5, -0.5, 0.25, 1.0, 0.0, -1.0]);
+    g.node("Conv", &["input", &w], Vec::new());
+    g.rename_last_output("logits");
+    let model = g.finish(("input", &[1, 3, 8, 8]), ("logits", &[1, 2, 8, 8]), "seed");
+    prost::Message::encode_to_vec(&model)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    #[test]
+    fn onnx_loader_never_panics(m in mutation()) {
+        use rgbt_label::predict::network::runtime::BackendChoice;
+        use rgbt_label::predict::network::{Architecture, LoadOptions, Network};
+        let options = LoadOptions { backend: BackendChoice::Tract, threads: 1, ort_library: None };
+        on_file("net.onnx", &mutate(&onnx_seed(), &m), |p| Network::load(Architecture::Onnx, p, &options));
+    }
+}
+
+#[test]
+fn the_onnx_seed_is_a_graph_that_loads_and_runs() {
+    use rgbt_label::predict::network::runtime::BackendChoice;
+    use rgbt_label::predict::network::{Architecture, LoadOptions, Network};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("net.onnx");
+    std::fs::write(&path, onnx_seed()).unwrap();
+    let options = LoadOptions { backend: BackendChoice::Tract, threads: 1, ort_library: None };
+    let net = Network::load(Architecture::Onnx, &path, &options).unwrap();
+    assert_eq!(net.run(vec![1.0; 3 * 8 * 8]).unwrap().len(), 2 * 8 * 8);
 }
