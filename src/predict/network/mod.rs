@@ -207,6 +207,12 @@ pub fn graph_shapes(proto: &tract_onnx::pb::ModelProto) -> Result<(usize, usize,
             graph.output.len()
         ));
     };
+    let produced = graph.node.iter().flat_map(|n| n.output.iter()).any(|o| *o == output.name)
+        || graph.input.iter().any(|i| i.name == output.name)
+        || initialised.contains(output.name.as_str());
+    if !produced {
+        return Err(format!("the graph's output {:?} is produced by no node", output.name));
+    }
     let (i, o) = (dims(input)?, dims(output)?);
     match (i.as_slice(), o.as_slice()) {
         (&[1, c, h, w], &[1, k, oh, ow]) if (c == 3 || c == 4) && (2..=255).contains(&k) && (oh, ow) == (h, w) => {
@@ -271,7 +277,11 @@ impl Network {
     /// Reads a checkpoint (or, for [`Architecture::Onnx`], an ONNX file) and builds the network.
     pub fn load(architecture: Architecture, weights: &Path, options: &LoadOptions) -> Result<Self, NetworkError> {
         let (proto, input) = build_graph(architecture, weights)?;
-        Self::from_proto(architecture, proto, input, options)
+        // Backend errors (a graph tract or ONNX Runtime cannot take) name the file they came from.
+        Self::from_proto(architecture, proto, input, options).map_err(|e| match e {
+            NetworkError::Backend(message) => NetworkError::Backend(format!("{}: {message}", weights.display())),
+            other => other,
+        })
     }
 
     /// Prepares a graph on the chosen backend.
@@ -298,13 +308,24 @@ impl Network {
             Backend::Tract => {
                 use_threads(threads);
                 let failed = |e: TractError| NetworkError::Backend(format!("{e:#}"));
-                let plan = tract_onnx::onnx()
-                    .model_for_proto_model(&*tract_graph(&proto).map_err(failed)?)
-                    .map_err(failed)?
-                    .into_optimized()
-                    .map_err(failed)?
-                    .into_runnable()
-                    .map_err(failed)?;
+                // tract's loader can panic on a hostile graph (an index of a name it never saw);
+                // what it built is dropped, so the panic is only an error here.
+                let build = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    tract_onnx::onnx()
+                        .model_for_proto_model(&*tract_graph(&proto).map_err(failed)?)
+                        .map_err(failed)?
+                        .into_optimized()
+                        .map_err(failed)?
+                        .into_runnable()
+                        .map_err(failed)
+                }));
+                let plan = build.unwrap_or_else(|panic| {
+                    let what = panic
+                        .downcast_ref::<&str>()
+                        .map(|s| s.to_string())
+                        .or_else(|| panic.downcast_ref::<String>().cloned());
+                    Err(NetworkError::Backend(format!("tract cannot load this graph ({})", what.unwrap_or_default())))
+                })?;
                 Engine::Tract(plan)
             }
             Backend::Ort => {
