@@ -543,6 +543,17 @@ mod tests {
     }
 
     #[test]
+    fn a_graph_whose_output_no_node_produces_is_refused_before_tract_sees_it() {
+        // tract's loader panicked ("no entry found for key") on such a graph.
+        let mut proto = identity_graph(&[1, 3, 4, 4], &[1, 5, 4, 4]);
+        proto.graph.as_mut().unwrap().output[0].name = "\0ogits".into();
+        assert!(graph_shapes(&proto).unwrap_err().contains("produced by no node"));
+        let input = InputSpec { channels: 3, size: (4, 4), inpaint_thermal: false };
+        let options = LoadOptions { backend: BackendChoice::Tract, threads: 1, ort_library: None };
+        assert!(Network::from_proto(Architecture::Onnx, proto, input, &options).is_err());
+    }
+
+    #[test]
     fn a_graph_producing_fewer_channels_than_it_declares_is_an_error_not_background() {
         // Declares 5 classes, produces its 3 input channels.
         let proto = identity_graph(&[1, 3, 4, 4], &[1, 5, 4, 4]);
