@@ -9,7 +9,19 @@ mod common;
 use std::path::Path;
 
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 use rgbt_label::base::raster::{self, Plane};
+
+/// `cases` mutations per test from a fixed seed, so every run replays the same corpus (a CI run
+/// must not pass or fail by luck); set `PROPTEST_RNG_SEED` to explore other mutations, and commit
+/// what fails to `hostile_inputs.proptest-regressions`.
+fn replay(cases: u32) -> ProptestConfig {
+    let mut config = ProptestConfig::with_cases(cases);
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        config.rng_seed = RngSeed::Fixed(0x5EED_2026_1216);
+    }
+    config
+}
 
 /// One mutation of a seed: cut it, overwrite bytes, insert bytes.
 #[derive(Clone, Debug)]
@@ -101,7 +113,7 @@ fn forest_seed() -> Vec<u8> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(replay(256))]
 
     #[test]
     fn png_readers_never_panic(m in mutation()) {
@@ -141,7 +153,7 @@ proptest! {
 
 proptest! {
     // Training the seed model and loading networks cost more per case.
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(replay(64))]
 
     #[test]
     fn forest_model_reader_never_panics(m in mutation()) {
@@ -161,7 +173,7 @@ fn onnx_seed() -> Vec<u8> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+    #![proptest_config(replay(128))]
 
     #[test]
     fn onnx_loader_never_panics(m in mutation()) {
