@@ -56,6 +56,13 @@ pub fn read_bounded_text(path: &Path, limit: u64) -> io::Result<String> {
     String::from_utf8(read_bounded(path, limit)?).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
 }
 
+/// Whether process `pid` runs on this machine (Linux `/proc`; without it, assume it does). Temp
+/// files, staging folders and leases carry their writer's pid; one whose writer is gone is stale.
+pub fn process_alive(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    pid == std::process::id() || !proc.is_dir() || proc.join(pid.to_string()).exists()
+}
+
 fn too_big(len: u64, limit: u64) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidData, format!("{len} bytes, more than the {limit} allowed for this file"))
 }

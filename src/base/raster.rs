@@ -453,12 +453,11 @@ fn temp_file_pid(file_name: &str) -> Option<u32> {
 /// write killed between create and rename). Returns how many it removed.
 pub fn sweep_stale_temp_files(dir: &Path) -> usize {
     let Ok(entries) = fs::read_dir(dir) else { return 0 };
-    let alive = |pid: u32| pid == std::process::id() || Path::new("/proc").join(pid.to_string()).exists();
     let mut removed = 0;
     for e in entries.flatten() {
         let name = e.file_name();
         let Some(pid) = temp_file_pid(&name.to_string_lossy()) else { continue };
-        if !alive(pid) && e.file_type().is_ok_and(|t| t.is_file()) && fs::remove_file(e.path()).is_ok() {
+        if !files::process_alive(pid) && e.file_type().is_ok_and(|t| t.is_file()) && fs::remove_file(e.path()).is_ok() {
             removed += 1;
         }
     }

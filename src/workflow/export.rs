@@ -98,7 +98,7 @@ fn remove_stale_staging(parent: &Path, name: &str) {
     for e in entries.flatten() {
         let file = e.file_name().to_string_lossy().into_owned();
         let Some(pid) = file.strip_prefix(&prefix).and_then(|p| p.parse::<u32>().ok()) else { continue };
-        if pid != std::process::id() && !std::path::Path::new("/proc").join(pid.to_string()).exists() {
+        if !crate::base::files::process_alive(pid) {
             let _ = std::fs::remove_dir_all(e.path());
         }
     }

@@ -47,7 +47,8 @@ impl Lease {
     /// True when nobody can be holding it: the file was not a lease (empty, half-written,
     /// foreign), or its process ran on this host and is gone (killed mid-action, say).
     pub fn is_stale(&self) -> bool {
-        *self == Lease::garbled() || (self.host == host_name() && self.pid != 0 && !process_alive(self.pid))
+        *self == Lease::garbled()
+            || (self.host == host_name() && self.pid != 0 && !crate::base::files::process_alive(self.pid))
     }
 
     /// What a file that is not a lease reads as: the lease of nobody, long expired.
@@ -94,12 +95,6 @@ pub enum LeaseError {
         /// OS error.
         source: std::io::Error,
     },
-}
-
-/// Whether process `pid` runs on this machine (Linux `/proc`; without it, assume it does).
-fn process_alive(pid: u32) -> bool {
-    let proc = Path::new("/proc");
-    !proc.is_dir() || proc.join(pid.to_string()).exists()
 }
 
 /// A take-over guard older than this belongs to a process that died while taking over.
