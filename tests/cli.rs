@@ -219,8 +219,16 @@ fn a_png_declaring_ten_billion_pixels_is_a_clear_error() {
     fs::write(&label, rgbt_label::base::raster::declared_size_png(100_000, 100_000, 0, 8)).unwrap();
     let rgb = first_file(&ds.join("train/rgb"));
     fs::write(&rgb, rgbt_label::base::raster::declared_size_png(100_000, 100_000, 2, 8)).unwrap();
-    // Before the fix this allocated 9.8 GB in 17 s; now it reads two headers and stops.
-    let v = info_json(&ds, &["--decode"]);
+    // Before the fix this allocated 9.8 GB in 17 s; now it reads two headers and stops, so it runs
+    // inside a 1 GB address space.
+    let out = Command::new("sh")
+        .args(["-c", "ulimit -v 1000000 && exec \"$0\" \"$@\""])
+        .arg(env!("CARGO_BIN_EXE_rgbt-label"))
+        .args(["info", ds.to_str().unwrap(), "--json", "--decode"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "info failed in 1 GB: {}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     let problems = v["problems"].to_string();
     for file in [&label, &rgb] {
         let name = file.file_name().unwrap().to_str().unwrap();
