@@ -398,6 +398,26 @@ fn state_of(h: &Harness<'_, WorkbenchApp>) -> FrameState {
 }
 
 #[test]
+fn typing_a_new_user_name_in_the_review_panel_switches_user_when_the_field_is_left() {
+    let f = fixture();
+    let mut h = harness_as(&f, "vera", Role::Annotator);
+    let field = h.get_by_label("user");
+    field.focus();
+    h.run_steps(1);
+    // The field used to be refilled from the settings every frame, so typed letters vanished.
+    for letter in ["b", "o", "b"] {
+        h.get_by_label("user").type_text(letter);
+        h.run_steps(1);
+    }
+    assert_eq!(h.state().settings().user_name.as_deref(), Some("vera"), "nothing changes while typing");
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    // The cursor starts at the end of the old name, so the typed letters follow it.
+    assert_eq!(h.state().settings().user_name.as_deref(), Some("verabob"));
+    assert_eq!(h.state().workbench().unwrap().user.as_ref().map(|(u, _)| u.as_str()), Some("verabob"));
+}
+
+#[test]
 fn verifier_verifies_by_clicking_and_the_sidecar_records_it() {
     let f = fixture();
     let mut h = harness_as(&f, "vera", Role::Verifier);
