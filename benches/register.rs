@@ -3,7 +3,10 @@
 //! the RGB width):
 //! - `rays`: the RGB camera's ray table (once per calibration);
 //! - `map`: one frame's map from its depth, rays cached (z-buffer occlusion included);
-//! - `apply_u8`, `apply_u16`: the map applied to the 8-bit and the raw 16-bit thermal.
+//! - `apply_u8`, `apply_u16`: the map applied to the 8-bit and the raw 16-bit thermal;
+//! - `telea_1280x720`: OpenCV-exact Telea hole filling (radius 10) of the real PST900 frame's
+//!   thermal (`../shared/realdata/pst900/test140_thermal8_holes.png`; where that is absent, the
+//!   scene's registered thermal with its holes).
 //!
 //! Baseline: benches/register_opencv.py does the same steps with OpenCV and numpy in the same
 //! session, on the files this bench writes to target/bench-register/.
@@ -14,6 +17,7 @@ use std::path::Path;
 use criterion::{Criterion, criterion_group, criterion_main};
 use rgbt_label::align::{RayTable, RegisterOptions, RegistrationMap, scene};
 use rgbt_label::base::raster;
+use rgbt_label::render::inpaint;
 
 fn bench(c: &mut Criterion) {
     let s = scene::render((1280, 720));
@@ -34,6 +38,19 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("apply_u8", |b| b.iter(|| black_box(map.apply_u8(&s.thermal8, "thermal").unwrap())));
     g.bench_function("apply_u16", |b| b.iter(|| black_box(map.apply_u16(&s.thermal16, "thermal").unwrap())));
+    g.finish();
+    let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata/pst900/test140_thermal8_holes.png");
+    let holes = match raster::read_gray8(&real) {
+        Ok(img) => img,
+        Err(e) => {
+            eprintln!("telea: {e}; using the scene's registered thermal");
+            map.apply_u8(&s.thermal8, "thermal").unwrap()
+        }
+    };
+    raster::save_gray8(&out.join("telea_holes.png"), &holes).unwrap();
+    let mut g = c.benchmark_group("inpaint");
+    g.sample_size(20);
+    g.bench_function("telea_1280x720", |b| b.iter(|| black_box(inpaint::inpaint_telea(&holes, 10))));
     g.finish();
 }
 

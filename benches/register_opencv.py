@@ -8,7 +8,9 @@ the Rust bench writes to target/bench-register/ (run it first), with OpenCV on 2
 - map: P = Z * ray, R P + t, cv2.fisheye.projectPoints, a z-buffer by np.minimum.at over the four
   cells a bilinear sample reads, the visibility test (without the Rust side's per-pixel slope
   term, a few more vector operations: the baseline is, if anything, favoured);
-- apply_u8 / apply_u16: cv2.remap with float maps, INTER_LINEAR.
+- apply_u8 / apply_u16: cv2.remap with float maps, INTER_LINEAR;
+- telea: cv2.inpaint(img, img == 0, 10, INPAINT_TELEA) of the bench's telea_holes.png (the real
+  PST900 frame's thermal where ../shared is present).
 Prints the median of each step in milliseconds.
 """
 import argparse
@@ -87,6 +89,10 @@ def main():
         "apply_u8": median_ms(lambda: cv2.remap(t8, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT), args.repeat),
         "apply_u16": median_ms(lambda: cv2.remap(t16, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT), args.repeat),
     }
+    holes = cv2.imread(os.path.join(ROOT, "telea_holes.png"), cv2.IMREAD_UNCHANGED)
+    results["telea"] = median_ms(
+        lambda: cv2.inpaint(holes, (holes == 0).astype(np.uint8), 10, cv2.INPAINT_TELEA), args.repeat
+    )
     print(f"OpenCV {cv2.__version__}, numpy {np.__version__}, 2 threads, median of {args.repeat}")
     for k, v in results.items():
         print(f"{k:10s} {v:8.1f} ms")

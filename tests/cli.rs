@@ -1304,12 +1304,12 @@ fn register_writes_thermal_in_the_rgb_frame_at_its_bit_depth_and_refuses_bad_inp
 }
 
 #[test]
-fn fill_holes_fills_an_8_bit_thermal_and_refuses_16_bit() {
+fn fill_holes_fills_8_and_16_bit_thermal_and_refuses_colour() {
     use rgbt_label::base::raster::{self, Plane};
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("holes.png");
-    let px: Vec<u8> =
-        (0..64 * 48).map(|i| if (i % 64) / 8 == 3 && (i / 64) / 8 == 2 { 0 } else { 100 + (i % 64) as u8 }).collect();
+    let hole = |i: usize| (i % 64) / 8 == 3 && (i / 64) / 8 == 2;
+    let px: Vec<u8> = (0..64 * 48).map(|i| if hole(i) { 0 } else { 100 + (i % 64) as u8 }).collect();
     raster::save_gray8(&input, &Plane::from_pixels(64, 48, px).unwrap()).unwrap();
     for method in ["telea", "ns"] {
         let out = dir.path().join(format!("{method}.png"));
@@ -1321,11 +1321,175 @@ fn fill_holes_fills_an_8_bit_thermal_and_refuses_16_bit() {
         let centre = filled.get(28, 20).unwrap();
         assert!((120..=140).contains(&centre), "{method}: {centre} inside a ramp from 124 to 131");
     }
+    // Raw 16-bit is filled from the raw counts (values no 8-bit image holds), 16-bit out.
     let raw = dir.path().join("raw.png");
-    raster::save_gray16(&raw, &Plane::filled(8, 8, 0u16)).unwrap();
+    let px16: Vec<u16> = (0..64 * 48).map(|i| if hole(i) { 0 } else { 30_000 + 10 * (i % 64) as u16 }).collect();
+    raster::save_gray16(&raw, &Plane::from_pixels(64, 48, px16).unwrap()).unwrap();
+    let out16 = dir.path().join("raw_filled.png");
+    ok(&run(&["fill-holes", raw.to_str().unwrap(), out16.to_str().unwrap(), "--radius", "5"]));
+    let centre = raster::read_gray16(&out16).unwrap().get(28, 20).unwrap();
+    assert!((30_240..=30_310).contains(&centre), "16-bit centre {centre} inside a ramp from 30 240 to 30 310");
     fails_naming(
-        &run(&["fill-holes", raw.to_str().unwrap(), dir.path().join("x.png").to_str().unwrap()]),
-        "raw.png is 16-bit grey",
+        &run(&["fill-holes", raw.to_str().unwrap(), dir.path().join("x.png").to_str().unwrap(), "--method", "ns"]),
+        "raw.png is 16-bit grey: Navier-Stokes fills 8-bit thermal only",
     );
+    // The legacy rule leaves a hole in the first column unfilled, as old OpenCV did.
+    let edge = dir.path().join("edge.png");
+    let px: Vec<u8> = (0..32 * 16).map(|i| if i % 32 == 0 && i / 32 == 7 { 0 } else { 90 }).collect();
+    raster::save_gray8(&edge, &Plane::from_pixels(32, 16, px).unwrap()).unwrap();
+    let (modern, legacy) = (dir.path().join("modern.png"), dir.path().join("legacy.png"));
+    ok(&run(&["fill-holes", edge.to_str().unwrap(), modern.to_str().unwrap()]));
+    ok(&run(&["fill-holes", edge.to_str().unwrap(), legacy.to_str().unwrap(), "--legacy-edges"]));
+    assert_eq!(raster::read_gray8(&modern).unwrap().get(0, 7), Some(90));
+    assert_eq!(raster::read_gray8(&legacy).unwrap().get(0, 7), Some(0));
+    let rgb = dir.path().join("rgb.png");
+    raster::save_rgb8(&rgb, &Plane::filled(8, 8, [1u8, 2, 3])).unwrap();
+    fails_naming(&run(&["fill-holes", rgb.to_str().unwrap(), "x.png"]), "rgb.png is");
     fails_naming(&run(&["fill-holes", input.to_str().unwrap(), "x.png", "--radius", "0"]), "radius");
+}
+
+/// The registration demo as `synth-rig` writes it: `frames` captures of align::scene's rig
+/// (320 x 180 RGB, 160 x 128 fisheye thermal), native thermal and depth, no registered thermal yet,
+/// calibration.json at the root; none slipped.
+fn native_dataset(dir: &Path, frames: usize) -> rgbt_label::align::scene::Scene {
+    let frames = frames.to_string();
+    let args =
+        ["synth-rig", dir.to_str().unwrap(), "--frames", &frames, "--width", "320", "--height", "180", "--slipped"];
+    let out = run(&args);
+    ok(&out);
+    rgbt_label::align::scene::render((320, 180))
+}
+
+#[test]
+fn register_dataset_writes_every_frame_resumes_shards_and_applies_saved_corrections() {
+    use rgbt_label::align::{RayTable, RegisterOptions, RegistrationMap};
+    use rgbt_label::base::raster;
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    let scene = native_dataset(&root, 3);
+    let path = root.to_str().unwrap();
+    let out = |n: usize, folder: &str| root.join("train").join(folder).join(format!("frame{n}.png"));
+    let err = ok(&run(&["register-dataset", path]));
+    assert!(err.contains("3 frames registered (0 with a saved correction), 0 already done, 0 failed"), "{err}");
+    // What the core computes for the same inputs, 8-bit and raw.
+    let map = RegistrationMap::build(
+        &scene.calib,
+        &RayTable::new(&scene.calib.rgb),
+        &scene.depth,
+        "depth",
+        &RegisterOptions::default(),
+    )
+    .unwrap();
+    let want8 = map.apply_u8(&scene.thermal8, "t").unwrap();
+    let want16 = map.apply_u16(&scene.thermal16, "t").unwrap();
+    for n in 0..3 {
+        assert_eq!(raster::read_gray8(&out(n, "thermal")).unwrap(), want8, "frame{n} thermal");
+        assert_eq!(raster::read_gray16(&out(n, "thermal_raw")).unwrap(), want16, "frame{n} thermal_raw");
+    }
+    // The dataset now opens with registered thermal, frames and sizes as before.
+    let info = info_json(&root, &[]);
+    assert_eq!(info["modalities"]["thermal"], 3, "{info}");
+    // Again: nothing to do, nothing touched.
+    let before = fs::metadata(out(1, "thermal")).unwrap().modified().unwrap();
+    let err = ok(&run(&["register-dataset", path]));
+    assert!(err.contains("0 frames registered (0 with a saved correction), 3 already done"), "{err}");
+    assert_eq!(fs::metadata(out(1, "thermal")).unwrap().modified().unwrap(), before);
+    // A killed run left one output missing: only that frame is done, its other file untouched.
+    fs::remove_file(out(2, "thermal_raw")).unwrap();
+    let kept = fs::metadata(out(2, "thermal")).unwrap().modified().unwrap();
+    let err = ok(&run(&["register-dataset", path]));
+    assert!(err.contains("1 frames registered (0 with a saved correction), 2 already done"), "{err}");
+    assert_eq!(raster::read_gray16(&out(2, "thermal_raw")).unwrap(), want16);
+    assert_eq!(fs::metadata(out(2, "thermal")).unwrap().modified().unwrap(), kept);
+    // Shard 1 of 2 with --overwrite: frame 1 only.
+    let err = ok(&run(&["register-dataset", path, "--overwrite", "--shard", "1/2"]));
+    assert!(err.contains("1 frames registered"), "{err}");
+    // A verifier's correction of frame0 is recorded and register-dataset applies it.
+    fails_naming(
+        &run(&["align-nudge", path, "frame0", "--dx", "2", "--user", "ann", "--dy", "-50"]),
+        "outside the accepted",
+    );
+    let said = run(&["align-nudge", path, "frame0", "--dx", "2.5", "--dy", "-1", "--roll", "0.5", "--user", "vera"]);
+    ok(&said);
+    assert!(
+        String::from_utf8_lossy(&said.stdout).contains("frame0: correction dx +2.5 px, dy -1.0 px, roll +0.50 deg")
+    );
+    let record: Value =
+        serde_json::from_str(&fs::read_to_string(root.join("train/review/frame0.json")).unwrap()).unwrap();
+    assert_eq!(record["alignment"]["dx"], 2.5, "{record}");
+    assert_eq!(record["history"].as_array().unwrap().last().unwrap()["action"], "align");
+    let err = ok(&run(&["register-dataset", path, "--overwrite"]));
+    assert!(err.contains("3 frames registered (1 with a saved correction)"), "{err}");
+    let nudged = raster::read_gray8(&out(0, "thermal")).unwrap();
+    assert_ne!(nudged, want8, "the correction changed the registration");
+    assert_eq!(raster::read_gray8(&out(1, "thermal")).unwrap(), want8, "other frames as before");
+    let err = ok(&run(&["register-dataset", path, "--overwrite", "--no-nudges"]));
+    assert!(err.contains("3 frames registered (0 with a saved correction)"), "{err}");
+    assert_eq!(raster::read_gray8(&out(0, "thermal")).unwrap(), want8);
+    // align-check lists every frame with its score; JSON too.
+    let table = run(&["align-check", path]);
+    ok(&table);
+    let text = String::from_utf8_lossy(&table.stdout);
+    assert!(["train/frame0", "train/frame1", "train/frame2"].iter().all(|f| text.contains(f)), "{text}");
+    let json = run(&["align-check", path, "--json", "--worst", "2"]);
+    let rows: Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 2, "{rows}");
+    assert!(rows[0]["score"]["at_zero"].as_f64().unwrap() > 0.3, "{rows}");
+    // Bad input: a native thermal of the wrong size fails that frame by name, the others go on.
+    raster::save_gray8(&root.join("train/thermal_native/frame1.png"), &raster::Plane::filled(40, 32, 9u8)).unwrap();
+    let failed = run(&["register-dataset", path, "--overwrite"]);
+    fails_naming(&failed, "train/frame1: ");
+    fails_naming(&failed, "frame1.png is 40x32, but the calibration's thermal.size is 160x128");
+    assert!(String::from_utf8_lossy(&failed.stderr).contains("2 frames registered"));
+    // No calibration: a clear error.
+    fs::remove_file(root.join("calibration.json")).unwrap();
+    fails_naming(&run(&["register-dataset", path]), "has no calibration.json: give the calibration with --calib");
+}
+
+/// docs/registration.png, the user guide's picture: align::scene at 640 x 360 as the rig sees it.
+/// Top: the RGB image and the thermal camera's own fisheye image (native size, centred); bottom:
+/// the thermal registered into the RGB frame and its holes (orange: no depth, outside the view,
+/// or hidden behind a nearer surface) over a dimmed RGB. The test fails when the picture is stale;
+/// `RGBT_LABEL_WRITE_DOC_PICTURES=1` rewrites it.
+#[test]
+fn the_user_guide_registration_picture_is_current() {
+    use rgbt_label::align::{RayTable, RegisterOptions, RegistrationMap, scene};
+    use rgbt_label::base::raster::{self, Plane};
+    let s = scene::render((640, 360));
+    let map =
+        RegistrationMap::build(&s.calib, &RayTable::new(&s.calib.rgb), &s.depth, "depth", &RegisterOptions::default())
+            .unwrap();
+    let registered = map.apply_u8(&s.thermal8, "thermal").unwrap();
+    let (w, h, gap) = (640usize, 360usize, 8usize);
+    let (cw, ch) = (2 * w + gap, 2 * h + gap);
+    let mut canvas = vec![[24u8, 24, 24]; cw * ch];
+    let mut put = |ox: usize, oy: usize, x: usize, y: usize, c: [u8; 3]| canvas[(oy + y) * cw + ox + x] = c;
+    let grey = |v: u8| if v == 0 { [0, 150, 160] } else { [v, v, v] };
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            put(0, 0, x, y, s.rgb.pixels()[i]);
+            put(0, h + gap, x, y, grey(registered.pixels()[i]));
+            let [r, g, b] = s.rgb.pixels()[i];
+            let dim = [r / 3, g / 3, b / 3];
+            put(w + gap, h + gap, x, y, if registered.pixels()[i] == 0 { [255, 140, 0] } else { dim });
+        }
+    }
+    let (tw, th) = (s.thermal8.width() as usize, s.thermal8.height() as usize);
+    let (ox, oy) = (w + gap + (w - tw) / 2, (h - th) / 2);
+    for y in 0..th {
+        for x in 0..tw {
+            put(ox, oy, x, y, grey(s.thermal8.pixels()[y * tw + x]));
+        }
+    }
+    let picture = Plane::from_pixels(cw as u32, ch as u32, canvas).unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/registration.png");
+    if std::env::var_os("RGBT_LABEL_WRITE_DOC_PICTURES").is_some() {
+        raster::save_rgb8(&path, &picture).unwrap();
+    }
+    let committed =
+        raster::read_rgb8(&path).expect("docs/registration.png (RGBT_LABEL_WRITE_DOC_PICTURES=1 writes it)");
+    assert_eq!(committed.size(), picture.size());
+    let differing = committed.pixels().iter().zip(picture.pixels()).filter(|(a, b)| a != b).count();
+    assert!(differing * 1000 < picture.pixels().len(), "docs/registration.png is stale: {differing} pixels differ");
 }

@@ -2,7 +2,7 @@
 //! move under the pen, layouts and hidden side panels that are remembered, the live prediction
 //! shown where one looks, filters shown as removable chips, stale leases, a Verify button that is
 //! disabled exactly when it would be refused, the app's own path dialog, and model review agreeing
-//! with `rgbt-label eval`.
+//! with `rgbt-label eval`; and the alignment check of the registration issue (#13).
 #![cfg(feature = "gui")]
 
 mod common;
@@ -391,4 +391,101 @@ fn ctrl_u_switches_user_by_typing_the_new_name() {
     h.run_steps(2);
     assert_eq!(h.state().settings().user_name.as_deref(), Some("zoe"));
     assert_eq!(h.state().settings().role, Role::Annotator, "the role stays");
+}
+
+/// The registration demo (align::scene's rig, 320 x 180, three frames) registered by the core; the
+/// native thermal of frame1 slipped 4 thermal pixels, so its registered thermal is off.
+fn misregistered_fixture() -> Fixture {
+    use rgbt_label::align::{batch, scene};
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    let s = scene::write_rig_dataset(&root, 3, (320, 180), &[1]).unwrap();
+    let dataset = rgbt_label::dataset::Dataset::open(&root).unwrap();
+    let report = batch::register_dataset(
+        &dataset,
+        &s.calib,
+        &batch::DatasetRunOptions::default(),
+        &|_| rgbt_label::align::Nudge::default(),
+        &Default::default(),
+        &Default::default(),
+    );
+    assert_eq!(report.registered, 3, "{report:?}");
+    let config = dir.path().join("config/settings.json");
+    Fixture { root, config, _dir: dir }
+}
+
+#[test]
+fn the_alignment_check_finds_the_slipped_frame_first_and_a_verifier_corrects_it() {
+    use rgbt_label::align::score;
+    use rgbt_label::base::raster;
+    let f = misregistered_fixture();
+    // Tall enough that the right panel's Alignment section is on screen without scrolling.
+    let mut h = harness_sized(&f, "vera", Role::Verifier, egui::Vec2::new(1500.0, 2000.0));
+    h.state_mut().settings_mut().set_pane(0, PaneContent::AlignmentCheck);
+    h.run_steps(3);
+    assert!(h.query_by_label("Alignment check pane").is_some());
+    h.get_by_label("Score all frames").click();
+    h.run_steps(1);
+    h.state_mut().wait_for_alignment_scores();
+    h.run_steps(2);
+    h.get_by_label("Worst aligned first").click();
+    h.run_steps(2);
+    assert_eq!(h.state().visible_frames()[0], 1, "the slipped frame comes first: {:?}", h.state().alignment().scores);
+    assert!(h.query_by_label_contains("worst aligned first").is_some(), "the ordering shows as a chip");
+    assert!(
+        h.query_by_label_contains("frame1  (train) [unlabeled] off ").is_some(),
+        "the list says how far off frame1 is"
+    );
+    // On f1: the best shift, previewed, then saved.
+    h.state_mut().navigate(1);
+    h.run_steps(3);
+    h.state_mut().wait_for_alignment_scores();
+    h.run_steps(2);
+    let before = h.state().alignment().scores[1].clone().unwrap().unwrap();
+    assert!(before.misalignment_px() >= 5.0, "{before:?}");
+    h.get_by_label("Use best shift").click();
+    h.run_steps(2);
+    let nudge = h.state().alignment().nudge;
+    assert!((nudge.dx - 4.0).abs() < 1.0 && nudge.dy.abs() < 1.0, "{nudge:?}");
+    h.state_mut().wait_for_alignment_scores();
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("with the correction:").is_some(), "the preview's score is shown");
+    h.get_by_label("Save correction").click();
+    h.run_steps(3);
+    let record = rgbt_label::workflow::ops::load(&h.state().workbench().unwrap().dataset().frames()[1]).unwrap();
+    assert_eq!(record.alignment, Some(nudge));
+    assert_eq!(record.history.last().unwrap().action, rgbt_label::workflow::Action::Align);
+    // The frame's thermal was re-registered on disk and shown: it now agrees with RGB.
+    let dataset = h.state().workbench().unwrap().dataset().clone();
+    let after = score::score_frame(&dataset, 1).unwrap();
+    assert!(after.misalignment_px() < 2.0 && after.at_zero > before.at_zero + 0.1, "{before:?} -> {after:?}");
+    let shown = h.state().workbench().unwrap().current().unwrap().data().thermal.clone().unwrap();
+    assert_eq!(shown, raster::read_gray8(&dataset.frames()[1].thermal.clone().unwrap()).unwrap());
+    // Blink on its key; swipe by dragging the divider, which paints nothing.
+    h.key_press(Key::Backtick);
+    h.run_steps(2);
+    assert!(h.state().alignment().blink);
+    h.get_by_label("Swipe").click();
+    h.run_steps(2);
+    assert_eq!(h.state().alignment().swipe, Some(0.5));
+    let labels = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    drag_image(&mut h, "Alignment check pane", &[(160.0, 90.0), (200.0, 90.0), (240.0, 90.0)]);
+    let swipe = h.state().alignment().swipe.unwrap();
+    assert!((swipe - 0.75).abs() < 0.02, "divider at {swipe}");
+    assert_eq!(
+        h.state().workbench().unwrap().current().unwrap().labels(),
+        &labels,
+        "dragging the divider paints nothing"
+    );
+}
+
+#[test]
+fn an_annotator_sees_the_correction_but_cannot_save_it() {
+    let f = misregistered_fixture();
+    let mut h = harness_sized(&f, "ann", Role::Annotator, egui::Vec2::new(1500.0, 2000.0));
+    h.state_mut().navigate(1);
+    h.run_steps(3);
+    h.state_mut().alignment_mut().nudge.dx = 3.0;
+    h.run_steps(2);
+    assert!(h.get_by_label("Save correction").accesskit_node().is_disabled());
 }

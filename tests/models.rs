@@ -12,6 +12,7 @@ use rgbt_label::base::raster;
 use rgbt_label::dataset::FrameData;
 use rgbt_label::predict::network::runtime::{self, BackendChoice};
 use rgbt_label::predict::network::{Architecture, InputSpec, LoadOptions, Network};
+use rgbt_label::render::inpaint;
 use serde_json::Value;
 
 fn realdata() -> Option<std::path::PathBuf> {
@@ -175,27 +176,63 @@ fn pillow_bilinear_resize_is_reproduced_exactly() {
 }
 
 #[test]
-fn thermal_holes_are_inpainted_close_to_opencv_telea_on_the_real_frame() {
-    // test140_thermal8_filled.png is cv2.inpaint(holes, holes == 0, 10, INPAINT_TELEA).
+fn telea_inpainting_matches_opencv_and_the_legacy_mode_reproduces_pst900_on_the_real_frame() {
+    // test140_thermal8_filled.png is what the PST900 toolkit's fill_thermal wrote:
+    // cv2.inpaint(holes, holes == 0, 10, INPAINT_TELEA) with an older OpenCV than 5.1.
     let Some(dir) = common::realdata("pst900") else { return };
     let holes = raster::read_gray8(&dir.join("test140_thermal8_holes.png")).unwrap();
     let golden = raster::read_gray8(&dir.join("test140_thermal8_filled.png")).unwrap();
-    let error = |filled: &raster::Gray8| {
-        let diffs: Vec<f64> = holes
+    let against_golden = |filled: &raster::Gray8| {
+        let diffs: Vec<u32> = holes
             .pixels()
             .iter()
             .zip(filled.pixels().iter().zip(golden.pixels()))
             .filter(|(h, _)| **h == 0)
-            .map(|(_, (a, b))| (f64::from(*a) - f64::from(*b)).abs())
+            .map(|(_, (a, b))| u32::from(a.abs_diff(*b)))
             .collect();
-        diffs.iter().sum::<f64>() / diffs.len() as f64
+        let exact = diffs.iter().filter(|&&d| d == 0).count() as f64 / diffs.len() as f64;
+        (exact, f64::from(diffs.iter().sum::<u32>()) / diffs.len() as f64)
     };
-    let ours = error(&rgbt_label::render::inpaint::inpaint_telea(&holes, 10));
-    let display = error(&rgbt_label::render::thermal::fill_holes_for_display(&holes));
-    println!("mean |error| over the 22 214 hole pixels: Telea {ours:.2}, display fill {display:.2} (8-bit levels)");
-    // OpenCV 5.1's own Telea differs from this golden file by 3.72 levels (another version made it).
-    assert!(ours < 6.0, "Telea fill differs from OpenCV's by {ours:.2} levels on average");
-    assert!(ours < display, "Telea ({ours:.2}) should beat the nearest-ring display fill ({display:.2})");
+    let modern = inpaint::inpaint_telea(&holes, 10);
+    assert_like_opencv(&modern, &fixture_json("inpaint_telea.json")["test140"], "Telea on test140");
+    let legacy = inpaint::inpaint_telea_with(&holes, 10, inpaint::TeleaEdges::LegacyFirstRowAndColumn);
+    let (modern_exact, modern_mae) = against_golden(&modern);
+    let (legacy_exact, legacy_mae) = against_golden(&legacy);
+    println!(
+        "against the toolkit's file over the 22 214 hole pixels: OpenCV 5.1 rule {:.2} % exact, MAE {modern_mae:.3}; \
+         legacy rule {:.2} % exact, MAE {legacy_mae:.3}",
+        100.0 * modern_exact,
+        100.0 * legacy_exact
+    );
+    // OpenCV 5.1 itself: 95.52 % exact, MAE 3.720 (it fills the first row and column, the old one did not).
+    assert!((modern_exact - 0.9552).abs() < 1e-4 && (modern_mae - 3.7202).abs() < 1e-3);
+    assert_eq!(legacy, golden, "the legacy rule reproduces the toolkit's file");
+}
+
+#[test]
+fn telea_inpainting_matches_opencv_on_a_generated_image_in_8_and_16_bits() {
+    let expected = fixture_json("inpaint_telea.json");
+    let holes = synthetic_holes();
+    for radius in [3u32, 10] {
+        let want = &expected["synthetic"][radius.to_string()];
+        let filled = inpaint::inpaint_telea(&holes, radius);
+        assert_like_opencv(&filled, want, &format!("Telea radius {radius}"));
+        for (a, b) in holes.pixels().iter().zip(filled.pixels()) {
+            assert!(*a == 0 || a == b, "a known pixel changed");
+        }
+    }
+    // 16-bit: the same texture times 257 plus 3, radius 5, filled from the raw values.
+    let px16: Vec<u16> = holes.pixels().iter().map(|&v| if v == 0 { 0 } else { u16::from(v) * 257 + 3 }).collect();
+    let holes16 = raster::Gray16::from_pixels(holes.width(), holes.height(), px16).unwrap();
+    let filled16 = inpaint::inpaint_telea(&holes16, 5);
+    let want = &expected["synthetic16"];
+    let row = want["row"].as_u64().unwrap() as i64;
+    let got_row: Vec<u64> =
+        (0..i64::from(filled16.width())).map(|x| u64::from(filled16.get(x, row).unwrap())).collect();
+    let want_row: Vec<u64> = want["values"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert_eq!(got_row, want_row, "16-bit row {row}");
+    let bytes: Vec<u8> = filled16.pixels().iter().flat_map(|v| v.to_le_bytes()).collect();
+    assert_eq!(format!("{:016x}", common::fnv1a(&bytes)), want["fnv1a"].as_str().unwrap(), "16-bit: every pixel");
 }
 
 /// tests/fixtures/inpaint_reference.py's `synthetic`: a 97 x 61 texture (values 1..=254) with holes

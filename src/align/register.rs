@@ -102,6 +102,12 @@ pub enum RegisterError {
         /// The depth image.
         what: String,
     },
+    /// An input the frame needs does not exist.
+    #[error("{what} has no file for this frame")]
+    Missing {
+        /// The frame and the folder that lacks it.
+        what: String,
+    },
     /// A file could not be read or written.
     #[error(transparent)]
     Raster(#[from] RasterError),
@@ -172,7 +178,12 @@ fn tap(q: [f32; 2], w: u32, h: u32) -> Tap {
     }
 }
 
-fn check_size(what: &str, found: (u32, u32), expected_what: &str, expected: (u32, u32)) -> Result<(), RegisterError> {
+pub(crate) fn check_size(
+    what: &str,
+    found: (u32, u32),
+    expected_what: &str,
+    expected: (u32, u32),
+) -> Result<(), RegisterError> {
     if found == expected {
         return Ok(());
     }

@@ -11,7 +11,9 @@ use rayon::prelude::*;
 
 use crate::align::calib::{Calibration, Extrinsics};
 use crate::align::camera::{Camera, CameraModel, Criteria};
-use crate::base::raster::{Gray8, Gray16, Plane, Rgb8};
+use std::path::Path;
+
+use crate::base::raster::{self, Gray8, Gray16, Plane, RasterError, Rgb8};
 
 /// Depth units per metre of the scene's depth image (PST900's).
 pub const DEPTH_SCALE: f64 = 2560.0;
@@ -244,6 +246,58 @@ pub fn render(size: (u32, u32)) -> Scene {
         edge_band,
         calib,
     }
+}
+
+/// How far a slipped frame's native thermal is moved, in thermal pixels (to the right).
+pub const SLIP_PX: u32 = 4;
+
+/// Writes the registration demo: a PST900-layout dataset at `root` whose `train/` split holds
+/// `frames` captures of the scene by the rig at RGB `size` (`rgb/`, `depth/`, and the thermal
+/// camera's own `thermal_native/` and `thermal_raw_native/`, no registered thermal yet) and the
+/// rig's `calibration.json`. The frames in `slipped` have their native thermal moved [`SLIP_PX`]
+/// pixels right, as a frame whose thermal was grabbed late: registration puts it off, and the
+/// alignment check finds it. `rgbt-label synth-rig` writes it.
+pub fn write_rig_dataset(
+    root: &Path,
+    frames: usize,
+    size: (u32, u32),
+    slipped: &[usize],
+) -> Result<Scene, RasterError> {
+    let scene = render(size);
+    let split = root.join("train");
+    for folder in ["rgb", "depth", "thermal_native", "thermal_raw_native"] {
+        let dir = split.join(folder);
+        std::fs::create_dir_all(&dir).map_err(|source| RasterError::Io { path: dir.clone(), source })?;
+    }
+    let (tw, th) = scene.thermal8.size();
+    let slip = |img: &[u16]| -> Vec<u16> {
+        (0..(tw * th) as usize)
+            .map(|i| if i as u32 % tw >= SLIP_PX { img[i - SLIP_PX as usize] } else { img[i] })
+            .collect()
+    };
+    let t8: Vec<u16> = scene.thermal8.pixels().iter().map(|&v| u16::from(v)).collect();
+    let slipped8 = Gray8::from_pixels(tw, th, slip(&t8).into_iter().map(|v| v as u8).collect());
+    let slipped16 = Gray16::from_pixels(tw, th, slip(scene.thermal16.pixels()));
+    let width = frames.saturating_sub(1).to_string().len();
+    for n in 0..frames {
+        let file = |folder: &str| split.join(folder).join(format!("frame{n:0width$}.png"));
+        raster::save_rgb8(&file("rgb"), &scene.rgb)?;
+        raster::save_gray16(&file("depth"), &scene.depth)?;
+        match (slipped.contains(&n), &slipped8, &slipped16) {
+            (true, Some(t8), Some(t16)) => {
+                raster::save_gray8(&file("thermal_native"), t8)?;
+                raster::save_gray16(&file("thermal_raw_native"), t16)?;
+            }
+            _ => {
+                raster::save_gray8(&file("thermal_native"), &scene.thermal8)?;
+                raster::save_gray16(&file("thermal_raw_native"), &scene.thermal16)?;
+            }
+        }
+    }
+    let calib = root.join(super::batch::DATASET_CALIBRATION_FILE);
+    raster::write_file_atomic(&calib, scene.calib.to_json().as_bytes())
+        .map_err(|source| RasterError::Io { path: calib.clone(), source })?;
+    Ok(scene)
 }
 
 #[cfg(test)]

@@ -190,12 +190,16 @@ impl WorkbenchApp {
         self.refresh_eval_overlay(&ctx);
         self.refresh_learn_textures(&ctx);
         self.refresh_wand_texture(&ctx);
+        self.refresh_align_textures(&ctx);
         for &(rect, content) in &pane_rects {
             self.paint_pane(ui, rect, content);
         }
     }
 
     fn pane_input(&mut self, ui: &egui::Ui, response: &egui::Response, pane: usize, rect: Rect, content: PaneContent) {
+        if content == PaneContent::AlignmentCheck && self.divider_input(ui, response, rect) {
+            return;
+        }
         let (pressed, down, released, latest, scroll, space, middle_down, secondary_pressed, secondary_down, double) =
             ui.input(|i| {
                 (
@@ -352,6 +356,9 @@ impl WorkbenchApp {
         let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
         if let Some(tex) = layers.texture(content) {
             painter.image(tex.id(), Rect::from_min_max(min, max), uv, Color32::WHITE);
+        }
+        if content == PaneContent::AlignmentCheck {
+            self.paint_alignment_pane(&painter, rect);
         }
         let drew_prediction = self.paint_learn_layers(&painter, Rect::from_min_max(min, max), content);
         if drew_prediction {

@@ -92,11 +92,13 @@ pub enum Command {
     TogglePanels,
     /// Type another user name (a shared machine).
     SwitchUser,
+    /// Blink the Alignment check pane between RGB and thermal.
+    BlinkAlignment,
 }
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 43] = [
+    pub const ALL: [Command; 44] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -140,6 +142,7 @@ impl Command {
         Command::CycleLayout,
         Command::TogglePanels,
         Command::SwitchUser,
+        Command::BlinkAlignment,
     ];
 
     /// Short name for menus and buttons.
@@ -186,6 +189,7 @@ impl Command {
             Command::ToggleLive => "Live training",
             Command::AcceptPrediction => "Accept prediction",
             Command::CycleLayout => "Next pane layout",
+            Command::BlinkAlignment => "Blink RGB / thermal",
             Command::TogglePanels => "Hide / show side panels",
             Command::SwitchUser => "Switch user…",
         }
@@ -239,6 +243,7 @@ impl Command {
                 "Copy the prediction into the label (one undo step), with the Learn panel's filters"
             }
             Command::CycleLayout => "Cycle the pane layouts: 1 pane, 2 side by side, 2 stacked, 3 in a row, 2 × 2",
+            Command::BlinkAlignment => "Alignment check pane: show thermal instead of RGB and back, to see edges jump",
             Command::TogglePanels => "Hide the frame list and the tools panel so the panes get the whole window",
             Command::SwitchUser => "Type another user name in the Review panel (Enter switches; the role stays)",
         }
@@ -289,6 +294,7 @@ impl Command {
             Command::ToggleLive => const { &[plain(Key::J)] },
             Command::AcceptPrediction => const { &[plain(Key::Q)] },
             Command::CycleLayout => const { &[plain(Key::Y)] },
+            Command::BlinkAlignment => const { &[plain(Key::Backtick)] },
             Command::TogglePanels => const { &[cmd(Key::B), plain(Key::F11)] },
             Command::SwitchUser => const { &[cmd(Key::U)] },
         }
@@ -341,6 +347,7 @@ fn shortcut_text(s: KeyboardShortcut) -> String {
         Key::Escape => "Esc".to_owned(),
         Key::OpenBracket => "[".to_owned(),
         Key::CloseBracket => "]".to_owned(),
+        Key::Backtick => "`".to_owned(),
         k => k.name().to_owned(),
     });
     parts.join("+")

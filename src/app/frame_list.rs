@@ -40,6 +40,8 @@ pub enum Chip {
     ReviewFilter,
     /// Model review's ordering (worst first, most false positives, ...).
     ReviewOrder,
+    /// The alignment ordering (worst aligned first).
+    AlignOrder,
 }
 
 /// What the user did in the list.
@@ -119,7 +121,7 @@ impl FrameList {
             Chip::State => self.state = None,
             Chip::LabelledBy => self.labelled_by.clear(),
             Chip::OpenIssues => self.open_issues = false,
-            Chip::ReviewFilter | Chip::ReviewOrder => {}
+            Chip::ReviewFilter | Chip::ReviewOrder | Chip::AlignOrder => {}
         }
     }
 
@@ -172,7 +174,7 @@ impl FrameList {
                 for (chip, text) in &chips {
                     if ui.small_button(format!("{text} ×")).on_hover_text("Remove this filter").clicked() {
                         match chip {
-                            Chip::ReviewFilter | Chip::ReviewOrder => answer.removed = Some(*chip),
+                            Chip::ReviewFilter | Chip::ReviewOrder | Chip::AlignOrder => answer.removed = Some(*chip),
                             own => self.remove(*own),
                         }
                     }

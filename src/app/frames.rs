@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 
 use super::dialogs::{self, UnsavedChoice};
-use super::frame_list::{self, FrameListView};
+use super::frame_list::{self, Chip, FrameListView};
 use super::{WorkbenchApp, learn, model_review, review};
 use crate::edit::workbench::{LeaveOutcome, Workbench, WorkbenchError};
 
@@ -179,9 +179,10 @@ impl WorkbenchApp {
         let dirty = |i: usize| wb.is_frame_dirty(i);
         let tag = |i: usize| {
             let status = self.review.statuses.get(i).and_then(Option::as_ref);
-            format!("{}{}", frame_list::state_tag(status), self.eval.tag(i))
+            format!("{}{}{}", frame_list::state_tag(status), self.eval.tag(i), self.align.tag(i))
         };
-        let review_chips = self.eval_chips();
+        let mut review_chips = self.eval_chips();
+        review_chips.extend(self.align_chips());
         let view = FrameListView {
             dataset: wb.dataset(),
             visible: &visible,
@@ -192,8 +193,10 @@ impl WorkbenchApp {
             review_chips: &review_chips,
         };
         let answer = self.frame_list.ui(ui, &view);
-        if let Some(chip) = answer.removed {
-            self.remove_eval_chip(chip);
+        match answer.removed {
+            Some(Chip::AlignOrder) => self.align.worst_first = false,
+            Some(chip) => self.remove_eval_chip(chip),
+            None => {}
         }
         if let Some(i) = answer.clicked {
             self.navigate(i);

@@ -4,6 +4,7 @@
 //! answers), which the app turns into core calls. `logic()` runs first each frame (keys, jobs,
 //! title, close requests), then `ui()` lays out the window.
 
+pub mod align;
 mod canvas;
 pub mod commands;
 pub mod dialogs;
@@ -92,6 +93,7 @@ pub struct WorkbenchApp {
     widget_map: widget_map::WidgetMap,
     eval: model_review::ModelReviewState,
     learn: learn::LearnState,
+    align: align::AlignState,
     /// The egui context, for background jobs to request a repaint when they finish.
     ctx: Option<egui::Context>,
 }
@@ -133,6 +135,7 @@ impl WorkbenchApp {
             widget_map: widget_map::WidgetMap::from_env(),
             eval: model_review::ModelReviewState::default(),
             learn: learn::LearnState::default(),
+            align: align::AlignState::default(),
             ctx: None,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
@@ -223,6 +226,7 @@ impl WorkbenchApp {
         let mut frames: Vec<usize> =
             (0..wb.dataset().frames().len()).filter(|&i| self.frame_list.passes(wb.dataset(), i, status(i))).collect();
         self.eval_order(&mut frames);
+        self.align_order(&mut frames);
         frames
     }
 
@@ -348,6 +352,12 @@ impl WorkbenchApp {
                 self.settings.layout = self.settings.layout.next();
                 self.status = format!("Layout: {} (Y cycles, View menu lists them)", self.settings.layout.label());
             }
+            Command::BlinkAlignment => {
+                self.align.blink = !self.align.blink;
+                if !self.settings.visible_panes().contains(&settings::PaneContent::AlignmentCheck) {
+                    self.status = "Blink shows in the Alignment check pane: choose it in a pane's menu".into();
+                }
+            }
             Command::SwitchUser => {
                 self.settings.side_panels_hidden = false;
                 self.review.panel.focus_name = true;
@@ -472,6 +482,7 @@ impl WorkbenchApp {
         self.review_logic();
         self.eval_logic();
         self.learn_logic();
+        self.align_logic();
         let dropped: Option<PathBuf> =
             ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_owned()).find(|p| !p.as_os_str().is_empty()));
         if let Some(path) = dropped {

@@ -32,11 +32,13 @@ pub enum PaneContent {
     Disagreement,
     /// The live or stored prediction's uncertainty (1 - top probability) over the colour image.
     Uncertainty,
+    /// Is the frame aligned? RGB with the thermal's edges and holes, swipe, blink.
+    AlignmentCheck,
 }
 
 impl PaneContent {
     /// Every choice, in menu order.
-    pub const ALL: [PaneContent; 9] = [
+    pub const ALL: [PaneContent; 10] = [
         PaneContent::Rgb,
         PaneContent::Thermal,
         PaneContent::LabelsOverRgb,
@@ -46,6 +48,7 @@ impl PaneContent {
         PaneContent::Errors,
         PaneContent::Disagreement,
         PaneContent::Uncertainty,
+        PaneContent::AlignmentCheck,
     ];
 
     /// Menu label.
@@ -60,6 +63,7 @@ impl PaneContent {
             PaneContent::Errors => "Prediction errors",
             PaneContent::Disagreement => "Prediction A vs B",
             PaneContent::Uncertainty => "Uncertainty",
+            PaneContent::AlignmentCheck => "Alignment check",
         }
     }
 }

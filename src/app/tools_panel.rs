@@ -73,6 +73,8 @@ impl WorkbenchApp {
         ui.separator();
         self.learn_panel_ui(ui);
         ui.separator();
+        self.alignment_ui(ui);
+        ui.separator();
         ui.heading("Labels");
         ui.add(egui::Slider::new(&mut self.settings.label_opacity, 0.0..=1.0).text("opacity"));
         ui.checkbox(&mut self.settings.outline_only, "Outline only (O)");

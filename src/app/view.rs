@@ -98,9 +98,11 @@ fn slot(content: PaneContent) -> usize {
         PaneContent::LabelsOverThermal => 3,
         PaneContent::ThermalOverRgb => 4,
         // Model-review panes draw the colour image with an overlay of their own on top.
-        PaneContent::PredictionOverRgb | PaneContent::Errors | PaneContent::Disagreement | PaneContent::Uncertainty => {
-            0
-        }
+        PaneContent::PredictionOverRgb
+        | PaneContent::Errors
+        | PaneContent::Disagreement
+        | PaneContent::Uncertainty
+        | PaneContent::AlignmentCheck => 0,
     }
 }
 

@@ -248,7 +248,7 @@ fn parse_thermal(s: &str) -> Result<ThermalInput, String> {
     }
 }
 
-fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+pub(super) fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     let (i, n) = s.split_once('/').ok_or_else(|| format!("{s:?}: expected I/N, e.g. 0/4"))?;
     let (i, n): (usize, usize) =
         (i.parse().map_err(|e| format!("{s:?}: {e}"))?, n.parse().map_err(|e| format!("{s:?}: {e}"))?);
@@ -281,7 +281,7 @@ fn select(dataset: &Dataset, split: Option<&str>, frames: &[String], unlabelled:
 }
 
 /// Stops `cancel` on Ctrl+C so that a batch ends between frames, with no half-written file.
-fn cancel_on_ctrl_c() -> Cancel {
+pub(super) fn cancel_on_ctrl_c() -> Cancel {
     let cancel = Cancel::new();
     let c = cancel.clone();
     // A second handler cannot be installed in one process (tests call run() repeatedly); the first

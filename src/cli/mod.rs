@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+mod align;
 mod learn;
 
 pub use learn::{Arch, ExportOnnxArgs, InferArgs, LearnArgs, PrelabelArgs};
@@ -56,6 +57,25 @@ pub enum Command {
         /// Seed; the same seed writes the same files.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+    /// Write the registration demo: a rig's calibration.json and captures of a known scene (RGB,
+    /// depth, the thermal camera's own images in thermal_native/) for register-dataset and the
+    /// GUI's alignment check; the frames named by --slipped have their thermal 4 px off.
+    SynthRig {
+        /// Output folder.
+        out: PathBuf,
+        /// Number of frames.
+        #[arg(long, default_value_t = 4)]
+        frames: usize,
+        /// RGB width (the thermal camera is half as wide, 5:4).
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        /// RGB height.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Frame numbers (0-based, comma-separated) whose thermal slipped; `--slipped` alone: none.
+        #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "1")]
+        slipped: Vec<usize>,
     },
     /// Describe a dataset: format, splits, modalities, sizes, labelled frames and problems.
     Info {
@@ -142,9 +162,20 @@ pub enum Command {
     /// Register thermal into the RGB frame with depth (the PST900 paper's eq. 1-2): holes where the
     /// thermal camera cannot see.
     Register(RegisterArgs),
-    /// Fill the holes (0) of an 8-bit thermal image (Telea or Navier-Stokes, as OpenCV's inpaint).
+    /// Register every frame of a PST900-layout dataset that holds thermal_native/ (and
+    /// thermal_raw_native/): writes thermal/ and thermal_raw/, resumable, never overwriting
+    /// without --overwrite, applying the corrections verifiers saved.
+    RegisterDataset(align::RegisterDatasetArgs),
+    /// Score how well each frame's thermal agrees with its RGB (edge correlation and the shift
+    /// where it peaks), worst-aligned first.
+    AlignCheck(align::AlignCheckArgs),
+    /// Record (or clear) a verifier's registration correction for one frame: a thermal shift in
+    /// pixels and a roll in degrees, applied by register-dataset (or now, with --apply).
+    AlignNudge(align::AlignNudgeArgs),
+    /// Fill the holes (0) of a thermal image (Telea or Navier-Stokes, pixel for pixel as OpenCV 5.1's
+    /// inpaint); Telea also fills raw 16-bit thermal from its raw counts.
     FillHoles {
-        /// 8-bit thermal with holes (value 0).
+        /// Thermal with holes (value 0): 8-bit grey, or 16-bit grey for Telea.
         input: PathBuf,
         /// Where the filled image goes.
         output: PathBuf,
@@ -154,6 +185,10 @@ pub enum Command {
         /// Neighbourhood radius in pixels (1 to 100; the toolkit's fill_thermal uses 10).
         #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100))]
         radius: u32,
+        /// Leave the first row and column unfilled, as the OpenCV release that filled PST900 did
+        /// (reproduces its *_filled.png files exactly; Telea only).
+        #[arg(long)]
+        legacy_edges: bool,
     },
     /// Dataset statistics (the PST900 paper's Table I) and ENet class weights.
     Stats {
@@ -251,6 +286,25 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             }
             Ok(Outcome::Gui { dataset: Some(path), frame, user: user.or(cli.user) })
         }
+        Some(Command::SynthRig { out, frames, width, height, slipped }) => {
+            if !(64..=4096).contains(&width) || !(48..=4096).contains(&height) {
+                bail!("synth-rig frames must be 64x48 to 4096x4096 pixels (got {width}x{height})");
+            }
+            if frames == 0 || frames > 10_000 {
+                bail!("--frames must be 1 to 10000 (got {frames})");
+            }
+            if out.exists() && std::fs::read_dir(&out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+                bail!("{} exists and is not an empty folder", out.display());
+            }
+            crate::align::scene::write_rig_dataset(&out, frames, (width, height), &slipped)
+                .with_context(|| format!("cannot write the registration demo to {}", out.display()))?;
+            eprintln!(
+                "wrote {frames} captures of {width}x{height} with calibration.json to {}; next: rgbt-label register-dataset {}",
+                out.display(),
+                out.display()
+            );
+            Ok(Outcome::Done)
+        }
         Some(Command::Synth { out, frames, width, height, seed }) => {
             if width < 16 || height < 16 {
                 bail!("frames must be at least 16x16 pixels (got {width}x{height})");
@@ -325,8 +379,14 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             run_eval(sources, &options, &names, per_frame, json).map(|_| Outcome::Done)
         }
         Some(Command::Register(args)) => run_register(&args).map(|_| Outcome::Done),
-        Some(Command::FillHoles { input, output, method, radius }) => {
-            run_fill_holes(&input, &output, method, radius).map(|_| Outcome::Done)
+        Some(Command::RegisterDataset(args)) => align::run_register_dataset(&args).map(|_| Outcome::Done),
+        Some(Command::AlignCheck(args)) => align::run_align_check(&args).map(|_| Outcome::Done),
+        Some(Command::AlignNudge(args)) => {
+            let user = args.user.clone().or(cli.user);
+            align::run_align_nudge(&args, user).map(|_| Outcome::Done)
+        }
+        Some(Command::FillHoles { input, output, method, radius, legacy_edges }) => {
+            run_fill_holes(&input, &output, method, radius, legacy_edges).map(|_| Outcome::Done)
         }
         Some(Command::Stats { path, json, format, min_area }) => {
             run_stats(&path, json, format.as_deref(), min_area).map(|_| Outcome::Done)
@@ -437,25 +497,47 @@ pub enum FillMethod {
     Ns,
 }
 
-fn run_fill_holes(input: &Path, output: &Path, method: FillMethod, radius: u32) -> Result<()> {
-    let (_, _, color) = crate::base::raster::read_png_header(input)?;
-    if color != image::ColorType::L8 {
-        bail!(
-            "{} is {}: fill-holes fills 8-bit grey thermal images (holes are 0)",
-            input.display(),
-            crate::base::raster::describe_color(color)
-        );
+fn run_fill_holes(input: &Path, output: &Path, method: FillMethod, radius: u32, legacy_edges: bool) -> Result<()> {
+    use crate::base::raster;
+    use crate::render::inpaint::{self, TeleaEdges};
+    let (_, _, color) = raster::read_png_header(input)?;
+    let edges = if legacy_edges { TeleaEdges::LegacyFirstRowAndColumn } else { TeleaEdges::FillAll };
+    if legacy_edges && matches!(method, FillMethod::Ns) {
+        bail!("--legacy-edges is a Telea rule: use it with --method telea");
     }
-    let img = crate::base::raster::read_gray8(input)?;
-    let holes = img.pixels().iter().filter(|&&v| v == 0).count();
-    let filled = match method {
-        FillMethod::Telea => crate::render::inpaint::inpaint_telea(&img, radius),
-        FillMethod::Ns => crate::render::inpaint::inpaint_ns(&img, radius),
+    let (holes, left) = match (color, method) {
+        (image::ColorType::L8, _) => {
+            let img = raster::read_gray8(input)?;
+            let filled = match method {
+                FillMethod::Telea => inpaint::inpaint_telea_with(&img, radius, edges),
+                FillMethod::Ns => inpaint::inpaint_ns(&img, radius),
+            };
+            raster::save_gray8(output, &filled).with_context(|| format!("cannot write {}", output.display()))?;
+            (raster_holes(img.pixels()), raster_holes(filled.pixels()))
+        }
+        (image::ColorType::L16, FillMethod::Telea) => {
+            let img = raster::read_gray16(input)?;
+            let filled = inpaint::inpaint_telea_with(&img, radius, edges);
+            raster::save_gray16(output, &filled).with_context(|| format!("cannot write {}", output.display()))?;
+            (raster_holes(img.pixels()), raster_holes(filled.pixels()))
+        }
+        (image::ColorType::L16, FillMethod::Ns) => bail!(
+            "{} is 16-bit grey: Navier-Stokes fills 8-bit thermal only (use --method telea for raw 16-bit)",
+            input.display()
+        ),
+        _ => bail!(
+            "{} is {}: fill-holes fills grey thermal images (8-bit, or 16-bit with telea; holes are 0)",
+            input.display(),
+            raster::describe_color(color)
+        ),
     };
-    crate::base::raster::save_gray8(output, &filled)?;
-    let left = filled.pixels().iter().filter(|&&v| v == 0).count();
     println!("filled {} of {holes} hole pixels of {} into {}", holes - left, input.display(), output.display());
     Ok(())
+}
+
+/// The number of hole pixels (value 0).
+fn raster_holes<T: Copy + Default + PartialEq>(pixels: &[T]) -> usize {
+    pixels.iter().filter(|&&v| v == T::default()).count()
 }
 
 /// Arguments of `register`.

@@ -192,6 +192,16 @@ impl FrameSession {
         self.index
     }
 
+    /// Replaces the images (not the labels) after their files changed on disk, e.g. thermal
+    /// re-registered with a corrected calibration. Sizes must match the frame's.
+    pub fn replace_images(&mut self, data: Arc<FrameData>) -> bool {
+        if (data.width, data.height) != (self.data.width, self.data.height) {
+            return false;
+        }
+        self.data = data;
+        true
+    }
+
     /// Decoded images (as on disk).
     pub fn data(&self) -> &Arc<FrameData> {
         &self.data

@@ -44,6 +44,9 @@ pub enum WorkbenchError {
     /// The training scribbles could not be saved (the labels, if changed, were).
     #[error("scribbles not saved: {0}")]
     Scribbles(String),
+    /// The frame's images could not be read again.
+    #[error("cannot reload the frame's images: {0}")]
+    Reload(String),
 }
 
 /// An open dataset with the frame being edited.
@@ -295,6 +298,20 @@ impl Workbench {
                 None
             }
         }
+    }
+
+    /// Re-reads the current frame's images from disk (its thermal was re-registered, say), keeping
+    /// its labels, edits and undo history; the stale decode is dropped from the cache.
+    pub fn reload_current_images(&mut self) -> Result<(), WorkbenchError> {
+        let Some(index) = self.current_index() else { return Ok(()) };
+        self.cache.invalidate(index);
+        let data = self.cache.get(&self.dataset, index).map_err(|e| WorkbenchError::Reload(e.to_string()))?;
+        if let Some(session) = self.current.as_mut()
+            && !session.replace_images(data)
+        {
+            return Err(WorkbenchError::Reload("the frame's images changed size on disk".into()));
+        }
+        Ok(())
     }
 
     /// A problem with the current frame's saved scribbles, if any (taken once).

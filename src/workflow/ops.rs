@@ -260,6 +260,25 @@ pub fn update(dataset: &Dataset, index: usize, change: impl FnOnce(&mut ReviewRe
     Ok(())
 }
 
+/// Records `user`'s registration correction for frame `index` (`None` clears it); refused unless
+/// `role` is the verifier's.
+pub fn record_alignment(
+    dataset: &Dataset,
+    index: usize,
+    user: &str,
+    role: Role,
+    nudge: Option<crate::align::Nudge>,
+) -> Result<(), ReviewError> {
+    let entry = dataset.frame(index).map_err(|_| ReviewError::NoSuchFrame(index.to_string()))?;
+    entry.check_review_dir().map_err(ReviewError::UnsafeReviewDir)?;
+    let mut review = load(entry)?;
+    review
+        .record_alignment(user, role, nudge)
+        .map_err(|source| ReviewError::Refused { frame: entry.name.clone(), source })?;
+    workflow::write_sidecar(&entry.sidecar_path(), &review)?;
+    Ok(())
+}
+
 /// Finds a frame by `name` or `split/name`.
 pub fn find_frame(dataset: &Dataset, spec: &str) -> Option<usize> {
     match spec.split_once('/') {

@@ -226,6 +226,9 @@ pub struct ReviewRecord {
     /// Review issues.
     #[serde(default)]
     pub issues: Vec<Issue>,
+    /// The registration correction a verifier chose for this frame (`register-dataset` applies it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alignment: Option<crate::align::Nudge>,
 }
 
 /// The state to show and queue by, taking label changes after verification into account.
@@ -248,6 +251,7 @@ impl ReviewRecord {
             state: if labelled { FrameState::Submitted } else { FrameState::Unlabeled },
             history: Vec::new(),
             issues: Vec::new(),
+            alignment: None,
         }
     }
 
@@ -318,7 +322,7 @@ impl ReviewRecord {
 
     /// Time of the last transition into the current state (for oldest-first queues).
     pub fn state_since(&self) -> Option<&str> {
-        self.history.iter().rev().find(|h| h.action != Action::Save).map(|h| h.time.as_str())
+        self.history.iter().rev().find(|h| !matches!(h.action, Action::Save | Action::Align)).map(|h| h.time.as_str())
     }
 
     /// Whether `user` in `role` may take `action` on the frame in (effective) state `effective`
@@ -419,6 +423,30 @@ impl ReviewRecord {
         issue.status = status;
         issue.resolved_by = (status == IssueStatus::Resolved).then(|| user.to_owned());
         true
+    }
+
+    /// Records `user`'s registration correction for this frame (`None` or the identity clears
+    /// it); only verifiers choose them. The label is untouched, so the state stays.
+    pub fn record_alignment(
+        &mut self,
+        user: &str,
+        role: Role,
+        nudge: Option<crate::align::Nudge>,
+    ) -> Result<(), TransitionError> {
+        next_state(self.state, Action::Align, role, 0)?;
+        let nudge = nudge.filter(|n| !n.is_identity());
+        let note = nudge.map_or_else(|| "cleared the registration correction".to_owned(), |n| n.describe());
+        self.alignment = nudge;
+        self.history.push(HistoryEntry {
+            user: user.to_owned(),
+            role,
+            time: utc_now(),
+            action: Action::Align,
+            state: self.state,
+            note,
+            label_hash: self.last_hash().map(str::to_owned),
+        });
+        Ok(())
     }
 
     /// Records a label save in the history. A save that changes the label of a frame waiting for

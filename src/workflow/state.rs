@@ -115,6 +115,8 @@ pub enum Action {
     Prelabel,
     /// The label file was saved (history only; no state change).
     Save,
+    /// A verifier chose a per-frame registration correction (history only; no state change).
+    Align,
 }
 
 impl Action {
@@ -133,6 +135,7 @@ impl Action {
             Action::Reopen => "reopen",
             Action::Prelabel => "prelabel",
             Action::Save => "save",
+            Action::Align => "align",
         }
     }
 
@@ -140,7 +143,7 @@ impl Action {
     pub fn role(self) -> Role {
         match self {
             Action::Start | Action::Submit | Action::Resubmit | Action::Prelabel | Action::Save => Role::Annotator,
-            Action::Verify | Action::Reject | Action::Reopen => Role::Verifier,
+            Action::Verify | Action::Reject | Action::Reopen | Action::Align => Role::Verifier,
         }
     }
 }
@@ -248,7 +251,7 @@ pub fn next_state(
         (Action::Reject, S::Submitted | S::Relabeled) => S::NeedsRelabel,
         (Action::Reopen, S::Verified) => S::NeedsRelabel,
         (Action::Prelabel, S::Unlabeled) => S::Prelabeled,
-        (Action::Save, s) => s,
+        (Action::Save | Action::Align, s) => s,
         _ => return Err(TransitionError::InvalidState { state, action }),
     };
     if matches!(action, Action::Reject | Action::Reopen) && open_issues == 0 {

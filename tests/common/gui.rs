@@ -105,9 +105,19 @@ pub fn clear_labels(h: &mut Harness<'_, WorkbenchApp>) {
 }
 
 pub fn harness_as(f: &Fixture, user: &str, role: rgbt_label::workflow::Role) -> Harness<'static, WorkbenchApp> {
+    harness_sized(f, user, role, Vec2::new(1500.0, 900.0))
+}
+
+/// A harness with a window of `size` (a tall one shows the whole right panel without scrolling).
+pub fn harness_sized(
+    f: &Fixture,
+    user: &str,
+    role: rgbt_label::workflow::Role,
+    size: Vec2,
+) -> Harness<'static, WorkbenchApp> {
     let mut app = WorkbenchApp::new(f.config.clone(), Some(f.root.clone()), None, Some(user.into()));
     app.set_role(role);
-    let mut h = Harness::builder().with_size(Vec2::new(1500.0, 900.0)).build_ui_state(
+    let mut h = Harness::builder().with_size(size).build_ui_state(
         |ui, app: &mut WorkbenchApp| {
             app.logic(&ui.ctx().clone());
             app.ui(ui);
