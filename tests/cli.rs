@@ -1441,6 +1441,9 @@ fn register_dataset_writes_every_frame_resumes_shards_and_applies_saved_correcti
     fails_naming(&failed, "train/frame1: ");
     fails_naming(&failed, "frame1.png is 40x32, but the calibration's thermal.size is 160x128");
     assert!(String::from_utf8_lossy(&failed.stderr).contains("2 frames registered"));
+    // A frame without depth is named with what it lacks.
+    fs::remove_file(root.join("train/depth/frame2.png")).unwrap();
+    fails_naming(&run(&["register-dataset", path, "--overwrite"]), "train/frame2: depth/ has no file for this frame");
     // No calibration: a clear error.
     fs::remove_file(root.join("calibration.json")).unwrap();
     fails_naming(&run(&["register-dataset", path]), "has no calibration.json: give the calibration with --calib");

@@ -175,7 +175,10 @@ pub fn register_one(dataset: &Dataset, index: usize, calib: &Calibration) -> Res
         .find(|j| j.index == index)
         .ok_or_else(|| RegisterError::Missing { what: format!("{label}: {THERMAL_NATIVE}/") })?;
     let options = DatasetRunOptions { overwrite: true, ..DatasetRunOptions::default() };
-    register_frame(calib, &RayTable::new(&calib.rgb), &job, &options)?;
+    register_frame(calib, &RayTable::new(&calib.rgb), &job, &options).map_err(|e| match e {
+        RegisterError::Missing { what } => RegisterError::Missing { what: format!("{label}: {what}") },
+        other => other,
+    })?;
     let written: Vec<String> =
         [&job.thermal, &job.thermal_raw].into_iter().flatten().map(|(_, out)| out.display().to_string()).collect();
     Ok(written.join(", "))
@@ -190,9 +193,9 @@ fn register_frame(
     options: &DatasetRunOptions,
 ) -> Result<(), RegisterError> {
     let name = |p: &Path| p.display().to_string();
-    let rgb = job.rgb.as_deref().ok_or_else(|| RegisterError::Missing { what: format!("{}: rgb/", job.label) })?;
-    let depth_path =
-        job.depth.as_deref().ok_or_else(|| RegisterError::Missing { what: format!("{}: depth/", job.label) })?;
+    // The caller puts the frame's name before the error.
+    let rgb = job.rgb.as_deref().ok_or_else(|| RegisterError::Missing { what: "rgb/".into() })?;
+    let depth_path = job.depth.as_deref().ok_or_else(|| RegisterError::Missing { what: "depth/".into() })?;
     let (rw, rh, _) = raster::read_png_header(rgb)?;
     check_size(&name(rgb), (rw, rh), "the calibration's rgb.size", calib.rgb.size)?;
     let depth = raster::read_gray16(depth_path)?;

@@ -217,7 +217,8 @@ pub fn alignment_score(rgb: &Rgb8, thermal: &Gray8) -> Result<AlignmentScore, Sc
     Ok(AlignmentScore {
         at_zero,
         best,
-        shift: (-(sx as f32 + fx) * f, -(sy as f32 + fy) * f),
+        // `+ 0.0` turns -0 into 0 for printing.
+        shift: (-(sx as f32 + fx) * f + 0.0, -(sy as f32 + fy) * f + 0.0),
         clear_peak: best - mean > CLEAR_PEAK,
     })
 }

@@ -342,10 +342,17 @@ impl WorkbenchApp {
         self.reload_review();
     }
 
-    /// The Alignment section of the right panel.
+    /// The Alignment section of the right panel, collapsible; open at first for verifiers, whose
+    /// check it is.
     pub(super) fn alignment_ui(&mut self, ui: &mut egui::Ui) {
         let Some(i) = self.workbench.as_ref().and_then(|w| w.current_index()) else { return };
-        ui.heading("Alignment");
+        egui::CollapsingHeader::new(egui::RichText::new("Alignment").heading())
+            .id_salt("alignment-section")
+            .default_open(self.settings.role == Role::Verifier)
+            .show(ui, |ui| self.alignment_body(ui, i));
+    }
+
+    fn alignment_body(&mut self, ui: &mut egui::Ui, i: usize) {
         let line = match (self.align.preview_score(i), self.align.scores.get(i).and_then(Option::as_ref)) {
             (Some(Ok(p)), Some(Ok(s))) => format!("{}\nwith the correction: {}", s.describe(), p.describe()),
             (_, Some(Ok(s))) => s.describe(),
@@ -420,6 +427,7 @@ impl WorkbenchApp {
                     egui::DragValue::new(&mut self.align.nudge.roll_deg)
                         .speed(0.02)
                         .range(-10.0..=10.0)
+                        .max_decimals(2)
                         .prefix("roll ")
                         .suffix(" deg"),
                 );

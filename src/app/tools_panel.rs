@@ -13,6 +13,8 @@ impl WorkbenchApp {
     pub(super) fn tools_ui(&mut self, ui: &mut egui::Ui) {
         self.review_panel_ui(ui);
         ui.separator();
+        self.alignment_ui(ui);
+        ui.separator();
         let mut fired = Vec::new();
         ui.heading("Tool");
         ui.horizontal_wrapped(|ui| {
@@ -72,8 +74,6 @@ impl WorkbenchApp {
         }
         ui.separator();
         self.learn_panel_ui(ui);
-        ui.separator();
-        self.alignment_ui(ui);
         ui.separator();
         ui.heading("Labels");
         ui.add(egui::Slider::new(&mut self.settings.label_opacity, 0.0..=1.0).text("opacity"));
