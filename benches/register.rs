@@ -6,7 +6,9 @@
 //! - `apply_u8`, `apply_u16`: the map applied to the 8-bit and the raw 16-bit thermal;
 //! - `telea_1280x720`: OpenCV-exact Telea hole filling (radius 10) of the real PST900 frame's
 //!   thermal (`../shared/realdata/pst900/test140_thermal8_holes.png`; where that is absent, the
-//!   scene's registered thermal with its holes).
+//!   scene's registered thermal with its holes);
+//! - `alignment_score`, `edge_masks`: the alignment check's score of one registered frame and the
+//!   check pane's two edge masks.
 //!
 //! Baseline: benches/register_opencv.py does the same steps with OpenCV and numpy in the same
 //! session, on the files this bench writes to target/bench-register/.
@@ -15,7 +17,7 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rgbt_label::align::{RayTable, RegisterOptions, RegistrationMap, scene};
+use rgbt_label::align::{RayTable, RegisterOptions, RegistrationMap, scene, score};
 use rgbt_label::base::raster;
 use rgbt_label::render::inpaint;
 
@@ -51,6 +53,14 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("inpaint");
     g.sample_size(20);
     g.bench_function("telea_1280x720", |b| b.iter(|| black_box(inpaint::inpaint_telea(&holes, 10))));
+    g.finish();
+    let registered = map.apply_u8(&s.thermal8, "thermal").unwrap();
+    let mut g = c.benchmark_group("alignment_1280x720");
+    g.sample_size(20);
+    g.bench_function("alignment_score", |b| b.iter(|| black_box(score::alignment_score(&s.rgb, &registered).unwrap())));
+    g.bench_function("edge_masks", |b| {
+        b.iter(|| black_box((score::edge_mask_rgb(&s.rgb), score::edge_mask_gray(&registered))))
+    });
     g.finish();
 }
 

@@ -13,7 +13,7 @@ use crate::dataset::Dataset;
 
 /// The widest shift searched, in RGB pixels, each way.
 pub const MAX_SHIFT_PX: u32 = 20;
-/// Images are compared about this wide (box-averaged down), which keeps a frame near 10 ms.
+/// Images are compared about this wide (box-averaged down): about 25 ms a 1280x720 frame.
 const WORK_WIDTH: u32 = 320;
 /// A peak must beat the search window's mean correlation by this much to count as a finding.
 const CLEAR_PEAK: f32 = 0.05;
@@ -232,13 +232,16 @@ fn at_opt(grid: &[Option<f32>], side: usize, reach: isize, sx: isize, sy: isize)
 }
 
 /// The share of valid pixels an edge mask marks (its strongest gradients).
-const EDGE_SHARE: f32 = 0.08;
-/// Gradients weaker than this (Sobel magnitude on 0..255 values) are never edges, so a flat image
-/// shows none.
-const MIN_EDGE: f32 = 48.0;
+const EDGE_SHARE: f32 = 0.05;
+/// Gradients weaker than this (Sobel magnitude on 0..255 values, after the blur) are never edges,
+/// so a flat image shows none.
+const MIN_EDGE: f32 = 24.0;
+/// Radius of the box blur before the edges are found, pixels.
+const EDGE_BLUR: usize = 2;
 
-/// Full-resolution edges of an 8-bit image for display: 255 where the Sobel gradient is among the
-/// strongest [`EDGE_SHARE`] of pixels (and at least [`MIN_EDGE`]), else 0; holes (0) and their
+/// Full-resolution edges of an 8-bit image for display: 255 where the Sobel gradient of the
+/// slightly blurred image is among the strongest [`EDGE_SHARE`] of pixels (and at least
+/// [`MIN_EDGE`]), else 0; holes (0) and their
 /// neighbours are never edges, so hole borders do not pose as object outlines.
 pub fn edge_mask_gray(img: &Gray8) -> Gray8 {
     let px = img.pixels();
@@ -254,8 +257,39 @@ pub fn edge_mask_rgb(img: &Rgb8) -> Gray8 {
     })
 }
 
+/// A separable box blur of radius [`EDGE_BLUR`] over the valid pixels (holes stay holes and do not
+/// bleed in), so sensor noise, strong in LWIR, does not pose as edges.
+fn blur_valid(values: &[Option<f32>], w: usize, h: usize) -> Vec<Option<f32>> {
+    let r = EDGE_BLUR;
+    let pass = |src: &[Option<f32>], along_rows: bool| -> Vec<Option<f32>> {
+        (0..w * h)
+            .into_par_iter()
+            .map(|i| {
+                src[i]?;
+                let (x, y) = (i % w, i / w);
+                let (mut sum, mut n) = (0f32, 0u32);
+                let (lo, hi) = if along_rows {
+                    (x.saturating_sub(r), (x + r).min(w - 1))
+                } else {
+                    (y.saturating_sub(r), (y + r).min(h - 1))
+                };
+                for k in lo..=hi {
+                    let j = if along_rows { y * w + k } else { k * w + x };
+                    if let Some(v) = src[j] {
+                        sum += v;
+                        n += 1;
+                    }
+                }
+                Some(sum / n as f32)
+            })
+            .collect()
+    };
+    pass(&pass(values, true), false)
+}
+
 fn edge_mask(w: usize, h: usize, value: &(dyn Fn(usize) -> Option<f32> + Sync)) -> Gray8 {
-    let values: Vec<Option<f32>> = (0..w * h).map(value).collect();
+    let raw: Vec<Option<f32>> = (0..w * h).map(value).collect();
+    let values = blur_valid(&raw, w, h);
     let magnitude: Vec<Option<f32>> = (0..w * h)
         .into_par_iter()
         .map(|i| {

@@ -25,17 +25,26 @@ const RGB_EDGE: Color32 = Color32::from_rgb(40, 230, 255);
 const HOLE_TINT: [u8; 4] = [255, 140, 0, 110];
 
 type ScoreResult = Result<AlignmentScore, String>;
+/// What the check pane shows: a frame, and the correction its preview was registered with.
+type ShownKey = (usize, Option<Nudge>);
 /// A preview: the thermal registered with the nudged calibration, and its score.
 type PreviewResult = Result<(Gray8, ScoreResult), String>;
 
 /// Textures of the Alignment check pane for one frame and thermal image.
 struct AlignTextures {
-    key: (usize, Option<Nudge>),
+    key: ShownKey,
     thermal_edges: TextureHandle,
     rgb_edges: TextureHandle,
     holes: TextureHandle,
     /// The preview thermal through the current palette (the layers' thermal otherwise).
     preview: Option<TextureHandle>,
+}
+
+/// The check pane's overlays as masks (255 / 1 = drawn), made by a background job.
+struct EdgeMasks {
+    thermal: Option<Gray8>,
+    rgb: Option<Gray8>,
+    holes: Option<Gray8>,
 }
 
 /// Alignment state of the app.
@@ -53,6 +62,7 @@ pub struct AlignState {
     pub swipe: Option<f32>,
     dragging_divider: bool,
     textures: Option<AlignTextures>,
+    masks_job: Option<(ShownKey, Job<EdgeMasks>)>,
     /// The correction being edited, for `nudge_frame`.
     pub nudge: Nudge,
     nudge_frame: Option<usize>,
@@ -191,6 +201,7 @@ impl WorkbenchApp {
             self.align.preview = None;
             self.align.preview_job = None;
             self.align.textures = None;
+            self.align.masks_job = None;
         }
         if let Some(job) = &mut self.align.all_job
             && let Some(scores) = job.poll()
@@ -527,7 +538,9 @@ impl WorkbenchApp {
         true
     }
 
-    /// Builds the Alignment check pane's textures for the shown frame and thermal when needed.
+    /// Builds the Alignment check pane's textures for the shown frame and thermal when needed: the
+    /// edge masks (tens of milliseconds at 1280x720) are found by a background job, the textures
+    /// made from them here; until then the pane shows its image without the overlays.
     pub(super) fn refresh_align_textures(&mut self, ctx: &egui::Context) {
         if !self.settings.visible_panes().contains(&PaneContent::AlignmentCheck) {
             return;
@@ -539,9 +552,38 @@ impl WorkbenchApp {
         if self.align.textures.as_ref().is_some_and(|t| t.key == key) {
             return;
         }
+        let finished = match &mut self.align.masks_job {
+            Some((k, job)) if *k == key => job.poll(),
+            _ => {
+                let data = session.data().clone();
+                let preview_thermal = preview.map(|p| p.2.clone());
+                let job = Job::spawn("align-edges", self.waker(), move |_, _| {
+                    let thermal = preview_thermal.as_ref().or(data.thermal.as_ref());
+                    let holes = thermal.map(|t| {
+                        Gray8::from_pixels(
+                            t.width(),
+                            t.height(),
+                            t.pixels().iter().map(|&v| u8::from(v == 0)).collect(),
+                        )
+                        .unwrap_or_else(|| Gray8::filled(t.width(), t.height(), 0))
+                    });
+                    EdgeMasks {
+                        thermal: thermal.map(score::edge_mask_gray),
+                        rgb: data.rgb.as_ref().map(score::edge_mask_rgb),
+                        holes,
+                    }
+                });
+                match job {
+                    Ok(job) => self.align.masks_job = Some((key, job)),
+                    Err(e) => self.error = Some(e.to_string()),
+                }
+                None
+            }
+        };
+        let Some(masks) = finished else { return };
+        self.align.masks_job = None;
         let data = session.data();
         let (w, h) = (data.width as usize, data.height as usize);
-        let thermal = preview.map(|p| &p.2).or(data.thermal.as_ref());
         let mask_image = |mask: Option<&Gray8>, color: Color32| {
             let pixels = match mask {
                 Some(m) => m.pixels().iter().map(|&v| if v != 0 { color } else { Color32::TRANSPARENT }).collect(),
@@ -549,14 +591,8 @@ impl WorkbenchApp {
             };
             ColorImage { size: [w, h], source_size: Vec2::new(w as f32, h as f32), pixels }
         };
-        let thermal_edges = thermal.map(score::edge_mask_gray);
-        let rgb_edges = data.rgb.as_ref().map(score::edge_mask_rgb);
         let [r, g, b, a] = HOLE_TINT;
         let hole_color = Color32::from_rgba_unmultiplied(r, g, b, a);
-        let holes: Option<Gray8> = thermal.map(|t| {
-            Gray8::from_pixels(t.width(), t.height(), t.pixels().iter().map(|&v| u8::from(v == 0)).collect())
-                .unwrap_or_else(|| Gray8::filled(t.width(), t.height(), 0))
-        });
         let preview_texture = preview.map(|p| {
             let mut rgba = vec![0u8; w * h * 4];
             let style = crate::render::thermal::ThermalStyle { palette: self.settings.palette, ..Default::default() };
@@ -567,11 +603,11 @@ impl WorkbenchApp {
             key,
             thermal_edges: ctx.load_texture(
                 "align-thermal-edges",
-                mask_image(thermal_edges.as_ref(), THERMAL_EDGE),
+                mask_image(masks.thermal.as_ref(), THERMAL_EDGE),
                 TEXTURE_OPTIONS,
             ),
-            rgb_edges: ctx.load_texture("align-rgb-edges", mask_image(rgb_edges.as_ref(), RGB_EDGE), TEXTURE_OPTIONS),
-            holes: ctx.load_texture("align-holes", mask_image(holes.as_ref(), hole_color), TEXTURE_OPTIONS),
+            rgb_edges: ctx.load_texture("align-rgb-edges", mask_image(masks.rgb.as_ref(), RGB_EDGE), TEXTURE_OPTIONS),
+            holes: ctx.load_texture("align-holes", mask_image(masks.holes.as_ref(), hole_color), TEXTURE_OPTIONS),
             preview: preview_texture,
         });
     }
