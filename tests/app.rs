@@ -377,6 +377,7 @@ fn a_frame_locked_by_someone_else_is_read_only() {
         host: "other-host".into(),
         pid: 1,
         expires_unix: u64::MAX / 2,
+        started: 0,
     };
     let path = d.frames()[0].lease_path();
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();

@@ -242,9 +242,9 @@ fn a_lease_left_by_a_dead_process_here_frees_the_frame_and_a_live_one_shows_loca
         std::fs::write(&path, serde_json::to_string(lease).unwrap()).unwrap();
     };
     // Frame 0: bob's session on this machine was killed 1 minute into its lease.
-    write(0, &Lease { user: "bob".into(), host: host_name(), pid: dead_pid(), expires_unix: now + 540 });
+    write(0, &Lease { user: "bob".into(), host: host_name(), pid: dead_pid(), expires_unix: now + 540, started: 0 });
     // Frame 1: bob is working on it from another machine for 5 more minutes.
-    write(1, &Lease { user: "bob".into(), host: "other-host".into(), pid: 1, expires_unix: now + 300 });
+    write(1, &Lease { user: "bob".into(), host: "other-host".into(), pid: 1, expires_unix: now + 300, started: 0 });
     let mut h = harness_as(&f, "ann", Role::Annotator);
     assert!(h.state().can_edit(), "a dead process's lease on this host is stale at once: {:?}", h.state().lock_state());
     h.state_mut().navigate(1);

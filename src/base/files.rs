@@ -56,6 +56,24 @@ pub fn read_bounded_text(path: &Path, limit: u64) -> io::Result<String> {
     String::from_utf8(read_bounded(path, limit)?).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
 }
 
+/// When process `pid` started, in clock ticks after boot (`/proc/<pid>/stat` field 22), if it runs.
+/// With the pid, it names a process for good: pids and thread ids are reused, start times are not.
+pub fn process_start_time(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces: fields 3.. follow the last ')'.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(19)?.parse().ok()
+}
+
+/// Whether the process `pid` that started at `started` (see [`process_start_time`]; 0 = not
+/// recorded) still runs: a dead process whose pid went to another process or thread is dead.
+pub fn process_alive_since(pid: u32, started: u64) -> bool {
+    if started == 0 || !Path::new("/proc/self/stat").exists() {
+        return process_alive(pid);
+    }
+    pid == std::process::id() || process_start_time(pid) == Some(started)
+}
+
 /// Whether process `pid` runs on this machine (Linux `/proc`; without it, assume it does). Temp
 /// files, staging folders and leases carry their writer's pid; one whose writer is gone is stale.
 pub fn process_alive(pid: u32) -> bool {

@@ -26,6 +26,10 @@ pub struct Lease {
     pub pid: u32,
     /// Expiry, seconds since the Unix epoch.
     pub expires_unix: u64,
+    /// When that process started (clock ticks after boot; 0 = not recorded, as in older files),
+    /// so that a pid reused by another process does not keep a dead holder's lease alive.
+    #[serde(default)]
+    pub started: u64,
 }
 
 impl Lease {
@@ -36,6 +40,7 @@ impl Lease {
             host: host_name(),
             pid: std::process::id(),
             expires_unix: now_unix() + LEASE_DURATION.as_secs(),
+            started: crate::base::files::process_start_time(std::process::id()).unwrap_or(0),
         }
     }
 
@@ -48,12 +53,14 @@ impl Lease {
     /// foreign), or its process ran on this host and is gone (killed mid-action, say).
     pub fn is_stale(&self) -> bool {
         *self == Lease::garbled()
-            || (self.host == host_name() && self.pid != 0 && !crate::base::files::process_alive(self.pid))
+            || (self.host == host_name()
+                && self.pid != 0
+                && !crate::base::files::process_alive_since(self.pid, self.started))
     }
 
     /// What a file that is not a lease reads as: the lease of nobody, long expired.
     fn garbled() -> Self {
-        Lease { user: "?".into(), host: "?".into(), pid: 0, expires_unix: 0 }
+        Lease { user: "?".into(), host: "?".into(), pid: 0, expires_unix: 0, started: 0 }
     }
 
     /// True when `user` on this machine holds it (any of their processes: a CLI `start` followed
@@ -216,16 +223,17 @@ pub fn take_over(path: &Path, user: &str) -> Result<Acquire, LeaseError> {
         _ => {}
     }
     let guard = path.with_extension("lock.takeover");
-    if fs::metadata(&guard).and_then(|m| m.modified()).is_ok_and(|t| t.elapsed().is_ok_and(|age| age > STALE_GUARD)) {
+    // The guard holds its taker's lease (written whole, like a lease), so a guard left by a process
+    // killed while taking over is seen to be stale at once rather than blocking for STALE_GUARD.
+    let taker = Lease::mine(user);
+    let mut won = create(&guard, &taker)?;
+    if !won && guard_is_stale(&guard) {
         let _ = fs::remove_file(&guard);
+        won = create(&guard, &taker)?;
     }
-    match OpenOptions::new().write(true).create_new(true).open(&guard) {
-        Ok(_) => {}
+    if !won {
         // Someone else is taking over right now: theirs is (or will be) the live lease.
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-            return Ok(Acquire::Held(read(path)?.unwrap_or_else(Lease::garbled)));
-        }
-        Err(e) => return Err(io(e)),
+        return Ok(Acquire::Held(read(path)?.unwrap_or_else(Lease::garbled)));
     }
     let result = (|| {
         // Under the guard: nobody else replaces the lease, but a plain acquire may have won it.
@@ -242,6 +250,14 @@ pub fn take_over(path: &Path, user: &str) -> Result<Acquire, LeaseError> {
     })();
     let _ = fs::remove_file(&guard);
     result
+}
+
+/// Whether a take-over guard belongs to nobody: older than [`STALE_GUARD`], or written by a process
+/// on this host that is gone. (A guard of the old, empty kind only ages out.)
+fn guard_is_stale(guard: &Path) -> bool {
+    let old =
+        fs::metadata(guard).and_then(|m| m.modified()).is_ok_and(|t| t.elapsed().is_ok_and(|age| age > STALE_GUARD));
+    old || matches!(read(guard), Ok(Some(l)) if l != Lease::garbled() && l.is_stale())
 }
 
 /// Extends this process's lease (rewrites it atomically).
@@ -290,20 +306,22 @@ mod tests {
         assert_eq!(acquire(&p, "ann").unwrap(), Acquire::Acquired);
         assert_eq!(acquire(&p, "ann").unwrap(), Acquire::Acquired, "renewal by the holder");
         // Someone else's live lease.
-        let other = Lease { user: "bob".into(), host: "elsewhere".into(), pid: 1, expires_unix: now_unix() + 60 };
+        let other =
+            Lease { user: "bob".into(), host: "elsewhere".into(), pid: 1, expires_unix: now_unix() + 60, started: 0 };
         fs::write(&p, serde_json::to_string(&other).unwrap()).unwrap();
         assert_eq!(acquire(&p, "ann").unwrap(), Acquire::Held(other.clone()));
         assert_eq!(take_over(&p, "ann").unwrap(), Acquire::Held(other));
         release(&p, "ann").unwrap();
         assert!(p.exists(), "release leaves other people's leases alone");
-        let expired = Lease { user: "bob".into(), host: "elsewhere".into(), pid: 1, expires_unix: now_unix() - 1 };
+        let expired =
+            Lease { user: "bob".into(), host: "elsewhere".into(), pid: 1, expires_unix: now_unix() - 1, started: 0 };
         fs::write(&p, serde_json::to_string(&expired).unwrap()).unwrap();
         assert_eq!(acquire(&p, "ann").unwrap(), Acquire::Expired(expired));
         assert_eq!(take_over(&p, "ann").unwrap(), Acquire::Acquired);
         assert!(holder(&p).unwrap().unwrap().is_held_by("ann"));
         release(&p, "ann").unwrap();
         assert!(!p.exists());
-        let absurd = Lease { user: "x".into(), host: "y".into(), pid: 0, expires_unix: u64::MAX };
+        let absurd = Lease { user: "x".into(), host: "y".into(), pid: 0, expires_unix: u64::MAX, started: 0 };
         assert_eq!(absurd.expires_text(), "the far future (invalid expiry)");
     }
 
@@ -318,7 +336,13 @@ mod tests {
             release(&p, "ann").unwrap();
         }
         // A live lease of bob's killed process on this host (pid beyond any real one).
-        let dead = Lease { user: "bob".into(), host: host_name(), pid: u32::MAX - 1, expires_unix: now_unix() + 600 };
+        let dead = Lease {
+            user: "bob".into(),
+            host: host_name(),
+            pid: u32::MAX - 1,
+            expires_unix: now_unix() + 600,
+            started: 0,
+        };
         assert!(dead.is_stale());
         fs::write(&p, serde_json::to_string(&dead).unwrap()).unwrap();
         assert_eq!(acquire(&p, "ann").unwrap(), Acquire::Acquired);
@@ -327,12 +351,49 @@ mod tests {
     }
 
     #[test]
+    fn a_take_over_guard_left_by_a_killed_process_does_not_block_the_next_user() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.lock");
+        let dead = |user: &str| Lease {
+            user: user.into(),
+            host: host_name(),
+            pid: u32::MAX - 1,
+            expires_unix: now_unix() + 600,
+            started: 0,
+        };
+        // ann's process was killed holding the lease, another one while taking it over.
+        fs::write(&path, serde_json::to_string(&dead("ann")).unwrap()).unwrap();
+        fs::write(path.with_extension("lock.takeover"), serde_json::to_string(&dead("bob")).unwrap()).unwrap();
+        assert_eq!(acquire(&path, "ver").unwrap(), Acquire::Acquired);
+        assert_eq!(read(&path).unwrap().unwrap().user, "ver");
+        assert!(!path.with_extension("lock.takeover").exists(), "the guard is gone after the take-over");
+        // A live taker's guard still makes others wait.
+        fs::write(&path, serde_json::to_string(&dead("ann")).unwrap()).unwrap();
+        fs::write(path.with_extension("lock.takeover"), serde_json::to_string(&Lease::mine("vic")).unwrap()).unwrap();
+        assert!(matches!(acquire(&path, "ver").unwrap(), Acquire::Held(_)));
+    }
+
+    #[test]
+    fn a_pid_taken_over_by_another_process_does_not_keep_a_dead_holders_lease() {
+        // pid 1 runs, but not the process that started at this (impossible) time: stale.
+        let Some(init_started) = crate::base::files::process_start_time(1) else { return };
+        let mut lease =
+            Lease { user: "bob".into(), host: host_name(), pid: 1, expires_unix: now_unix() + 600, started: 1 };
+        assert!(init_started != 1 && lease.is_stale());
+        lease.started = init_started;
+        assert!(!lease.is_stale(), "the same process, still running");
+        lease.started = 0;
+        assert!(!lease.is_stale(), "no start time recorded: the pid alone decides, as before");
+        let mine = Lease::mine("ann");
+        assert!(mine.started > 0 && !mine.is_stale());
+    }
+    #[test]
     fn of_many_processes_taking_over_one_expired_lease_exactly_one_wins() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("review/f.lock");
         fs::create_dir_all(p.parent().unwrap()).unwrap();
         for round in 0..20 {
-            let expired = Lease { user: "old".into(), host: "elsewhere".into(), pid: 1, expires_unix: 1 };
+            let expired = Lease { user: "old".into(), host: "elsewhere".into(), pid: 1, expires_unix: 1, started: 0 };
             fs::write(&p, serde_json::to_string(&expired).unwrap()).unwrap();
             // Threads stand in for processes: each with its own user name.
             let winners: usize = std::thread::scope(|scope| {
