@@ -485,6 +485,10 @@ fn an_annotator_sees_the_correction_but_cannot_save_it() {
     let mut h = harness_sized(&f, "ann", Role::Annotator, egui::Vec2::new(1500.0, 2000.0));
     h.state_mut().navigate(1);
     h.run_steps(3);
+    // The section starts folded for annotators (their panel is for painting); they can open it.
+    assert!(h.query_by_label("Save correction").is_none());
+    h.get_by_label("Alignment").click();
+    h.run_steps(3);
     h.state_mut().alignment_mut().nudge.dx = 3.0;
     h.run_steps(2);
     assert!(h.get_by_label("Save correction").accesskit_node().is_disabled());
