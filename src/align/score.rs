@@ -38,13 +38,16 @@ impl AlignmentScore {
         if self.clear_peak { self.shift.0.hypot(self.shift.1) } else { 0.0 }
     }
 
+    /// The shift to whole pixels, without a "-0".
+    pub fn shift_rounded(&self) -> (i32, i32) {
+        (self.shift.0.round() as i32, self.shift.1.round() as i32)
+    }
+
     /// "edges 0.42, best at (-6, -12) px"-style text.
     pub fn describe(&self) -> String {
         if self.clear_peak {
-            format!(
-                "edges {:.2} as registered, {:.2} at ({:+.0}, {:+.0}) px",
-                self.at_zero, self.best, self.shift.0, self.shift.1
-            )
+            let (x, y) = self.shift_rounded();
+            format!("edges {:.2} as registered, {:.2} at ({x:+}, {y:+}) px", self.at_zero, self.best)
         } else {
             format!("edges {:.2}; no clear peak (too few edges to judge)", self.at_zero)
         }
@@ -217,8 +220,7 @@ pub fn alignment_score(rgb: &Rgb8, thermal: &Gray8) -> Result<AlignmentScore, Sc
     Ok(AlignmentScore {
         at_zero,
         best,
-        // `+ 0.0` turns -0 into 0 for printing.
-        shift: (-(sx as f32 + fx) * f + 0.0, -(sy as f32 + fy) * f + 0.0),
+        shift: (-(sx as f32 + fx) * f, -(sy as f32 + fy) * f),
         clear_peak: best - mean > CLEAR_PEAK,
     })
 }

@@ -191,7 +191,7 @@ pub(super) fn run_align_check(args: &AlignCheckArgs) -> Result<()> {
                 "{name:<28} {:>9.3} {:>9.3} {:>16}  {}",
                 s.at_zero,
                 s.best,
-                format!("({:+.0}, {:+.0})", s.shift.0, s.shift.1),
+                format!("({:+}, {:+})", s.shift_rounded().0, s.shift_rounded().1),
                 if s.clear_peak { "" } else { "no clear peak" }
             ),
             Err(e) => println!("{name:<28} {:>9} {:>9} {:>16}  {e}", "-", "-", "-"),
