@@ -1362,7 +1362,7 @@ fn native_dataset(dir: &Path, frames: usize) -> rgbt_label::align::scene::Scene 
 
 #[test]
 fn register_dataset_writes_every_frame_resumes_shards_and_applies_saved_corrections() {
-    use rgbt_label::align::{RayTable, RegisterOptions, RegistrationMap};
+    use rgbt_label::align::{RegisterOptions, RegistrationMap};
     use rgbt_label::base::raster;
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("ds");
@@ -1372,14 +1372,8 @@ fn register_dataset_writes_every_frame_resumes_shards_and_applies_saved_correcti
     let err = ok(&run(&["register-dataset", path]));
     assert!(err.contains("3 frames registered (0 with a saved correction), 0 already done, 0 failed"), "{err}");
     // What the core computes for the same inputs, 8-bit and raw.
-    let map = RegistrationMap::build(
-        &scene.calib,
-        &RayTable::new(&scene.calib.rgb),
-        &scene.depth,
-        "depth",
-        &RegisterOptions::default(),
-    )
-    .unwrap();
+    let map =
+        RegistrationMap::for_calibration(&scene.calib, &scene.depth, "depth", &RegisterOptions::default()).unwrap();
     let want8 = map.apply_u8(&scene.thermal8, "t").unwrap();
     let want16 = map.apply_u16(&scene.thermal16, "t").unwrap();
     for n in 0..3 {
@@ -1456,12 +1450,10 @@ fn register_dataset_writes_every_frame_resumes_shards_and_applies_saved_correcti
 /// `RGBT_LABEL_WRITE_DOC_PICTURES=1` rewrites it.
 #[test]
 fn the_user_guide_registration_picture_is_current() {
-    use rgbt_label::align::{RayTable, RegisterOptions, RegistrationMap, scene};
+    use rgbt_label::align::{RegisterOptions, RegistrationMap, scene};
     use rgbt_label::base::raster::{self, Plane};
     let s = scene::render((640, 360));
-    let map =
-        RegistrationMap::build(&s.calib, &RayTable::new(&s.calib.rgb), &s.depth, "depth", &RegisterOptions::default())
-            .unwrap();
+    let map = RegistrationMap::for_calibration(&s.calib, &s.depth, "depth", &RegisterOptions::default()).unwrap();
     let registered = map.apply_u8(&s.thermal8, "thermal").unwrap();
     let (w, h, gap) = (640usize, 360usize, 8usize);
     let (cw, ch) = (2 * w + gap, 2 * h + gap);

@@ -87,27 +87,29 @@ pub fn native_files(dataset: &Dataset, entry: &FrameEntry) -> (Option<PathBuf>, 
     (find(THERMAL_NATIVE), find(THERMAL_RAW_NATIVE))
 }
 
-/// The jobs of every frame with native thermal, in dataset order.
-pub fn frame_jobs(dataset: &Dataset) -> (Vec<FrameJob>, usize) {
-    let mut jobs = Vec::new();
-    let mut without = 0;
-    for (index, entry) in dataset.frames().iter().enumerate() {
-        let (thermal, raw) = native_files(dataset, entry);
-        if thermal.is_none() && raw.is_none() {
-            without += 1;
-            continue;
-        }
-        let split = dataset.root().join(&entry.split);
-        let out = |folder: &str| split.join(folder).join(format!("{}.png", entry.name));
-        jobs.push(FrameJob {
-            label: format!("{}/{}", entry.split, entry.name),
-            index,
-            rgb: entry.rgb.clone(),
-            depth: entry.depth.clone(),
-            thermal: thermal.map(|t| (t, out("thermal"))),
-            thermal_raw: raw.map(|t| (t, out("thermal_raw"))),
-        });
+/// The job of frame `index`, `None` when it has no native thermal (or there is no such frame).
+pub fn frame_job(dataset: &Dataset, index: usize) -> Option<FrameJob> {
+    let entry = dataset.frames().get(index)?;
+    let (thermal, raw) = native_files(dataset, entry);
+    if thermal.is_none() && raw.is_none() {
+        return None;
     }
+    let split = dataset.root().join(&entry.split);
+    let out = |folder: &str| split.join(folder).join(format!("{}.png", entry.name));
+    Some(FrameJob {
+        label: format!("{}/{}", entry.split, entry.name),
+        index,
+        rgb: entry.rgb.clone(),
+        depth: entry.depth.clone(),
+        thermal: thermal.map(|t| (t, out("thermal"))),
+        thermal_raw: raw.map(|t| (t, out("thermal_raw"))),
+    })
+}
+
+/// The jobs of every frame with native thermal, in dataset order, and how many frames have none.
+pub fn frame_jobs(dataset: &Dataset) -> (Vec<FrameJob>, usize) {
+    let jobs: Vec<FrameJob> = (0..dataset.frames().len()).filter_map(|i| frame_job(dataset, i)).collect();
+    let without = dataset.frames().len() - jobs.len();
     (jobs, without)
 }
 
@@ -168,11 +170,8 @@ pub fn register_dataset(
 /// registered thermal: the GUI's and `align-nudge --apply`'s "apply this correction". Returns the
 /// files written, for messages.
 pub fn register_one(dataset: &Dataset, index: usize, calib: &Calibration) -> Result<String, RegisterError> {
-    let (jobs, _) = frame_jobs(dataset);
     let label = dataset.frames().get(index).map_or_else(String::new, |f| format!("{}/{}", f.split, f.name));
-    let job = jobs
-        .into_iter()
-        .find(|j| j.index == index)
+    let job = frame_job(dataset, index)
         .ok_or_else(|| RegisterError::Missing { what: format!("{label}: {THERMAL_NATIVE}/") })?;
     let options = DatasetRunOptions { overwrite: true, ..DatasetRunOptions::default() };
     register_frame(calib, &RayTable::new(&calib.rgb), &job, &options).map_err(|e| match e {

@@ -198,6 +198,17 @@ pub(crate) fn check_size(
 }
 
 impl RegistrationMap {
+    /// [`RegistrationMap::build`] with the RGB camera's ray table made here: for a one-off
+    /// calibration (a verifier's corrected one, a test); runs that reuse a calibration keep theirs.
+    pub fn for_calibration(
+        calib: &Calibration,
+        depth: &Gray16,
+        depth_name: &str,
+        options: &RegisterOptions,
+    ) -> Result<Self, RegisterError> {
+        Self::build(calib, &RayTable::new(&calib.rgb), depth, depth_name, options)
+    }
+
     /// The map of a frame from its depth (aligned to RGB, in `calib.depth_scale` units, 0 = none).
     /// `rays` must be the RGB camera's; `depth_name` names the depth image in errors.
     pub fn build(

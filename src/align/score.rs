@@ -363,9 +363,8 @@ pub fn score_frame(dataset: &Dataset, index: usize) -> Result<AlignmentScore, St
 
 /// Frame indices ordered worst-aligned first: the largest clear misalignment, then the weakest
 /// edge agreement as registered; frames without a score go last in dataset order.
-pub fn worst_first(scores: &[(usize, Result<AlignmentScore, String>)]) -> Vec<usize> {
-    let mut order: Vec<(usize, Option<AlignmentScore>)> =
-        scores.iter().map(|(i, s)| (*i, s.as_ref().ok().copied())).collect();
+pub fn worst_first(scores: impl IntoIterator<Item = (usize, Option<AlignmentScore>)>) -> Vec<usize> {
+    let mut order: Vec<(usize, Option<AlignmentScore>)> = scores.into_iter().collect();
     order.sort_by(|(ia, a), (ib, b)| match (a, b) {
         (Some(a), Some(b)) => {
             b.misalignment_px().total_cmp(&a.misalignment_px()).then(a.at_zero.total_cmp(&b.at_zero)).then(ia.cmp(ib))

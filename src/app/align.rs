@@ -12,7 +12,7 @@ use super::WorkbenchApp;
 use super::frame_list::Chip;
 use super::settings::PaneContent;
 use crate::align::score::{self, AlignmentScore};
-use crate::align::{Calibration, Nudge, RayTable, RegisterOptions, RegistrationMap, batch};
+use crate::align::{Calibration, Nudge, RegisterOptions, RegistrationMap, batch};
 use crate::base::jobs::Job;
 use crate::base::raster::{self, Gray8};
 use crate::workflow::{Role, ops};
@@ -292,14 +292,8 @@ impl WorkbenchApp {
         let job = Job::spawn("align-preview", self.waker(), move |cancel, _| -> PreviewResult {
             let depth = data.depth.as_ref().ok_or("no depth")?;
             let nudged = nudge.apply(&calib);
-            let map = RegistrationMap::build(
-                &nudged,
-                &RayTable::new(&nudged.rgb),
-                depth,
-                "depth",
-                &RegisterOptions::default(),
-            )
-            .map_err(|e| e.to_string())?;
+            let map = RegistrationMap::for_calibration(&nudged, depth, "depth", &RegisterOptions::default())
+                .map_err(|e| e.to_string())?;
             if cancel.is_cancelled() {
                 return Err("cancelled".into());
             }
@@ -498,11 +492,10 @@ impl WorkbenchApp {
         if !self.align.worst_first {
             return;
         }
-        let scored: Vec<(usize, ScoreResult)> = frames
-            .iter()
-            .map(|&i| (i, self.align.scores.get(i).cloned().flatten().unwrap_or_else(|| Err(String::new()))))
-            .collect();
-        *frames = score::worst_first(&scored);
+        let scores = &self.align.scores;
+        let known = |i: usize| scores.get(i).and_then(Option::as_ref).and_then(|s| s.as_ref().ok()).copied();
+        let order = score::worst_first(frames.iter().map(|&i| (i, known(i))));
+        *frames = order;
     }
 
     /// The alignment chip in force, if any.

@@ -3,7 +3,7 @@
 //! calls as the GUI's Alignment section.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 
@@ -112,25 +112,10 @@ pub(super) fn run_register_dataset(args: &RegisterDatasetArgs) -> Result<()> {
     let cancel = super::learn::cancel_on_ctrl_c();
     let progress = Progress::default();
     let started = Instant::now();
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
     let nudge_for = |i: usize| nudges.get(i).copied().unwrap_or_default();
-    let report = std::thread::scope(|scope| {
-        let worker =
-            scope.spawn(|| batch::register_dataset(&dataset, &calib, &options, &nudge_for, &cancel, &progress));
-        while !worker.is_finished() {
-            let (done, total) = progress.get();
-            bar.set_length(total);
-            bar.set_position(done);
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        worker.join()
-    });
-    bar.finish_and_clear();
-    let report = report.map_err(|_| anyhow::anyhow!("the registration worker panicked"))?;
+    let report = super::learn::with_progress_bar(&progress, "registration", || {
+        batch::register_dataset(&dataset, &calib, &options, &nudge_for, &cancel, &progress)
+    })?;
     eprintln!(
         "{} frames registered ({} with a saved correction), {} already done, {} failed, {} without native thermal, in {:.1} s",
         report.registered,
@@ -164,7 +149,7 @@ pub(super) fn run_align_check(args: &AlignCheckArgs) -> Result<()> {
         bail!("no frames to check (split {:?})", args.split.as_deref().unwrap_or("any"));
     }
     let scores = score::score_frames(&dataset, &frames, &crate::base::jobs::Cancel::new(), &Progress::default());
-    let order = score::worst_first(&scores);
+    let order = score::worst_first(scores.iter().map(|(i, s)| (*i, s.as_ref().ok().copied())));
     let by_index: std::collections::HashMap<usize, &Result<score::AlignmentScore, String>> =
         scores.iter().map(|(i, s)| (*i, s)).collect();
     let shown = &order[..args.worst.unwrap_or(order.len()).min(order.len())];

@@ -281,6 +281,32 @@ fn select(dataset: &Dataset, split: Option<&str>, frames: &[String], unlabelled:
 }
 
 /// Stops `cancel` on Ctrl+C so that a batch ends between frames, with no half-written file.
+/// Runs `work` on a worker thread while a terminal progress bar follows `progress` (in frames);
+/// `what` names the work if its thread panics.
+pub(super) fn with_progress_bar<T: Send>(
+    progress: &Progress,
+    what: &str,
+    work: impl FnOnce() -> T + Send,
+) -> Result<T> {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = std::thread::scope(|scope| {
+        let worker = scope.spawn(work);
+        while !worker.is_finished() {
+            let (done, total) = progress.get();
+            bar.set_length(total);
+            bar.set_position(done);
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        worker.join()
+    });
+    bar.finish_and_clear();
+    result.map_err(|_| anyhow::anyhow!("the {what} worker panicked"))
+}
+
 pub(super) fn cancel_on_ctrl_c() -> Cancel {
     let cancel = Cancel::new();
     let c = cancel.clone();
@@ -446,24 +472,9 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     let cancel = cancel_on_ctrl_c();
     let progress = Progress::default();
     let started = Instant::now();
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let report = std::thread::scope(|scope| {
-        let worker = scope
-            .spawn(|| predict::run_batch(&dataset, &frames, &name, model.predictor(), &options, &cancel, &progress));
-        while !worker.is_finished() {
-            let (done, total) = progress.get();
-            bar.set_length(total);
-            bar.set_position(done);
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        worker.join()
-    });
-    bar.finish_and_clear();
-    let report = report.map_err(|_| anyhow::anyhow!("the prelabel worker panicked"))?;
+    let report = with_progress_bar(&progress, "prelabel", || {
+        predict::run_batch(&dataset, &frames, &name, model.predictor(), &options, &cancel, &progress)
+    })?;
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
         "{} frames predicted, {} already done, {} failed in {secs:.1} s ({:.1} frames/min); predictions in <split>/predictions/{name}/",

@@ -277,9 +277,7 @@ pub fn inpaint_telea_with<T: InpaintSample>(img: &Plane<T>, radius: u32, edges: 
             if i < first || j < first || state[c] != INSIDE {
                 continue;
             }
-            let dist = fmm_solve(&time, &state, c - ew, c - 1)
-                .min(fmm_solve(&time, &state, c + ew, c - 1))
-                .min(fmm_solve(&time, &state, c - ew, c + 1).min(fmm_solve(&time, &state, c + ew, c + 1)));
+            let dist = arrival(&time, &state, c, ew);
             time[c] = dist;
             let sat = telea_estimate(&out, &state, &time, (ew, eh), (i as i64, j as i64), (range, legacy), &weights);
             // OpenCV 5 adds the half in double before rounding; older releases added it in float.
@@ -290,6 +288,14 @@ pub fn inpaint_telea_with<T: InpaintSample>(img: &Plane<T>, radius: u32, edges: 
         }
     }
     out
+}
+
+/// Arrival time at cell `c` of a grid `ew` wide: the least of its four two-neighbour solutions, in
+/// OpenCV's order.
+fn arrival(time: &[f32], state: &[u8], c: usize, ew: usize) -> f32 {
+    fmm_solve(time, state, c - ew, c - 1)
+        .min(fmm_solve(time, state, c + ew, c - 1))
+        .min(fmm_solve(time, state, c - ew, c + 1).min(fmm_solve(time, state, c + ew, c + 1)))
 }
 
 /// Arrival time at a cell from two of its neighbours (OpenCV's `FastMarching_solve`, in f64).
@@ -346,9 +352,7 @@ fn march_outwards(holes: &[u8], band: &[usize], time: &mut [f32], (ew, eh): (usi
             if state[c] != INSIDE {
                 continue;
             }
-            let dist = fmm_solve(time, &state, c - ew, c - 1)
-                .min(fmm_solve(time, &state, c + ew, c - 1))
-                .min(fmm_solve(time, &state, c - ew, c + 1).min(fmm_solve(time, &state, c + ew, c + 1)));
+            let dist = arrival(time, &state, c, ew);
             time[c] = dist;
             state[c] = BAND;
             queue.push(dist, c);
