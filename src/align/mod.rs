@@ -9,6 +9,7 @@
 
 pub mod batch;
 pub mod calib;
+pub mod calibrate;
 pub mod camera;
 pub mod nudge;
 pub mod register;

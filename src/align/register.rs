@@ -139,6 +139,16 @@ impl RayTable {
     pub fn size(&self) -> (u32, u32) {
         self.size
     }
+
+    /// The ray of pixel `(u, v)`: its point on the z = 1 plane, `None` outside the image or where
+    /// the camera has none.
+    pub fn ray(&self, u: u32, v: u32) -> Option<[f64; 2]> {
+        if u >= self.size.0 || v >= self.size.1 {
+            return None;
+        }
+        let r = self.rays[v as usize * self.size.0 as usize + u as usize];
+        r[0].is_finite().then_some(r)
+    }
 }
 
 /// Where every RGB pixel of one frame looks in the thermal image, and what became of it.

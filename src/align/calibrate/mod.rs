@@ -1,0 +1,16 @@
+//! Calibrating an RGB-thermal rig from captures of a passive chessboard (the PST900 paper's
+//! §III-A): the board ([`board`]), corner detection that holds up on low-contrast LWIR
+//! ([`detect`]), Zhang's closed-form start and Levenberg-Marquardt refinement of each camera and of
+//! the pair ([`solve`]), a folder of captures end to end ([`session`]), and captures rendered with
+//! known geometry ([`synth`]). The result is the registration's calibration file.
+
+pub mod board;
+pub mod detect;
+pub mod pose;
+pub mod solve;
+pub mod synth;
+
+pub use board::{Board, BoardError, BoardSize};
+pub use detect::{BoardCorners, CornerFinder, NotFound, Orientation, find_board};
+pub use pose::Pose;
+pub use solve::{CameraSolution, ModelKind, PairSolution, SolveError, SolveOptions, calibrate_camera, calibrate_pair};
