@@ -54,4 +54,3 @@ pub fn gaussian_blur(src: &Plane<f32>, sigma: f32) -> Plane<f32> {
     });
     Plane::from_pixels(w as u32, h as u32, out).unwrap_or_else(|| Plane::filled(w as u32, h as u32, 0.0))
 }
-

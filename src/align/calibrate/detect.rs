@@ -113,7 +113,10 @@ impl CornerFinder {
     pub fn for_size(size: (u32, u32)) -> Self {
         let small = size.0.max(size.1) < 800;
         let upscale = if small { UpscaleConfig::Fixed(2) } else { UpscaleConfig::Disabled };
-        let chess = DetectorConfig::chess().with_threshold(15.0).with_upscale(upscale).with_refiner(ImageRefiner::saddle_point());
+        let chess = DetectorConfig::chess()
+            .with_threshold(15.0)
+            .with_upscale(upscale)
+            .with_refiner(ImageRefiner::saddle_point());
         let radon = DetectorConfig::radon()
             .with_upscale(upscale)
             .with_threshold(0.12)
@@ -125,7 +128,11 @@ impl CornerFinder {
         let settings = if small {
             vec![Setting { smooth: 1.0, config: chess }, Setting { smooth: 1.2, config: radon }]
         } else {
-            vec![Setting { smooth: 0.0, config: chess }, Setting { smooth: 1.0, config: chess }, Setting { smooth: 1.0, config: radon }]
+            vec![
+                Setting { smooth: 0.0, config: chess },
+                Setting { smooth: 1.0, config: chess },
+                Setting { smooth: 1.0, config: radon },
+            ]
         };
         Self { settings, grid }
     }
@@ -158,7 +165,8 @@ impl CornerFinder {
     }
 
     fn find_with(&self, image: &Gray8, board: &Board, config: &DetectorConfig) -> Result<BoardCorners, NotFound> {
-        let view = GrayImageView { width: image.width() as usize, height: image.height() as usize, data: image.pixels() };
+        let view =
+            GrayImageView { width: image.width() as usize, height: image.height() as usize, data: image.pixels() };
         let corners = calib_targets_chessboard::detect_corners(&view, config);
         let Ok(detector) = ChessboardDetector::new(self.grid.clone()) else {
             return Err(NotFound::NoGrid);
@@ -192,7 +200,8 @@ pub fn find_board(image: &Gray8, board: &Board) -> Result<BoardCorners, NotFound
 /// Gaussian smoothing of an 8-bit image (rounded back to 8 bits).
 fn smooth(image: &Gray8, sigma: f32) -> Gray8 {
     let (w, h) = image.size();
-    let float = Plane::from_pixels(w, h, image.pixels().iter().map(|&v| v as f32).collect()).unwrap_or_else(|| Plane::filled(w, h, 0.0));
+    let float = Plane::from_pixels(w, h, image.pixels().iter().map(|&v| v as f32).collect())
+        .unwrap_or_else(|| Plane::filled(w, h, 0.0));
     let blurred = crate::base::filter::gaussian_blur(&float, sigma);
     let pixels = blurred.pixels().iter().map(|&v| v.round().clamp(0.0, 255.0) as u8).collect();
     Plane::from_pixels(w, h, pixels).unwrap_or_else(|| Plane::filled(w, h, 0))
@@ -203,7 +212,12 @@ fn smooth(image: &Gray8, sigma: f32) -> Gray8 {
 /// from the raw X-corners when one lies within 0.3 squares of the prediction; a row or column
 /// beyond the grid's border is added while the grid is smaller than the board and at least 80 % of
 /// the new line is found. The grid detector's labels are never changed.
-fn complete_grid(grid: Vec<(i32, i32, [f64; 2])>, raw: &[[f64; 2]], board: &Board, image: &Gray8) -> Vec<(i32, i32, [f64; 2])> {
+fn complete_grid(
+    grid: Vec<(i32, i32, [f64; 2])>,
+    raw: &[[f64; 2]],
+    board: &Board,
+    image: &Gray8,
+) -> Vec<(i32, i32, [f64; 2])> {
     use std::collections::HashMap;
     let mut at: HashMap<(i32, i32), [f64; 2]> = grid.iter().map(|&(u, v, p)| ((u, v), p)).collect();
     if at.len() < 4 {
@@ -241,9 +255,10 @@ fn complete_grid(grid: Vec<(i32, i32, [f64; 2])>, raw: &[[f64; 2]], board: &Boar
         let (eu, ev) = ([px[0] - p[0], px[1] - p[1]], [py[0] - p[0], py[1] - p[1]]);
         [p[0], p[1], eu[0], eu[1], ev[0], ev[1]].iter().all(|x| x.is_finite()).then_some((p, eu, ev))
     };
-    // An X-corner has the same colour on both ends of each diagonal; a board's outer edge (an
-    // L-junction against the acrylic) scores about half.
-    let xness = |p: [f64; 2], eu: [f64; 2], ev: [f64; 2]| -> f64 {
+    // An X-corner has the same colour on both ends of each diagonal: its diagonal difference is
+    // the whole range of the four squares around it (ratio 1), a board's outer edge (an L-junction
+    // against the acrylic) reaches half. Returns (ratio, range).
+    let xness = |p: [f64; 2], eu: [f64; 2], ev: [f64; 2]| -> (f64, f64) {
         let sample = |a: f64, b: f64| {
             let (x, y) = (p[0] + 0.5 * (a * eu[0] + b * ev[0]), p[1] + 0.5 * (a * eu[1] + b * ev[1]));
             let mut sum = 0.0;
@@ -254,30 +269,41 @@ fn complete_grid(grid: Vec<(i32, i32, [f64; 2])>, raw: &[[f64; 2]], board: &Boar
             }
             sum / 9.0
         };
-        ((sample(1.0, 1.0) + sample(-1.0, -1.0)) - (sample(-1.0, 1.0) + sample(1.0, -1.0))).abs() / 2.0
+        let s = [sample(1.0, 1.0), sample(-1.0, -1.0), sample(-1.0, 1.0), sample(1.0, -1.0)];
+        let range = s.iter().copied().fold(f64::MIN, f64::max) - s.iter().copied().fold(f64::MAX, f64::min);
+        let diagonal = ((s[0] + s[1]) - (s[2] + s[3])).abs() / 2.0;
+        (diagonal / range.max(1e-9), range)
     };
-    let typical_xness = {
-        let mut scores: Vec<f64> = grid
+    // The range of the corners the grid detector labelled: a new corner needs a fair part of it
+    // (vignetting and uneven warmth lower it towards the edges).
+    let typical_range = {
+        let mut ranges: Vec<f64> = grid
             .iter()
             .filter_map(|&(u, v, q)| {
                 let (_, eu, ev) = predict(&at, u, v)?;
-                Some(xness(q, eu, ev))
+                Some(xness(q, eu, ev).1)
             })
             .collect();
-        scores.sort_by(f64::total_cmp);
-        scores.get(scores.len() / 2).copied().unwrap_or(0.0)
+        ranges.sort_by(f64::total_cmp);
+        ranges.get(ranges.len() / 2).copied().unwrap_or(0.0)
+    };
+    let is_x = |q: [f64; 2], eu: [f64; 2], ev: [f64; 2]| {
+        let (ratio, range) = xness(q, eu, ev);
+        ratio >= 0.7 && range >= 0.25 * typical_range
     };
     let nearest = |prediction: ([f64; 2], [f64; 2], [f64; 2])| -> Option<[f64; 2]> {
         let (p, eu, ev) = prediction;
         let radius = 0.3 * eu[0].hypot(eu[1]).min(ev[0].hypot(ev[1]));
         raw.iter()
             .map(|&q| (q, (q[0] - p[0]).hypot(q[1] - p[1])))
-            .filter(|&(q, d)| d < radius && xness(q, eu, ev) >= 0.6 * typical_xness)
+            .filter(|&(q, d)| d < radius && is_x(q, eu, ev))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(q, _)| q)
     };
     let bounds = |at: &HashMap<(i32, i32), [f64; 2]>| {
-        at.keys().fold((i32::MAX, i32::MAX, i32::MIN, i32::MIN), |(a, b, c, d), &(u, v)| (a.min(u), b.min(v), c.max(u), d.max(v)))
+        at.keys().fold((i32::MAX, i32::MAX, i32::MIN, i32::MIN), |(a, b, c, d), &(u, v)| {
+            (a.min(u), b.min(v), c.max(u), d.max(v))
+        })
     };
     let fill = |at: &mut HashMap<(i32, i32), [f64; 2]>| {
         loop {
@@ -306,7 +332,8 @@ fn complete_grid(grid: Vec<(i32, i32, [f64; 2])>, raw: &[[f64; 2]], board: &Boar
         let (w, h) = (u1 - u0 + 1, v1 - v0 + 1);
         let grows_u = (w < long && h <= short) || (w < short && h <= long);
         let grows_v = (h < long && w <= short) || (h < short && w <= long);
-        let mut best: Option<(usize, Vec<((i32, i32), [f64; 2])>)> = None;
+        type Line = Vec<((i32, i32), [f64; 2])>;
+        let mut best: Option<(usize, Line)> = None;
         let lines: Vec<Vec<(i32, i32)>> = [
             grows_u.then(|| (v0..=v1).map(|v| (u0 - 1, v)).collect()),
             grows_u.then(|| (v0..=v1).map(|v| (u1 + 1, v)).collect()),
@@ -317,10 +344,8 @@ fn complete_grid(grid: Vec<(i32, i32, [f64; 2])>, raw: &[[f64; 2]], board: &Boar
         .flatten()
         .collect();
         for line in lines {
-            let found: Vec<((i32, i32), [f64; 2])> = line
-                .iter()
-                .filter_map(|&(u, v)| predict(&at, u, v).and_then(nearest).map(|q| ((u, v), q)))
-                .collect();
+            let found: Vec<((i32, i32), [f64; 2])> =
+                line.iter().filter_map(|&(u, v)| predict(&at, u, v).and_then(nearest).map(|q| ((u, v), q))).collect();
             if found.len() * 5 >= line.len() * 4 && best.as_ref().is_none_or(|b| found.len() > b.0) {
                 best = Some((found.len(), found));
             }
@@ -353,12 +378,16 @@ fn complete_grid(grid: Vec<(i32, i32, [f64; 2])>, raw: &[[f64; 2]], board: &Boar
                 .filter_map(|&(u, v)| {
                     let q = *at.get(&(u, v))?;
                     let (_, eu, ev) = predict(&at, u, v)?;
-                    Some(xness(q, eu, ev))
+                    Some(xness(q, eu, ev).0)
                 })
                 .collect();
             scores.iter().sum::<f64>() / scores.len().max(1) as f64
         };
         let Some(weakest) = lines.into_iter().min_by(|a, b| score(a).total_cmp(&score(b))) else { break };
+        if score(&weakest) >= 0.7 {
+            // Real corners all round: the board is larger than the one given (reported as such).
+            break;
+        }
         for key in weakest {
             at.remove(&key);
         }
@@ -407,7 +436,7 @@ fn label(grid: &[(i32, i32, [f64; 2])], board: &Board, image: &Gray8) -> Result<
     let fits = (seen_cols, seen_rows) == (board.cols, board.rows);
     let fits_turned = (seen_cols, seen_rows) == (board.rows, board.cols);
     if !(complete && (fits || fits_turned)) {
-        if complete && grid.len() >= want && !(fits || fits_turned) {
+        if complete && !(fits || fits_turned) {
             return Err(NotFound::WrongSize { seen_cols, seen_rows, cols: board.cols, rows: board.rows });
         }
         return Err(NotFound::Partial { found: grid.len(), want, seen_cols, seen_rows });
@@ -446,7 +475,11 @@ fn label(grid: &[(i32, i32, [f64; 2])], board: &Board, image: &Gray8) -> Result<
         if contrast.abs() < 3.0 {
             return Err(NotFound::NoContrast { contrast: contrast.abs() });
         }
-        if contrast < 0.0 { (relabel(&at, board, 2), Orientation::Colour, -contrast) } else { (at, Orientation::Colour, contrast) }
+        if contrast < 0.0 {
+            (relabel(&at, board, 2), Orientation::Colour, -contrast)
+        } else {
+            (at, Orientation::Colour, contrast)
+        }
     } else {
         (at, Orientation::Axes, contrast.abs())
     };
@@ -557,10 +590,35 @@ mod probe {
         let set = CaptureSet::session(board, 18, 11);
         let renders = set.render_all();
         let configs: Vec<(&str, DetectorConfig)> = vec![
-            ("chess t15 up2", DetectorConfig::chess().with_threshold(15.0).with_upscale(UpscaleConfig::Fixed(2)).with_refiner(ImageRefiner::saddle_point())),
-            ("chess t5 up2", DetectorConfig::chess().with_threshold(5.0).with_upscale(UpscaleConfig::Fixed(2)).with_refiner(ImageRefiner::saddle_point())),
-            ("radon t0.12 up2", DetectorConfig::radon().with_threshold(0.12).with_upscale(UpscaleConfig::Fixed(2)).with_refiner(ImageRefiner::saddle_point())),
-            ("radon t0.05 up2 blur2", DetectorConfig::radon().with_threshold(0.05).with_upscale(UpscaleConfig::Fixed(2)).with_radon(|r| r.response_blur_radius = 2).with_refiner(ImageRefiner::saddle_point())),
+            (
+                "chess t15 up2",
+                DetectorConfig::chess()
+                    .with_threshold(15.0)
+                    .with_upscale(UpscaleConfig::Fixed(2))
+                    .with_refiner(ImageRefiner::saddle_point()),
+            ),
+            (
+                "chess t5 up2",
+                DetectorConfig::chess()
+                    .with_threshold(5.0)
+                    .with_upscale(UpscaleConfig::Fixed(2))
+                    .with_refiner(ImageRefiner::saddle_point()),
+            ),
+            (
+                "radon t0.12 up2",
+                DetectorConfig::radon()
+                    .with_threshold(0.12)
+                    .with_upscale(UpscaleConfig::Fixed(2))
+                    .with_refiner(ImageRefiner::saddle_point()),
+            ),
+            (
+                "radon t0.05 up2 blur2",
+                DetectorConfig::radon()
+                    .with_threshold(0.05)
+                    .with_upscale(UpscaleConfig::Fixed(2))
+                    .with_radon(|r| r.response_blur_radius = 2)
+                    .with_refiner(ImageRefiner::saddle_point()),
+            ),
         ];
         for smooth in [0.0f32, 0.8, 1.2] {
             for (name, config) in &configs {
@@ -570,27 +628,103 @@ mod probe {
                     let img = synth::to_gray8(thermal);
                     let img = stretch(img.pixels().iter().map(|&v| v as u32), 256, img.size());
                     let img = if smooth > 0.0 {
-                        let f = Plane::from_pixels(img.width(), img.height(), img.pixels().iter().map(|&v| v as f32).collect()).unwrap();
+                        let f = Plane::from_pixels(
+                            img.width(),
+                            img.height(),
+                            img.pixels().iter().map(|&v| v as f32).collect(),
+                        )
+                        .unwrap();
                         synth::to_gray8(&gaussian_blur(&f, smooth))
-                    } else { img };
-                    let view = GrayImageView { width: img.width() as usize, height: img.height() as usize, data: img.pixels() };
+                    } else {
+                        img
+                    };
+                    let view = GrayImageView {
+                        width: img.width() as usize,
+                        height: img.height() as usize,
+                        data: img.pixels(),
+                    };
                     let corners = calib_targets_chessboard::detect_corners(&view, config);
                     raw += corners.len();
                     let truth = synth::true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap();
                     for t in &truth {
                         total += 1;
-                        let best = corners.iter().map(|c| ((c.position.x as f64 - t[0]).powi(2) + (c.position.y as f64 - t[1]).powi(2)).sqrt()).fold(f64::INFINITY, f64::min);
-                        if best < 1.0 { hit += 1; err2 += best * best; }
+                        let best = corners
+                            .iter()
+                            .map(|c| {
+                                ((c.position.x as f64 - t[0]).powi(2) + (c.position.y as f64 - t[1]).powi(2)).sqrt()
+                            })
+                            .fold(f64::INFINITY, f64::min);
+                        if best < 1.0 {
+                            hit += 1;
+                            err2 += best * best;
+                        }
                     }
-                    let finder = CornerFinder { settings: vec![Setting { smooth: 0.0, config: *config }], grid: CornerFinder::for_size((320, 256)).grid };
+                    let finder = CornerFinder {
+                        settings: vec![Setting { smooth: 0.0, config: *config }],
+                        grid: CornerFinder::for_size((320, 256)).grid,
+                    };
                     match finder.find_with(&img, &board, config) {
                         Ok(_) => grid_full += 1,
                         Err(NotFound::Partial { found, .. }) => grid_found += found,
                         _ => {}
                     }
                 }
-                println!("smooth {smooth} {name}: recall {hit}/{total}, rms {:.3}, raw {} per image; full grids {grid_full}/18, partial corners {grid_found}", (err2 / hit.max(1) as f64).sqrt(), raw / 18);
+                println!(
+                    "smooth {smooth} {name}: recall {hit}/{total}, rms {:.3}, raw {} per image; full grids {grid_full}/18, partial corners {grid_found}",
+                    (err2 / hit.max(1) as f64).sqrt(),
+                    raw / 18
+                );
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod probe_view {
+    use super::*;
+    use crate::align::calibrate::board::BoardSize;
+    use crate::align::calibrate::synth::{self, CaptureSet};
+
+    #[test]
+    #[ignore]
+    fn probe_one_view() {
+        let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
+        let set = CaptureSet::session(board, 18, 21);
+        let k: usize = std::env::var("VIEW").ok().and_then(|v| v.parse().ok()).unwrap_or(8);
+        let (_, thermal) = &set.render_all()[k];
+        let img = synth::to_gray8(thermal);
+        crate::base::raster::save_gray8(std::path::Path::new("/tmp/probe_view.png"), &img).unwrap();
+        let truth = synth::true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap();
+        let finder = CornerFinder::for_size(img.size());
+        let stretched = stretch(img.pixels().iter().map(|&v| v as u32), 256, img.size());
+        for s in &finder.settings {
+            let im = smooth(&stretched, s.smooth);
+            let view = GrayImageView { width: im.width() as usize, height: im.height() as usize, data: im.pixels() };
+            let corners = calib_targets_chessboard::detect_corners(&view, &s.config);
+            let misses: Vec<usize> = truth
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| {
+                    !corners.iter().any(|c| {
+                        ((c.position.x as f64 - t[0]).powi(2) + (c.position.y as f64 - t[1]).powi(2)).sqrt() < 1.0
+                    })
+                })
+                .map(|(i, _)| i)
+                .collect();
+            let det = ChessboardDetector::new(finder.grid.clone()).unwrap().detect(&corners);
+            println!(
+                "smooth {}: raw {} misses {:?}; grid {:?}; result {:?}",
+                s.smooth,
+                corners.len(),
+                misses,
+                det.as_ref().map(|d| d.corners.len()),
+                finder.find_with(&im, &board, &s.config).err()
+            );
+        }
+        println!(
+            "step {:?} contrast {}",
+            (truth[1][0] - truth[0][0]).hypot(truth[1][1] - truth[0][1]),
+            set.thermal_look_of(k).bright - set.thermal_look_of(k).dark
+        );
     }
 }

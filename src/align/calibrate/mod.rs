@@ -7,10 +7,15 @@
 pub mod board;
 pub mod detect;
 pub mod pose;
+pub mod session;
 pub mod solve;
 pub mod synth;
 
 pub use board::{Board, BoardError, BoardSize};
 pub use detect::{BoardCorners, CornerFinder, NotFound, Orientation, find_board};
 pub use pose::Pose;
+pub use session::{
+    CalibrateError, CalibrateOptions, CalibrationReport, CapturePair, Detections, ViewDetection, calibrate_folder,
+    detect_all, scan_captures, solve_detections,
+};
 pub use solve::{CameraSolution, ModelKind, PairSolution, SolveError, SolveOptions, calibrate_camera, calibrate_pair};

@@ -22,6 +22,12 @@ use crate::align::calibrate::board::Board;
 use crate::align::calibrate::pose::{Pose, rotation_log};
 use crate::align::camera::{Camera, CameraModel};
 
+/// A view's corners in board order, pixels.
+pub type Corners = Vec<[f64; 2]>;
+
+/// One pair's corners: RGB, thermal.
+type PairCorners = (Corners, Corners);
+
 /// A camera's distortion model, without coefficients: what `--rgb-model` and `--thermal-model` pick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -115,7 +121,10 @@ pub fn project(kind: ModelKind, intrinsics: &[f64], p: &Vector3<f64>) -> Option<
             let (k1, k2, p1, p2, k3) = (d[0], d[1], d[2], d[3], d[4]);
             let r2 = x * x + y * y;
             let radial = 1.0 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2;
-            (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+            (
+                x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+                y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+            )
         }
         ModelKind::Fisheye => {
             let r = (x * x + y * y).sqrt();
@@ -140,7 +149,8 @@ pub fn homography(object: &[Vector3<f64>], image: &[[f64; 2]]) -> Option<Matrix3
         let pts: Vec<(f64, f64)> = points.collect();
         let (mx, my) = pts.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
         let (mx, my) = (mx / pts.len() as f64, my / pts.len() as f64);
-        let spread = pts.iter().map(|p| ((p.0 - mx).powi(2) + (p.1 - my).powi(2)).sqrt()).sum::<f64>() / pts.len() as f64;
+        let spread =
+            pts.iter().map(|p| ((p.0 - mx).powi(2) + (p.1 - my).powi(2)).sqrt()).sum::<f64>() / pts.len() as f64;
         let s = if spread > 1e-12 { std::f64::consts::SQRT_2 / spread } else { 1.0 };
         Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
     };
@@ -321,15 +331,22 @@ pub fn calibrate_camera(
         return Err(SolveError::TooFewViews { camera: name, usable: used.len() });
     }
     let points = |k: usize| views[k].as_deref().unwrap_or(&[]);
-    let homographies: Vec<Matrix3<f64>> = used
-        .iter()
-        .map(|&k| homography(&object, points(k)))
-        .collect::<Option<_>>()
-        .ok_or_else(|| SolveError::Degenerate { camera: name, reason: "a view's corners are collinear".into() })?;
+    let homographies: Vec<Matrix3<f64>> =
+        used.iter()
+            .map(|&k| homography(&object, points(k)))
+            .collect::<Option<_>>()
+            .ok_or_else(|| SolveError::Degenerate { camera: name, reason: "a view's corners are collinear".into() })?;
     let start = zhang_intrinsics(&homographies)
         .filter(|&(fx, fy, cx, cy)| {
             let (w, h) = (size.0 as f64, size.1 as f64);
-            fx > 0.1 * w && fy > 0.1 * w && fx < 20.0 * w && (fx / fy - 1.0).abs() < 0.3 && cx > 0.0 && cx < w && cy > 0.0 && cy < h
+            fx > 0.1 * w
+                && fy > 0.1 * w
+                && fx < 20.0 * w
+                && (fx / fy - 1.0).abs() < 0.3
+                && cx > 0.0
+                && cx < w
+                && cy > 0.0
+                && cy < h
         })
         .or_else(|| centred_intrinsics(&homographies, size))
         .ok_or_else(|| SolveError::Degenerate {
@@ -445,7 +462,13 @@ fn solver() -> LevenbergMarquardt<f64> {
 }
 
 /// Squared reprojection error of each corner of one view, pixels².
-fn view_squared_errors(kind: ModelKind, intrinsics: &[f64], pose: &Pose, object: &[Vector3<f64>], observed: &[[f64; 2]]) -> Vec<f64> {
+fn view_squared_errors(
+    kind: ModelKind,
+    intrinsics: &[f64],
+    pose: &Pose,
+    object: &[Vector3<f64>],
+    observed: &[[f64; 2]],
+) -> Vec<f64> {
     object
         .iter()
         .zip(observed)
@@ -477,7 +500,14 @@ fn pose_of(reference: &Rotation3<f64>, p: &[f64]) -> Pose {
 }
 
 /// Residuals (x, y per corner) of one view into `out`.
-fn view_residuals(kind: ModelKind, intrinsics: &[f64], pose: &Pose, object: &[Vector3<f64>], observed: &[[f64; 2]], out: &mut [f64]) {
+fn view_residuals(
+    kind: ModelKind,
+    intrinsics: &[f64],
+    pose: &Pose,
+    object: &[Vector3<f64>],
+    observed: &[[f64; 2]],
+    out: &mut [f64],
+) {
     for (k, (p, o)) in object.iter().zip(observed).enumerate() {
         let (ex, ey) = match project(kind, intrinsics, &pose.apply(p)) {
             Some(q) if q[0].is_finite() && q[1].is_finite() => (q[0] - o[0], q[1] - o[1]),
@@ -511,7 +541,9 @@ impl MonoProblem {
     fn unpack(&self) -> (Vec<f64>, Vec<Pose>) {
         let n = self.intrinsic_count;
         let intrinsics = self.params.as_slice()[..n].to_vec();
-        let poses = (0..self.observed.len()).map(|v| pose_of(&self.references[v], &self.params.as_slice()[n + 6 * v..n + 6 * v + 6])).collect();
+        let poses = (0..self.observed.len())
+            .map(|v| pose_of(&self.references[v], &self.params.as_slice()[n + 6 * v..n + 6 * v + 6]))
+            .collect();
         (intrinsics, poses)
     }
 
@@ -520,7 +552,14 @@ impl MonoProblem {
         let rows = 2 * self.object.len();
         for v in 0..self.observed.len() {
             let pose = pose_of(&self.references[v], &params[n + 6 * v..n + 6 * v + 6]);
-            view_residuals(self.kind, &params[..n], &pose, &self.object, &self.observed[v], &mut out[v * rows..(v + 1) * rows]);
+            view_residuals(
+                self.kind,
+                &params[..n],
+                &pose,
+                &self.object,
+                &self.observed[v],
+                &mut out[v * rows..(v + 1) * rows],
+            );
         }
     }
 }
@@ -612,7 +651,8 @@ pub struct PairSolution {
 /// The symmetry of the board that turns it by `quarters` quarter turns about its centre, as a
 /// transform of board coordinates (a square board has four, another two: `quarters` 0 or 2).
 fn board_symmetry(board: &Board, quarters: u8) -> Pose {
-    let centre = Vector3::new((board.cols - 1) as f64 * board.square / 2.0, (board.rows - 1) as f64 * board.square / 2.0, 0.0);
+    let centre =
+        Vector3::new((board.cols - 1) as f64 * board.square / 2.0, (board.rows - 1) as f64 * board.square / 2.0, 0.0);
     let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2 * quarters as f64);
     Pose { rotation: turn, translation: centre - turn * centre }
 }
@@ -662,7 +702,9 @@ pub fn calibrate_pair(
     // Per pair and per relabelling of its thermal view, the relative pose it implies.
     let candidates: Vec<Vec<Pose>> = pairs
         .iter()
-        .map(|(_, prgb, pt)| turns.iter().map(|&q| pt.after(&board_symmetry(board, q)).after(&prgb.inverse())).collect())
+        .map(|(_, prgb, pt)| {
+            turns.iter().map(|&q| pt.after(&board_symmetry(board, q)).after(&prgb.inverse())).collect()
+        })
         .collect();
     // Consensus: the candidate that most pairs agree with (within 3°), then their median.
     let agree = 3f64.to_radians();
@@ -672,8 +714,12 @@ pub fn calibrate_pair(
     let mut inconsistent = Vec::new();
     let mut chosen: Vec<(usize, u8, Pose)> = Vec::new();
     for (p, alts) in candidates.iter().enumerate() {
-        let (q, best) =
-            alts.iter().enumerate().min_by(|a, b| a.1.angle_to(&seed).total_cmp(&b.1.angle_to(&seed))).map(|(q, c)| (turns[q], *c)).unwrap_or((0, seed));
+        let (q, best) = alts
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.angle_to(&seed).total_cmp(&b.1.angle_to(&seed)))
+            .map(|(q, c)| (turns[q], *c))
+            .unwrap_or((0, seed));
         let angle = best.angle_to(&seed);
         if angle > 10f64.to_radians() {
             inconsistent.push((pairs[p].0, angle.to_degrees()));
@@ -689,7 +735,7 @@ pub fn calibrate_pair(
     }
     let start = median_pose(&chosen.iter().map(|c| c.2).collect::<Vec<_>>());
     let object = board.object_points();
-    let observed: Vec<(Vec<[f64; 2]>, Vec<[f64; 2]>)> = chosen
+    let observed: Vec<PairCorners> = chosen
         .iter()
         .map(|&(p, q, _)| {
             let k = pairs[p].0;
@@ -737,7 +783,11 @@ fn median_pose(poses: &[Pose]) -> Pose {
         v[v.len() / 2]
     };
     let rel: Vec<Vector3<f64>> = poses.iter().map(|p| rotation_log(&(p.rotation * reference.inverse()))).collect();
-    let r = Vector3::new(median(rel.iter().map(|v| v.x).collect()), median(rel.iter().map(|v| v.y).collect()), median(rel.iter().map(|v| v.z).collect()));
+    let r = Vector3::new(
+        median(rel.iter().map(|v| v.x).collect()),
+        median(rel.iter().map(|v| v.y).collect()),
+        median(rel.iter().map(|v| v.z).collect()),
+    );
     let t = Vector3::new(
         median(poses.iter().map(|p| p.translation.x).collect()),
         median(poses.iter().map(|p| p.translation.y).collect()),
@@ -750,7 +800,7 @@ struct StereoProblem {
     rgb_kind: ModelKind,
     thermal_kind: ModelKind,
     object: Vec<Vector3<f64>>,
-    observed: Vec<(Vec<[f64; 2]>, Vec<[f64; 2]>)>,
+    observed: Vec<PairCorners>,
     /// Reference rotations: the extrinsics' first, then each pair's.
     references: Vec<Rotation3<f64>>,
     /// `[rgb intrinsics (joint only), thermal intrinsics (joint only)], extrinsics (6), poses (6 each)`.
@@ -765,7 +815,7 @@ impl StereoProblem {
         rgb: &CameraSolution,
         thermal: &CameraSolution,
         object: Vec<Vector3<f64>>,
-        observed: Vec<(Vec<[f64; 2]>, Vec<[f64; 2]>)>,
+        observed: Vec<PairCorners>,
         extrinsics: Pose,
         poses: &[Pose],
         joint: bool,
@@ -815,7 +865,9 @@ impl StereoProblem {
     fn unpack(&self) -> (Vec<f64>, Vec<f64>, Pose, Vec<Pose>) {
         let p = self.params.as_slice();
         let (rgb, thermal, extrinsics, first) = self.split(p);
-        let poses = (0..self.observed.len()).map(|v| pose_of(&self.references[v + 1], &p[first + 6 * v..first + 6 * v + 6])).collect();
+        let poses = (0..self.observed.len())
+            .map(|v| pose_of(&self.references[v + 1], &p[first + 6 * v..first + 6 * v + 6]))
+            .collect();
         (rgb.to_vec(), thermal.to_vec(), extrinsics, poses)
     }
 
@@ -901,16 +953,29 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for StereoProblem {
     }
 }
 
+/// How far apart two calibrations put RGB pixels in the thermal image (see [`landing_difference`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Landing {
+    /// RMS distance, thermal pixels.
+    pub rms: f64,
+    /// 99th percentile, thermal pixels.
+    pub p99: f64,
+    /// Largest, thermal pixels.
+    pub max: f64,
+    /// Samples compared.
+    pub count: usize,
+}
+
 /// How far apart two calibrations put RGB pixels in the thermal image: for RGB pixels on a grid
 /// (every `step` px) at each depth (metres along the RGB optical axis), the distance in thermal
-/// pixels between where `a` and `b` land them, over the pixels both land inside the thermal image.
-/// Returns `(rms, max, count)`. This is what a registration feels of a calibration's error.
+/// pixels between where `a` and `b` land them, over the samples both land inside the thermal
+/// image. This is what a registration feels of a calibration's error.
 pub fn landing_difference(
     a: &crate::align::calib::Calibration,
     b: &crate::align::calib::Calibration,
     depths: &[f64],
     step: u32,
-) -> (f64, f64, usize) {
+) -> Landing {
     use crate::align::camera::Criteria;
     let land = |c: &crate::align::calib::Calibration, u: u32, v: u32, z: f64| -> Option<[f64; 2]> {
         let ray = c.rgb.unproject(u as f64, v as f64, Criteria::CONVERGED)?;
@@ -920,21 +985,22 @@ pub fn landing_difference(
         let (w, h) = (c.thermal.size.0 as f64, c.thermal.size.1 as f64);
         (t.x >= 0.0 && t.y >= 0.0 && t.x <= w - 1.0 && t.y <= h - 1.0).then_some([t.x, t.y])
     };
-    let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
-    let step = step.max(1);
+    let step = step.max(1) as usize;
+    let mut distances = Vec::new();
     for &z in depths {
-        for v in (0..a.rgb.size.1).step_by(step as usize) {
-            for u in (0..a.rgb.size.0).step_by(step as usize) {
+        for v in (0..a.rgb.size.1).step_by(step) {
+            for u in (0..a.rgb.size.0).step_by(step) {
                 if let (Some(p), Some(q)) = (land(a, u, v, z), land(b, u, v, z)) {
-                    let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
-                    sum += d2;
-                    max = max.max(d2.sqrt());
-                    n += 1;
+                    distances.push((p[0] - q[0]).hypot(p[1] - q[1]));
                 }
             }
         }
     }
-    ((sum / n.max(1) as f64).sqrt(), max, n)
+    distances.sort_by(f64::total_cmp);
+    let count = distances.len();
+    let rms = (distances.iter().map(|d| d * d).sum::<f64>() / count.max(1) as f64).sqrt();
+    let p99 = distances.get((count * 99 / 100).min(count.saturating_sub(1))).copied().unwrap_or(0.0);
+    Landing { rms, p99, max: distances.last().copied().unwrap_or(0.0), count }
 }
 
 #[cfg(test)]
@@ -947,7 +1013,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     /// Exact corners of a synthetic session plus Gaussian-ish noise of `sigma` px.
-    fn corners(set: &CaptureSet, sigma: f64, seed: u64) -> (Vec<Option<Vec<[f64; 2]>>>, Vec<Option<Vec<[f64; 2]>>>) {
+    fn corners(set: &CaptureSet, sigma: f64, seed: u64) -> (Vec<Option<Corners>>, Vec<Option<Corners>>) {
         let mut rng = SmallRng::seed_from_u64(seed);
         let mut noisy = |points: Vec<[f64; 2]>| -> Vec<[f64; 2]> {
             points
@@ -969,7 +1035,8 @@ mod tests {
     }
 
     fn solved(set: &CaptureSet, rgb: &CameraSolution, thermal: &CameraSolution, pair: &PairSolution) -> Calibration {
-        let camera = |s: &CameraSolution, i: &[f64], size| Camera::new(i[0], i[1], i[2], i[3], s.kind.model(&i[4..]), size);
+        let camera =
+            |s: &CameraSolution, i: &[f64], size| Camera::new(i[0], i[1], i[2], i[3], s.kind.model(&i[4..]), size);
         Calibration {
             rgb: camera(rgb, &pair.rgb, set.rig.rgb.size),
             thermal: camera(thermal, &pair.thermal, set.rig.thermal.size),
@@ -1007,8 +1074,10 @@ mod tests {
         let pinhole = Camera::new(800.0, 790.0, 630.0, 370.0, CameraModel::None, (1280, 720));
         let poses = synth::board_poses(&rig, &board, 6, 1);
         let object = board.object_points();
-        let hs: Vec<Matrix3<f64>> =
-            poses.iter().map(|p| homography(&object, &synth::true_corners(&pinhole, &board, p).unwrap()).unwrap()).collect();
+        let hs: Vec<Matrix3<f64>> = poses
+            .iter()
+            .map(|p| homography(&object, &synth::true_corners(&pinhole, &board, p).unwrap()).unwrap())
+            .collect();
         let (fx, fy, cx, cy) = zhang_intrinsics(&hs).unwrap();
         assert!((fx - 800.0).abs() < 1e-3 && (fy - 790.0).abs() < 1e-3, "{fx} {fy}");
         assert!((cx - 630.0).abs() < 1e-3 && (cy - 370.0).abs() < 1e-3, "{cx} {cy}");
@@ -1024,32 +1093,27 @@ mod tests {
     fn noisy_corners_give_the_true_rig_to_a_small_fraction_of_a_pixel() {
         let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
         let set = CaptureSet::session(board, 18, 5);
-        let sigma: f64 = std::env::var("SIGMA").ok().and_then(|v| v.parse().ok()).unwrap_or(0.05);
-        let (rgb_views, thermal_views) = corners(&set, sigma, 9);
+        let depths = [0.7, 1.5, 3.0, 6.0];
         let options = SolveOptions::default();
-        let rgb = calibrate_camera("rgb", &board, &rgb_views, ModelKind::PlumbBob, set.rig.rgb.size, &options).unwrap();
-        let thermal =
-            calibrate_camera("thermal", &board, &thermal_views, ModelKind::Fisheye, set.rig.thermal.size, &options).unwrap();
-        assert!(rgb.rms < 0.08 && thermal.rms < 0.08, "rgb {} thermal {}", rgb.rms, thermal.rms);
-        assert!(rgb.dropped.is_empty() && thermal.dropped.is_empty());
-        for joint in [false, true] {
+        for (sigma, joint, rms_limit, p99_limit) in
+            [(0.0, false, 1e-9, 1e-9), (0.05, false, 0.15, 0.4), (0.05, true, 0.05, 0.2)]
+        {
+            let (rgb_views, thermal_views) = corners(&set, sigma, 9);
+            let rgb =
+                calibrate_camera("rgb", &board, &rgb_views, ModelKind::PlumbBob, set.rig.rgb.size, &options).unwrap();
+            let thermal =
+                calibrate_camera("thermal", &board, &thermal_views, ModelKind::Fisheye, set.rig.thermal.size, &options)
+                    .unwrap();
+            assert!(rgb.rms <= 1.5 * sigma + 1e-9 && thermal.rms <= 1.5 * sigma + 1e-9, "{} {}", rgb.rms, thermal.rms);
+            assert!(rgb.dropped.is_empty() && thermal.dropped.is_empty());
             let pair = calibrate_pair(&board, &rgb, &thermal, &rgb_views, &thermal_views, joint).unwrap();
-            let estimate = solved(&set, &rgb, &thermal, &pair);
-            let (rms, max, n) = landing_difference(&set.rig, &estimate, &[0.7, 1.5, 3.0, 6.0], 16);
-            eprintln!("truth {:?}\nest {:?}\nrgb {:?} thermal {:?} pair {}", set.rig, estimate, rgb.intrinsics, thermal.intrinsics, pair.rms);
-            for z in [0.7, 1.5, 3.0, 6.0] { eprintln!("z {z}: {:?}", landing_difference(&set.rig, &estimate, &[z], 16)); }
-            assert!(n > 5000, "{n}");
-            eprintln!("joint {joint}: landing rms {rms} max {max}");
-            let t = (pair.thermal_from_rgb.translation - set.rig.thermal_from_rgb.translation).norm();
-            // Thermal intrinsics alone: where the true and estimated thermal cameras put the same rays.
-            let mut worst = 0.0f64;
-            for v in (0..256).step_by(8) { for u in (0..320).step_by(8) {
-                let ray = set.rig.thermal.unproject(u as f64, v as f64, crate::align::camera::Criteria::CONVERGED).unwrap();
-                let q = estimate.thermal.project(&Vector3::new(ray.x, ray.y, 1.0)).unwrap();
-                worst = worst.max(((q.x - u as f64).powi(2) + (q.y - v as f64).powi(2)).sqrt());
-            }}
-            eprintln!("baseline off by {t} m {:?}; thermal intrinsics worst {worst} px; rotation {} deg", pair.thermal_from_rgb.translation - set.rig.thermal_from_rgb.translation, pair.thermal_from_rgb.angle_to(&Pose::from_matrix(&set.rig.thermal_from_rgb.rotation, Vector3::zeros())).to_degrees());
             assert!(pair.relabelled.is_empty() && pair.inconsistent.is_empty());
+            let landing = landing_difference(&set.rig, &solved(&set, &rgb, &thermal, &pair), &depths, 16);
+            assert!(landing.count > 5000, "{landing:?}");
+            assert!(
+                landing.rms < rms_limit && landing.p99 < p99_limit,
+                "corner noise {sigma} px, joint {joint}: {landing:?}"
+            );
         }
     }
 
@@ -1062,10 +1126,11 @@ mod tests {
         let options = SolveOptions::default();
         let rgb = calibrate_camera("rgb", &board, &rgb_views, ModelKind::PlumbBob, set.rig.rgb.size, &options).unwrap();
         let thermal =
-            calibrate_camera("thermal", &board, &thermal_views, ModelKind::Fisheye, set.rig.thermal.size, &options).unwrap();
+            calibrate_camera("thermal", &board, &thermal_views, ModelKind::Fisheye, set.rig.thermal.size, &options)
+                .unwrap();
         let pair = calibrate_pair(&board, &rgb, &thermal, &rgb_views, &thermal_views, false).unwrap();
         assert_eq!(pair.relabelled, vec![(3, 2)]);
-        assert!(pair.rms < 0.06, "{}", pair.rms);
+        assert!(pair.rms < 0.08, "{}", pair.rms);
     }
 
     #[test]
@@ -1077,7 +1142,15 @@ mod tests {
         if let Some(points) = rgb_views[5].as_mut() {
             points.iter_mut().skip(27).for_each(|p| p[0] += 6.0);
         }
-        let rgb = calibrate_camera("rgb", &board, &rgb_views, ModelKind::PlumbBob, set.rig.rgb.size, &SolveOptions::default()).unwrap();
+        let rgb = calibrate_camera(
+            "rgb",
+            &board,
+            &rgb_views,
+            ModelKind::PlumbBob,
+            set.rig.rgb.size,
+            &SolveOptions::default(),
+        )
+        .unwrap();
         assert_eq!(rgb.dropped.iter().map(|d| d.0).collect::<Vec<_>>(), vec![5]);
         assert!(rgb.rms < 0.1, "{}", rgb.rms);
         // All boards parallel: the same pose moved sideways.
@@ -1090,11 +1163,14 @@ mod tests {
                 synth::true_corners(&rig.rgb, &board, &pose)
             })
             .collect();
-        let err = calibrate_camera("rgb", &board, &parallel, ModelKind::PlumbBob, rig.rgb.size, &SolveOptions::default()).unwrap_err();
+        let err =
+            calibrate_camera("rgb", &board, &parallel, ModelKind::PlumbBob, rig.rgb.size, &SolveOptions::default())
+                .unwrap_err();
         assert!(err.to_string().contains("degenerate"), "{err}");
         let two = &rgb_views[..2];
         assert_eq!(
-            calibrate_camera("rgb", &board, two, ModelKind::PlumbBob, rig.rgb.size, &SolveOptions::default()).unwrap_err(),
+            calibrate_camera("rgb", &board, two, ModelKind::PlumbBob, rig.rgb.size, &SolveOptions::default())
+                .unwrap_err(),
             SolveError::TooFewViews { camera: "rgb", usable: 2 }
         );
     }

@@ -17,7 +17,7 @@ use crate::align::calibrate::pose::Pose;
 use crate::align::camera::{Camera, CameraModel};
 use crate::align::register::RayTable;
 use crate::base::filter::gaussian_blur;
-use crate::base::raster::{self, Gray16, Gray8, Plane, RasterError, Rgb8};
+use crate::base::raster::{self, Gray8, Gray16, Plane, RasterError, Rgb8};
 
 /// How one image of the board looks.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,14 +68,8 @@ impl Look {
 /// (a FLIR Boson's size) with a fisheye lens of about 52° across, 4.5 cm apart, rotated by about
 /// one degree about each axis.
 pub fn calibration_rig() -> Calibration {
-    let rgb = Camera::new(
-        820.0,
-        818.5,
-        642.6,
-        357.1,
-        CameraModel::PlumbBob([-0.12, 0.05, 4e-4, -6e-4, -0.008]),
-        (1280, 720),
-    );
+    let rgb =
+        Camera::new(820.0, 818.5, 642.6, 357.1, CameraModel::PlumbBob([-0.12, 0.05, 4e-4, -6e-4, -0.008]), (1280, 720));
     let thermal =
         Camera::new(330.0, 329.2, 160.8, 126.6, CameraModel::Fisheye([0.02, -0.03, 0.01, -0.002]), (320, 256));
     let rotation = *Rotation3::from_euler_angles(0.010, -0.015, 0.006).matrix();
@@ -89,12 +83,13 @@ pub fn calibration_rig() -> Calibration {
 
 /// Board poses (board to RGB camera) for a calibration session of `count` views, as a careful
 /// person captures them: the board's centre over a 3x3 grid out to the edges of the thermal field of
-/// view, at 0.9 to 2.6 m, tilted 10-35° about varying axes, rolled up to ±20°, and every corner at least a square
+/// view, at 0.9 to 2.2 m (squares of 6-17 thermal pixels), tilted 10-35° about varying axes, rolled up to ±20°, and every corner at least a square
 /// inside both images. Deterministic for a `seed`.
 pub fn board_poses(rig: &Calibration, board: &Board, count: usize, seed: u64) -> Vec<Pose> {
     let mut rng = SmallRng::seed_from_u64(seed);
     let thermal_from_rgb = Pose::from_matrix(&rig.thermal_from_rgb.rotation, rig.thermal_from_rgb.translation);
-    let centre = Vector3::new((board.cols - 1) as f64 * board.square / 2.0, (board.rows - 1) as f64 * board.square / 2.0, 0.0);
+    let centre =
+        Vector3::new((board.cols - 1) as f64 * board.square / 2.0, (board.rows - 1) as f64 * board.square / 2.0, 0.0);
     let (tw, th) = (rig.thermal.size.0 as f64, rig.thermal.size.1 as f64);
     let mut poses = Vec::with_capacity(count);
     let mut attempts = 0;
@@ -103,9 +98,9 @@ pub fn board_poses(rig: &Calibration, board: &Board, count: usize, seed: u64) ->
         let k = poses.len();
         // Cycle the 3x3 grid of positions, with a little jitter.
         let (gx, gy) = ((k % 3) as f64, ((k / 3) % 3) as f64);
-        let u = tw * (0.18 + 0.32 * gx) + rng.random_range(-0.05..0.05) * tw;
-        let v = th * (0.18 + 0.32 * gy) + rng.random_range(-0.05..0.05) * th;
-        let distance = rng.random_range(0.9..2.6);
+        let u = tw * (0.12 + 0.38 * gx) + rng.random_range(-0.05..0.05) * tw;
+        let v = th * (0.12 + 0.38 * gy) + rng.random_range(-0.05..0.05) * th;
+        let distance = rng.random_range(0.9..2.2);
         let tilt = rng.random_range(10f64..35.0).to_radians();
         let tilt_axis = rng.random_range(0.0..std::f64::consts::TAU);
         let roll = rng.random_range(-20f64..20.0).to_radians();
@@ -147,11 +142,7 @@ fn fits(rig: &Calibration, thermal_from_rgb: &Pose, board: &Board, pose: &Pose) 
 /// The exact image positions of the board's inner corners (row-major), `None` where one does
 /// not project.
 pub fn true_corners(camera: &Camera, board: &Board, camera_from_board: &Pose) -> Option<Vec<[f64; 2]>> {
-    board
-        .object_points()
-        .iter()
-        .map(|p| camera.project(&camera_from_board.apply(p)).map(|q| [q.x, q.y]))
-        .collect()
+    board.object_points().iter().map(|p| camera.project(&camera_from_board.apply(p)).map(|q| [q.x, q.y])).collect()
 }
 
 /// Renders one grey image of the board: each pixel the mean of 3x3 samples of the exact scene
@@ -231,9 +222,7 @@ fn ray_at(rays: &RayTable, x: f64, y: f64) -> Option<[f64; 2]> {
     let (fx, fy) = (x - x0, y - y0);
     let (u, v) = (x0 as u32, y0 as u32);
     let (a, b, c, d) = (rays.ray(u, v)?, rays.ray(u + 1, v)?, rays.ray(u, v + 1)?, rays.ray(u + 1, v + 1)?);
-    let lerp = |i: usize| {
-        (a[i] * (1.0 - fx) + b[i] * fx) * (1.0 - fy) + (c[i] * (1.0 - fx) + d[i] * fx) * fy
-    };
+    let lerp = |i: usize| (a[i] * (1.0 - fx) + b[i] * fx) * (1.0 - fy) + (c[i] * (1.0 - fx) + d[i] * fx) * fy;
     Some([lerp(0), lerp(1)])
 }
 
@@ -245,7 +234,8 @@ pub fn to_gray8(plane: &Plane<f32>) -> Gray8 {
 
 /// Maps a rendered 8-bit-scale plane to raw 16-bit counts (a Boson-like `7000 + 40 x level`).
 pub fn to_gray16(plane: &Plane<f32>) -> Gray16 {
-    let pixels = plane.pixels().iter().map(|&v| (7000.0 + 40.0 * v as f64).round().clamp(0.0, 65535.0) as u16).collect();
+    let pixels =
+        plane.pixels().iter().map(|&v| (7000.0 + 40.0 * v as f64).round().clamp(0.0, 65535.0) as u16).collect();
     Plane::from_pixels(plane.width(), plane.height(), pixels).unwrap_or_else(|| Plane::filled(1, 1, 0))
 }
 
@@ -256,7 +246,11 @@ pub fn to_rgb8(plane: &Plane<f32>) -> Rgb8 {
         .iter()
         .map(|&v| {
             let g = v as f64;
-            [(g * 1.02).round().clamp(0.0, 255.0) as u8, g.round().clamp(0.0, 255.0) as u8, (g * 0.95).round().clamp(0.0, 255.0) as u8]
+            [
+                (g * 1.02).round().clamp(0.0, 255.0) as u8,
+                g.round().clamp(0.0, 255.0) as u8,
+                (g * 0.95).round().clamp(0.0, 255.0) as u8,
+            ]
         })
         .collect();
     Plane::from_pixels(plane.width(), plane.height(), pixels).unwrap_or_else(|| Plane::filled(1, 1, [0; 3]))
@@ -320,8 +314,13 @@ impl CaptureSet {
         (0..self.poses.len())
             .map(|k| {
                 let rgb = render(&rgb_rays, &self.board, &self.poses[k], &self.rgb_look, 2 * k as u64 + 1);
-                let thermal =
-                    render(&thermal_rays, &self.board, &self.thermal_pose(k), &self.thermal_look_of(k), 2 * k as u64 + 2);
+                let thermal = render(
+                    &thermal_rays,
+                    &self.board,
+                    &self.thermal_pose(k),
+                    &self.thermal_look_of(k),
+                    2 * k as u64 + 2,
+                );
                 (rgb, thermal)
             })
             .collect()
@@ -363,7 +362,7 @@ mod tests {
         for k in 0..18 {
             let t = true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap();
             let step = ((t[1][0] - t[0][0]).powi(2) + (t[1][1] - t[0][1]).powi(2)).sqrt();
-            assert!((5.0..20.0).contains(&step), "view {k}: {step} px squares");
+            assert!((5.8..20.0).contains(&step), "view {k}: {step} px squares");
             assert!(t.iter().all(|p| p[0] > 0.0 && p[1] > 0.0 && p[0] < 319.0 && p[1] < 255.0));
         }
     }

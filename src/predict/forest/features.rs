@@ -10,10 +10,10 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::base::raster::Plane;
-pub use crate::base::filter::{gaussian_blur, gaussian_kernel};
 #[cfg(test)]
 use crate::base::filter::mirror;
+pub use crate::base::filter::{gaussian_blur, gaussian_kernel};
+use crate::base::raster::Plane;
 use crate::dataset::FrameData;
 
 /// Which images the features come from.
