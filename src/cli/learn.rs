@@ -288,9 +288,19 @@ pub(super) fn with_progress_bar<T: Send>(
     what: &str,
     work: impl FnOnce() -> T + Send,
 ) -> Result<T> {
+    with_progress_bar_of(progress, what, "frames", work)
+}
+
+/// [`with_progress_bar`] counting `unit` (e.g. "pairs").
+pub(super) fn with_progress_bar_of<T: Send>(
+    progress: &Progress,
+    what: &str,
+    unit: &str,
+    work: impl FnOnce() -> T + Send,
+) -> Result<T> {
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  ETA {eta}")
+        indicatif::ProgressStyle::with_template(&format!("{{bar:40}} {{pos}}/{{len}} {unit}  {{per_sec}}  ETA {{eta}}"))
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let result = std::thread::scope(|scope| {

@@ -6,6 +6,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 mod align;
+mod calibrate;
 mod learn;
 
 pub use learn::{Arch, ExportOnnxArgs, InferArgs, LearnArgs, PrelabelArgs};
@@ -166,6 +167,12 @@ pub enum Command {
     /// thermal_raw_native/): writes thermal/ and thermal_raw/, resumable, never overwriting
     /// without --overwrite, applying the corrections verifiers saved.
     RegisterDataset(align::RegisterDatasetArgs),
+    /// Calibrate an RGB-thermal rig from capture pairs of a passive chessboard (rgb/<name>.png,
+    /// thermal/<name>.png): both cameras' intrinsics and distortion and the thermal camera's pose,
+    /// written as the calibration file register and register-dataset read.
+    Calibrate(calibrate::CalibrateArgs),
+    /// Write capture pairs of a board rendered with a known rig (truth.json), to try calibrate.
+    SynthCalibration(calibrate::SynthCalibrationArgs),
     /// Score how well each frame's thermal agrees with its RGB (edge correlation and the shift
     /// where it peaks), worst-aligned first.
     AlignCheck(align::AlignCheckArgs),
@@ -381,6 +388,8 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         Some(Command::Register(args)) => run_register(&args).map(|_| Outcome::Done),
         Some(Command::RegisterDataset(args)) => align::run_register_dataset(&args).map(|_| Outcome::Done),
         Some(Command::AlignCheck(args)) => align::run_align_check(&args).map(|_| Outcome::Done),
+        Some(Command::Calibrate(args)) => calibrate::run_calibrate(&args).map(|_| Outcome::Done),
+        Some(Command::SynthCalibration(args)) => calibrate::run_synth_calibration(&args).map(|_| Outcome::Done),
         Some(Command::AlignNudge(args)) => {
             let user = args.user.clone().or(cli.user);
             align::run_align_nudge(&args, user).map(|_| Outcome::Done)

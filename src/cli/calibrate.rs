@@ -1,0 +1,206 @@
+//! `calibrate` and `synth-calibration`: calibrating an RGB-thermal rig from a folder of capture
+//! pairs of the passive board, through the same core calls as the GUI's Calibration window.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+
+use crate::align::calibrate::synth::CaptureSet;
+use crate::align::calibrate::{Board, BoardSize, CalibrateOptions, ModelKind, detect_all, scan_captures, solve_detections};
+use crate::base::jobs::Progress;
+
+/// `calibrate` arguments.
+#[derive(Debug, clap::Args)]
+pub struct CalibrateArgs {
+    /// Folder of capture pairs: rgb/<name>.png and thermal/<name>.png (thermal 8-bit or raw 16-bit,
+    /// at its native size).
+    pub dir: PathBuf,
+    /// The board's inner corners, COLSxROWS (e.g. 9x6; an odd sum lets the square colours fix the
+    /// board's orientation).
+    #[arg(long)]
+    pub board: BoardSize,
+    /// Square side in metres.
+    #[arg(long)]
+    pub square: f64,
+    /// RGB camera model: plumb_bob (k1 k2 p1 p2 k3), fisheye (k1..k4) or none.
+    #[arg(long, default_value = "plumb_bob", value_parser = parse_model)]
+    pub rgb_model: ModelKind,
+    /// Thermal camera model: plumb_bob, fisheye or none.
+    #[arg(long, default_value = "fisheye", value_parser = parse_model)]
+    pub thermal_model: ModelKind,
+    /// Keep each camera's own intrinsics and solve only the extrinsics (the paper's procedure);
+    /// by default everything is refined jointly afterwards.
+    #[arg(long)]
+    pub no_joint: bool,
+    /// Leave these pairs out (names, comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub exclude: Vec<String>,
+    /// Depth units per metre written to the file (PST900: 2560).
+    #[arg(long, default_value_t = crate::align::scene::DEPTH_SCALE)]
+    pub depth_scale: f64,
+    /// Where the calibration file goes (written only when the solve succeeds).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_model(s: &str) -> Result<ModelKind, String> {
+    ModelKind::parse(s).ok_or_else(|| format!("unknown camera model {s:?} (plumb_bob, fisheye or none)"))
+}
+
+pub(super) fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
+    let board = Board::new(args.board, args.square)?;
+    if !(args.depth_scale.is_finite() && args.depth_scale > 0.0) {
+        bail!("--depth-scale must be a positive number of depth units per metre");
+    }
+    let pairs = scan_captures(&args.dir)?;
+    let mut excluded = Vec::new();
+    for name in &args.exclude {
+        match pairs.iter().position(|p| &p.name == name) {
+            Some(i) => excluded.push(i),
+            None => bail!("--exclude {name}: {} has no capture pair of that name", args.dir.display()),
+        }
+    }
+    let cancel = super::learn::cancel_on_ctrl_c();
+    let progress = Progress::default();
+    let started = Instant::now();
+    let detections = super::learn::with_progress_bar_of(&progress, "detection", "pairs", || {
+        detect_all(&pairs, &board, &cancel, &progress)
+    })??;
+    let detected_in = started.elapsed();
+    let options = CalibrateOptions {
+        rgb_model: args.rgb_model,
+        thermal_model: args.thermal_model,
+        joint: !args.no_joint,
+        excluded,
+        depth_scale: args.depth_scale,
+        ..CalibrateOptions::default()
+    };
+    let report = match solve_detections(&detections, &options) {
+        Ok(report) => report,
+        Err(e) => {
+            if !args.json {
+                for v in &detections.views {
+                    eprintln!("  {:<16} rgb: {:<40} thermal: {}", v.name, found(&v.rgb), found(&v.thermal));
+                }
+            }
+            return Err(e).with_context(|| format!("cannot calibrate from {}: nothing written", args.dir.display()));
+        }
+    };
+    report.write(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report.quality_json())?);
+        return Ok(());
+    }
+    println!("{:<16} {:<8} {:<8} {:>9} {:>9} {:>9}  note", "pair", "rgb", "thermal", "rgb px", "therm px", "pair px");
+    let px = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |e| format!("{e:.3}"));
+    for v in &report.views {
+        let mark = |r: &Result<(), String>| if r.is_ok() { "found" } else { "-" };
+        let note = v.not_used.clone().unwrap_or_default();
+        let reasons: Vec<String> = [("RGB", &v.rgb), ("thermal", &v.thermal)]
+            .iter()
+            .filter_map(|(camera, r)| r.as_ref().err().map(|e| format!("{camera}: {e}")))
+            .collect();
+        let note = if reasons.is_empty() { note } else { reasons.join("; ") };
+        println!(
+            "{:<16} {:<8} {:<8} {:>9} {:>9} {:>9}  {note}",
+            v.name,
+            mark(&v.rgb),
+            mark(&v.thermal),
+            px(v.rms_rgb_px),
+            px(v.rms_thermal_px),
+            px(v.rms_stereo_px)
+        );
+    }
+    let c = &report.calibration;
+    println!(
+        "{} pairs: board found in {} RGB and {} thermal images, {} pairs used (detection {:.1} s, total {:.1} s)",
+        report.views.len(),
+        report.rgb_detected,
+        report.thermal_detected,
+        report.used,
+        detected_in.as_secs_f64(),
+        started.elapsed().as_secs_f64()
+    );
+    println!(
+        "RMS reprojection error: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; {:.3} px with each camera's own intrinsics)",
+        report.rms_rgb_px,
+        report.rms_thermal_px,
+        report.rms_stereo_px,
+        if report.joint { "joint refinement" } else { "intrinsics fixed" },
+        report.rms_stereo_fixed_px
+    );
+    println!(
+        "RGB {} fx {:.2} fy {:.2} cx {:.2} cy {:.2}; thermal {} fx {:.2} fy {:.2} cx {:.2} cy {:.2}; baseline {:.1} mm",
+        c.rgb.model.name(),
+        c.rgb.fx,
+        c.rgb.fy,
+        c.rgb.cx,
+        c.rgb.cy,
+        c.thermal.model.name(),
+        c.thermal.fx,
+        c.thermal.fy,
+        c.thermal.cx,
+        c.thermal.cy,
+        c.thermal_from_rgb.translation.norm() * 1000.0
+    );
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+fn found<E: std::fmt::Display>(r: &Result<crate::align::calibrate::BoardCorners, E>) -> String {
+    match r {
+        Ok(_) => "found".to_owned(),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// `synth-calibration` arguments.
+#[derive(Debug, clap::Args)]
+pub struct SynthCalibrationArgs {
+    /// Output folder (rgb/, thermal/ and truth.json, the calibration they were rendered with).
+    pub out: PathBuf,
+    /// Number of capture pairs.
+    #[arg(long, default_value_t = 18)]
+    pub views: usize,
+    /// The board's inner corners, COLSxROWS.
+    #[arg(long, default_value = "9x6")]
+    pub board: BoardSize,
+    /// Square side in metres.
+    #[arg(long, default_value_t = 0.05)]
+    pub square: f64,
+    /// Write the thermal as raw 16-bit counts.
+    #[arg(long)]
+    pub thermal_16bit: bool,
+    /// Seed; the same seed writes the same files.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+pub(super) fn run_synth_calibration(args: &SynthCalibrationArgs) -> Result<()> {
+    let board = Board::new(args.board, args.square)?;
+    if args.views == 0 || args.views > 200 {
+        bail!("--views must be 1 to 200 (got {})", args.views);
+    }
+    if args.out.exists() && std::fs::read_dir(&args.out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        bail!("{} exists and is not an empty folder", args.out.display());
+    }
+    let mut set = CaptureSet::session(board, args.views, args.seed);
+    if set.poses.len() < args.views {
+        bail!("the board {board} does not fit the demo rig's thermal view {} times", args.views);
+    }
+    set.thermal_16bit = args.thermal_16bit;
+    set.write(&args.out).with_context(|| format!("cannot write captures to {}", args.out.display()))?;
+    eprintln!(
+        "wrote {} capture pairs of the board ({board}) to {} (truth.json is the calibration they were rendered with); try:\n  rgbt-label calibrate {} --board {} --square {} --out calib.json",
+        set.poses.len(),
+        args.out.display(),
+        args.out.display(),
+        args.board,
+        args.square
+    );
+    Ok(())
+}
