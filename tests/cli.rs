@@ -1488,3 +1488,115 @@ fn the_user_guide_registration_picture_is_current() {
     let differing = committed.pixels().iter().zip(picture.pixels()).filter(|(a, b)| a != b).count();
     assert!(differing * 1000 < picture.pixels().len(), "docs/registration.png is stale: {differing} pixels differ");
 }
+
+/// Capture pairs of a board rendered with a known rig, as `synth-calibration` writes them.
+fn synth_captures(dir: &Path, views: usize, extra: &[&str]) {
+    let views = views.to_string();
+    let mut args = vec!["synth-calibration", dir.to_str().unwrap(), "--views", &views];
+    args.extend_from_slice(extra);
+    let out = run(&args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn calibrate_recovers_the_rig_the_captures_were_rendered_with_and_register_reads_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let captures = tmp.path().join("captures");
+    synth_captures(&captures, 12, &[]);
+    let calib = tmp.path().join("calib.json");
+    let out = run(&[
+        "calibrate",
+        captures.to_str().unwrap(),
+        "--board",
+        "9x6",
+        "--square",
+        "0.05",
+        "--out",
+        calib.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["views"], 12);
+    assert_eq!(report["rgb_detected"], 12);
+    assert_eq!(report["thermal_detected"], 12);
+    assert_eq!(report["used"], 12);
+    for key in ["rms_rgb_px", "rms_thermal_px", "rms_stereo_px"] {
+        let v = report[key].as_f64().unwrap();
+        assert!(v > 0.0 && v < 0.4, "{key} {v}");
+    }
+    assert_eq!(report["per_view"].as_array().unwrap().len(), 12);
+    assert_eq!(report["per_view"][0]["name"], "view_00");
+    let written = rgbt_label::align::Calibration::read(&calib).unwrap();
+    let truth = rgbt_label::align::Calibration::read(&captures.join("truth.json")).unwrap();
+    let landing = rgbt_label::align::calibrate::solve::landing_difference(&truth, &written, &[0.7, 1.5, 3.0, 6.0], 20);
+    assert!(landing.count > 3000 && landing.rms < 0.15, "{landing:?}");
+    let file: Value = serde_json::from_str(&std::fs::read_to_string(&calib).unwrap()).unwrap();
+    assert_eq!(file["quality"]["used"], 12);
+    assert_eq!(file["thermal"]["distortion_model"], "fisheye");
+    assert_eq!(file["rgb"]["distortion_model"], "plumb_bob");
+    // The text report names every pair and the models can be chosen per camera.
+    let out = run(&[
+        "calibrate",
+        captures.to_str().unwrap(),
+        "--board",
+        "9x6",
+        "--square",
+        "0.05",
+        "--thermal-model",
+        "plumb_bob",
+        "--rgb-model",
+        "none",
+        "--exclude",
+        "view_03",
+        "--out",
+        tmp.path().join("other.json").to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("view_11") && text.contains("left out") && text.contains("pairs used"), "{text}");
+    let other = rgbt_label::align::Calibration::read(&tmp.path().join("other.json")).unwrap();
+    assert_eq!(other.rgb.model.name(), "none");
+    assert_eq!(other.thermal.model.name(), "plumb_bob");
+}
+
+#[test]
+fn calibrate_refuses_bad_captures_with_the_reason_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let captures = tmp.path().join("captures");
+    synth_captures(&captures, 4, &["--thermal-16bit"]);
+    let calib = tmp.path().join("calib.json");
+    let calibrate = |extra: &[&str]| {
+        let mut args = vec!["calibrate", captures.to_str().unwrap(), "--square", "0.05", "--out", calib.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let failed = |out: &Output, want: &[&str]| {
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(!out.status.success(), "{err}");
+        for w in want {
+            assert!(err.contains(w), "want {w:?} in {err}");
+        }
+        assert!(!calib.exists(), "nothing is written");
+    };
+    failed(&calibrate(&["--board", "8x6"]), &["a complete 9x6 grid is seen, but the board is 8x6", "nothing written"]);
+    failed(&calibrate(&["--board", "9x6", "--exclude", "view_00,view_01"]), &["found in 2 of 4", "at least 3"]);
+    failed(&calibrate(&["--board", "9x6", "--exclude", "nope"]), &["no capture pair of that name"]);
+    failed(&calibrate(&["--board", "9 by 6"]), &["COLSxROWS"]);
+    failed(&calibrate(&["--board", "9x6", "--thermal-model", "kannala"]), &["unknown camera model"]);
+    std::fs::copy(captures.join("thermal/view_00.png"), captures.join("thermal/lonely.png")).unwrap();
+    failed(&calibrate(&["--board", "9x6"]), &["unpaired", "thermal/lonely.png"]);
+    std::fs::remove_file(captures.join("thermal/lonely.png")).unwrap();
+    std::fs::write(captures.join("rgb/view_02.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    failed(&calibrate(&["--board", "9x6"]), &["rgb/view_02.png"]);
+    // All boards parallel and at one distance is degenerate (one pose, repeated).
+    let same = tmp.path().join("same");
+    synth_captures(&same, 1, &[]);
+    for k in 1..4 {
+        for camera in ["rgb", "thermal"] {
+            std::fs::copy(same.join(format!("{camera}/view_00.png")), same.join(format!("{camera}/view_0{k}.png"))).unwrap();
+        }
+    }
+    let out = run(&["calibrate", same.to_str().unwrap(), "--board", "9x6", "--square", "0.05", "--out", calib.to_str().unwrap()]);
+    failed(&out, &["degenerate", "parallel"]);
+}

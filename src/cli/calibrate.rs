@@ -175,6 +175,13 @@ pub struct SynthCalibrationArgs {
     /// Write the thermal as raw 16-bit counts.
     #[arg(long)]
     pub thermal_16bit: bool,
+    /// Thermal contrast between the aluminium and the acrylic, grey levels of the 8-bit image
+    /// (each view varies it by ±30 %; OpenCV's detectors give up around 30).
+    #[arg(long, default_value_t = 20.0)]
+    pub thermal_contrast: f64,
+    /// Thermal noise, grey levels (standard deviation).
+    #[arg(long, default_value_t = 2.0)]
+    pub thermal_noise: f64,
     /// Seed; the same seed writes the same files.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -192,7 +199,12 @@ pub(super) fn run_synth_calibration(args: &SynthCalibrationArgs) -> Result<()> {
     if set.poses.len() < args.views {
         bail!("the board {board} does not fit the demo rig's thermal view {} times", args.views);
     }
+    if !(0.0..=155.0).contains(&args.thermal_contrast) || !(0.0..=50.0).contains(&args.thermal_noise) {
+        bail!("--thermal-contrast must be 0 to 155 and --thermal-noise 0 to 50 grey levels");
+    }
     set.thermal_16bit = args.thermal_16bit;
+    set.thermal_look.bright = set.thermal_look.dark + args.thermal_contrast;
+    set.thermal_look.noise_sigma = args.thermal_noise;
     set.write(&args.out).with_context(|| format!("cannot write captures to {}", args.out.display()))?;
     eprintln!(
         "wrote {} capture pairs of the board ({board}) to {} (truth.json is the calibration they were rendered with); try:\n  rgbt-label calibrate {} --board {} --square {} --out calib.json",

@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""OpenCV's side of the calibration comparison (docs/PERFORMANCE.md), run by hand, never in the tests.
+
+Reads the same capture folder as `rgbt-label calibrate` (rgb/<name>.png, thermal/<name>.png) and does
+what a user of OpenCV would: findChessboardCornersSB (EXHAUSTIVE | ACCURACY) in every image, and,
+with --classic, findChessboardCorners + cornerSubPix; then calibrateCamera (plumb_bob) for the RGB
+camera, fisheye.calibrate (RECOMPUTE_EXTRINSIC | FIX_SKEW) for the thermal camera and registerCameras
+(intrinsics fixed) for the pair, where each has at least 3 views. Prints detection counts, RMS errors
+and time; with --truth truth.json also how far the thermal camera's focal length is from the truth.
+
+    python3 benches/calibrate_opencv.py DIR --board 9x6 --square 0.05 [--classic] [--json]
+"""
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+
+import cv2
+import numpy as np
+
+
+def load(path):
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        sys.exit(f"cannot read {path}")
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.dtype == np.uint16:
+        lo, hi = np.percentile(image, [0.5, 99.5])
+        image = np.clip((image.astype(np.float64) - lo) * 255.0 / max(hi - lo, 1.0), 0, 255).astype(np.uint8)
+    return image
+
+
+def find(image, size, classic):
+    if classic:
+        ok, corners = cv2.findChessboardCorners(image, size, cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+        if ok:
+            corners = cv2.cornerSubPix(image, corners, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+        return ok, corners
+    return cv2.findChessboardCornersSB(image, size, flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("dir")
+    parser.add_argument("--board", required=True)
+    parser.add_argument("--square", type=float, required=True)
+    parser.add_argument("--classic", action="store_true")
+    parser.add_argument("--truth")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    cols, rows = (int(v) for v in args.board.lower().split("x"))
+    size = (cols, rows)
+    obj = np.zeros((cols * rows, 1, 3), np.float64)
+    obj[:, 0, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * args.square
+    root = pathlib.Path(args.dir)
+    names = sorted(p.stem for p in (root / "rgb").glob("*.png"))
+    started = time.perf_counter()
+    found = {"rgb": {}, "thermal": {}}
+    shapes = {}
+    for name in names:
+        for camera in ("rgb", "thermal"):
+            image = load(root / camera / f"{name}.png")
+            shapes[camera] = image.shape[::-1]
+            ok, corners = find(image, size, args.classic)
+            if ok:
+                found[camera][name] = corners.reshape(-1, 1, 2).astype(np.float64)
+    detected = time.perf_counter() - started
+    result = {
+        "views": len(names),
+        "rgb_detected": len(found["rgb"]),
+        "thermal_detected": len(found["thermal"]),
+        "detector": "findChessboardCorners+cornerSubPix" if args.classic else "findChessboardCornersSB",
+    }
+    if len(found["rgb"]) >= 3:
+        views = list(found["rgb"].values())
+        rms, k1, d1, _, _ = cv2.calibrateCamera([obj.astype(np.float32)] * len(views), [v.astype(np.float32) for v in views], shapes["rgb"], None, None)
+        result["rms_rgb_px"] = rms
+    if len(found["thermal"]) >= 3:
+        views = list(found["thermal"].values())
+        flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+        try:
+            rms, k2, d2, _, _ = cv2.fisheye.calibrate([obj] * len(views), views, shapes["thermal"], None, None, flags=flags)
+            result["rms_thermal_px"] = rms
+            if args.truth:
+                truth = json.loads(pathlib.Path(args.truth).read_text())
+                result["thermal_fx_error_px"] = abs(k2[0, 0] - truth["thermal"]["K"][0][0])
+        except cv2.error as e:
+            result["thermal_error"] = str(e).strip().splitlines()[-1]
+    both = [n for n in names if n in found["rgb"] and n in found["thermal"]]
+    if len(both) >= 3 and "rms_rgb_px" in result and "rms_thermal_px" in result:
+        try:
+            out = cv2.registerCameras(
+                [obj] * len(both), [obj] * len(both),
+                [found["rgb"][n] for n in both], [found["thermal"][n] for n in both],
+                k1, d1, cv2.CALIB_MODEL_PINHOLE, k2, d2, cv2.CALIB_MODEL_FISHEYE, None, None)
+            result["rms_stereo_px"] = out[0]
+        except cv2.error as e:
+            result["stereo_error"] = str(e).strip().splitlines()[-1]
+    result["seconds"] = time.perf_counter() - started
+    result["detection_seconds"] = detected
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        for key, value in result.items():
+            print(f"{key}: {value}")
+
+
+if __name__ == "__main__":
+    main()
