@@ -1567,7 +1567,8 @@ fn calibrate_refuses_bad_captures_with_the_reason_and_writes_nothing() {
     synth_captures(&captures, 4, &["--thermal-16bit"]);
     let calib = tmp.path().join("calib.json");
     let calibrate = |extra: &[&str]| {
-        let mut args = vec!["calibrate", captures.to_str().unwrap(), "--square", "0.05", "--out", calib.to_str().unwrap()];
+        let mut args =
+            vec!["calibrate", captures.to_str().unwrap(), "--square", "0.05", "--out", calib.to_str().unwrap()];
         args.extend_from_slice(extra);
         run(&args)
     };
@@ -1594,9 +1595,19 @@ fn calibrate_refuses_bad_captures_with_the_reason_and_writes_nothing() {
     synth_captures(&same, 1, &[]);
     for k in 1..4 {
         for camera in ["rgb", "thermal"] {
-            std::fs::copy(same.join(format!("{camera}/view_00.png")), same.join(format!("{camera}/view_0{k}.png"))).unwrap();
+            std::fs::copy(same.join(format!("{camera}/view_00.png")), same.join(format!("{camera}/view_0{k}.png")))
+                .unwrap();
         }
     }
-    let out = run(&["calibrate", same.to_str().unwrap(), "--board", "9x6", "--square", "0.05", "--out", calib.to_str().unwrap()]);
+    let out = run(&[
+        "calibrate",
+        same.to_str().unwrap(),
+        "--board",
+        "9x6",
+        "--square",
+        "0.05",
+        "--out",
+        calib.to_str().unwrap(),
+    ]);
     failed(&out, &["degenerate", "parallel"]);
 }

@@ -396,10 +396,15 @@ fn ctrl_u_switches_user_by_typing_the_new_name() {
 /// The registration demo (align::scene's rig, 320 x 180, three frames) registered by the core; the
 /// native thermal of frame1 slipped 4 thermal pixels, so its registered thermal is off.
 fn misregistered_fixture() -> Fixture {
+    rig_fixture((320, 180))
+}
+
+/// `synth-rig`'s demo at RGB `size`, registered, with frame 1's thermal slipped.
+fn rig_fixture(size: (u32, u32)) -> Fixture {
     use rgbt_label::align::{batch, scene};
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("ds");
-    let s = scene::write_rig_dataset(&root, 3, (320, 180), &[1]).unwrap();
+    let s = scene::write_rig_dataset(&root, 3, size, &[1]).unwrap();
     let dataset = rgbt_label::dataset::Dataset::open(&root).unwrap();
     let report = batch::register_dataset(
         &dataset,
@@ -492,4 +497,73 @@ fn an_annotator_sees_the_correction_but_cannot_save_it() {
     h.state_mut().alignment_mut().nudge.dx = 3.0;
     h.run_steps(2);
     assert!(h.get_by_label("Save correction").accesskit_node().is_disabled());
+}
+
+#[test]
+fn a_rig_is_calibrated_in_the_calibration_window_and_saved_as_the_datasets_calibration() {
+    use rgbt_label::align::calibrate::synth::CaptureSet;
+    use rgbt_label::align::calibrate::{Board, BoardSize};
+    let f = rig_fixture((640, 360));
+    // Captures of the fixture's own rig (640x360 RGB, 320x256 thermal), so the preview registers.
+    let captures = f.root.parent().unwrap().join("captures");
+    let board = Board::new(BoardSize { cols: 7, rows: 4 }, 0.08).unwrap();
+    let set = CaptureSet::session_for(rgbt_label::align::scene::rig((640, 360)), board, 6, 3);
+    assert_eq!(set.poses.len(), 6);
+    set.write(&captures).unwrap();
+    let mut h = harness_sized(&f, "vera", Role::Verifier, egui::Vec2::new(1500.0, 2000.0));
+    h.key_press(Key::F5);
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("Choose the folder of capture pairs").is_some(), "F5 opens the window");
+    {
+        let window = &mut h.state_mut().calibration;
+        window.folder = captures.display().to_string();
+        window.board = "7x4".into();
+        window.square = 0.08;
+    }
+    h.run_steps(1);
+    h.get_by_label("Find corners").click();
+    h.run_steps(1);
+    h.state_mut().wait_for_calibration();
+    h.run_steps(3);
+    h.state_mut().wait_for_calibration();
+    h.run_steps(3);
+    let report =
+        h.state().calibration.report.clone().unwrap_or_else(|| panic!("not solved: {}", h.state().calibration.status));
+    // One pair's thermal board is too far and oblique to find (5 px squares at the fisheye's edge):
+    // it is listed with the reason and left out; the other five are used.
+    let missing: Vec<usize> = (0..6).filter(|&k| report.views[k].thermal.is_err()).collect();
+    assert!(missing.len() <= 1, "{:?}", report.views.iter().map(|v| v.thermal.clone()).collect::<Vec<_>>());
+    let used = 6 - missing.len();
+    assert_eq!(report.used, used);
+    assert!(report.rms_stereo_px < 0.5, "{}", report.rms_stereo_px);
+    assert!(h.query_by_label_contains(&format!("{used} pairs used")).is_some());
+    assert_eq!(h.query_all_by_label("not found").count(), missing.len());
+    assert!(h.query_by_label_contains("Corners coloured by reprojection error").is_some(), "the pair's images show");
+    assert!(h.query_by_label_contains("Open frame registered with this calibration").is_some());
+    // Unticking a pair solves again without it.
+    let untick = (0..6).find(|k| !missing.contains(k) && *k > 0).unwrap();
+    h.get_all_by_label("use").nth(untick).unwrap().click();
+    h.run_steps(2);
+    h.state_mut().wait_for_calibration();
+    h.run_steps(2);
+    assert_eq!(h.state().calibration.excluded, vec![untick]);
+    assert_eq!(h.state().calibration.report.as_ref().unwrap().used, used - 1);
+    assert!(h.query_by_label_contains(&format!("{} pairs used", used - 1)).is_some());
+    // Selecting another pair shows it.
+    h.get_by_label_contains("view_04").click();
+    h.run_steps(2);
+    assert_eq!(h.state().calibration.selected, 4);
+    // Saved where register-dataset and the alignment check read it.
+    let path = f.root.join("calibration.json");
+    let before = std::fs::read_to_string(&path).unwrap();
+    h.get_by_label("Save as the dataset's calibration.json").click();
+    h.run_steps(2);
+    let after = std::fs::read_to_string(&path).unwrap();
+    assert_ne!(before, after);
+    let saved = rgbt_label::align::Calibration::read(&path).unwrap();
+    let truth = rgbt_label::align::scene::rig((640, 360));
+    let landing = rgbt_label::align::calibrate::solve::landing_difference(&truth, &saved, &[1.0, 3.0], 8);
+    assert!(landing.rms < 0.5, "{landing:?}");
+    let file: serde_json::Value = serde_json::from_str(&after).unwrap();
+    assert_eq!(file["quality"]["used"], used - 1);
 }

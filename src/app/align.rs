@@ -75,6 +75,12 @@ pub struct AlignState {
 }
 
 impl AlignState {
+    /// Drops the cached calibration so that the next use reads the dataset's file again (after a
+    /// new one was saved there).
+    pub fn forget_calibration(&mut self) {
+        self.calibration = None;
+    }
+
     /// The frame list's alignment tag of frame `i`: how far off it looks, when it does.
     pub fn tag(&self, i: usize) -> String {
         match self.scores.get(i).and_then(Option::as_ref) {

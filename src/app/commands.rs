@@ -72,6 +72,8 @@ pub enum Command {
     ModelReview,
     /// Statistics window.
     Statistics,
+    /// Calibration window (calibrate an RGB-thermal rig from board captures).
+    Calibration,
     /// Send the frame back for relabel with an issue at the selected error region.
     SendBack,
     /// Training-scribble brush of the pixel classifier.
@@ -98,7 +100,7 @@ pub enum Command {
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 44] = [
+    pub const ALL: [Command; 45] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -132,6 +134,7 @@ impl Command {
         Command::Dashboard,
         Command::ModelReview,
         Command::Statistics,
+        Command::Calibration,
         Command::SendBack,
         Command::Scribble,
         Command::Wand,
@@ -181,6 +184,7 @@ impl Command {
             Command::Dashboard => "Dashboard",
             Command::ModelReview => "Model review",
             Command::Statistics => "Statistics",
+            Command::Calibration => "Calibrate rig…",
             Command::SendBack => "Send back at error region",
             Command::Scribble => "Scribble",
             Command::Wand => "Wand",
@@ -231,6 +235,7 @@ impl Command {
             Command::Dashboard => "Progress per state, annotator and verifier",
             Command::ModelReview => "Prediction sets, errors, worst-first sorting, confusion matrix, A vs B",
             Command::Statistics => "Class shares, per-class IoU and frames per state as bar charts",
+            Command::Calibration => "Calibrate an RGB-thermal rig from captures of the passive board",
             Command::SendBack => "Verifier: reject with an issue pinned to the largest selected error region",
             Command::Scribble => "Paint training scribbles for the pixel classifier (a layer apart from the label)",
             Command::Wand => {
@@ -286,6 +291,7 @@ impl Command {
             Command::Dashboard => const { &[plain(Key::F2)] },
             Command::ModelReview => const { &[plain(Key::F3)] },
             Command::Statistics => const { &[plain(Key::F4)] },
+            Command::Calibration => const { &[plain(Key::F5)] },
             Command::SendBack => const { &[plain(Key::X)] },
             Command::Scribble => const { &[plain(Key::S)] },
             Command::Wand => const { &[plain(Key::W)] },

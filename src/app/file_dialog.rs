@@ -26,6 +26,10 @@ pub enum PathPurpose {
     SaveModel,
     /// A saved pixel classifier to load.
     LoadModel,
+    /// A folder of calibration capture pairs.
+    CalibrationFolder,
+    /// Where to save a calibration file.
+    SaveCalibration,
 }
 
 /// What kind of path a purpose needs.
@@ -50,17 +54,22 @@ impl PathPurpose {
             PathPurpose::NetworkWeights(_) => "Network checkpoint (.pth, .pt, .safetensors)",
             PathPurpose::SaveModel => "Save the pixel classifier as",
             PathPurpose::LoadModel => "Pixel classifier to load (.rgbtrf)",
+            PathPurpose::CalibrationFolder => "Folder of capture pairs (rgb/ and thermal/)",
+            PathPurpose::SaveCalibration => "Save the calibration as",
         }
     }
 
     /// The kind of path it needs.
     pub fn kind(self) -> PathKind {
         match self {
-            PathPurpose::OpenDataset | PathPurpose::PredictionFolder { .. } => PathKind::Folder,
+            PathPurpose::OpenDataset | PathPurpose::PredictionFolder { .. } | PathPurpose::CalibrationFolder => {
+                PathKind::Folder
+            }
             PathPurpose::NetworkWeights(Architecture::Onnx) => PathKind::ExistingFile(&["onnx"]),
             PathPurpose::NetworkWeights(_) => PathKind::ExistingFile(&["pth", "pt", "safetensors"]),
             PathPurpose::SaveModel => PathKind::NewFile("rgbtrf"),
             PathPurpose::LoadModel => PathKind::ExistingFile(&["rgbtrf"]),
+            PathPurpose::SaveCalibration => PathKind::NewFile("json"),
         }
     }
 }

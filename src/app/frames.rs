@@ -213,6 +213,7 @@ impl WorkbenchApp {
         self.dashboard_ui(ctx);
         self.eval_window_ui(ctx);
         self.stats_window_ui(ctx);
+        self.calibration_window_ui(ctx);
         if self.show_help {
             self.show_help = dialogs::hotkeys_window(ctx);
         }

@@ -20,6 +20,8 @@ impl WorkbenchApp {
                 ui.menu_button("File", |ui| {
                     item(ui, Command::Open);
                     item(ui, Command::Save);
+                    ui.separator();
+                    item(ui, Command::Calibration);
                 });
                 ui.menu_button("Edit", |ui| {
                     item(ui, Command::Undo);

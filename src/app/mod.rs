@@ -5,6 +5,7 @@
 //! title, close requests), then `ui()` lays out the window.
 
 pub mod align;
+pub mod calibration;
 mod canvas;
 pub mod commands;
 pub mod dialogs;
@@ -94,6 +95,8 @@ pub struct WorkbenchApp {
     eval: model_review::ModelReviewState,
     learn: learn::LearnState,
     align: align::AlignState,
+    /// The Calibration window.
+    pub calibration: calibration::CalibrationWindow,
     /// The egui context, for background jobs to request a repaint when they finish.
     ctx: Option<egui::Context>,
 }
@@ -136,6 +139,7 @@ impl WorkbenchApp {
             eval: model_review::ModelReviewState::default(),
             learn: learn::LearnState::default(),
             align: align::AlignState::default(),
+            calibration: calibration::CalibrationWindow::default(),
             ctx: None,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
@@ -326,6 +330,7 @@ impl WorkbenchApp {
                 }
             }
             Command::Statistics => self.eval.stats.open = !self.eval.stats.open,
+            Command::Calibration => self.calibration.open = !self.calibration.open,
             Command::SendBack => self.send_back_error_region(),
             Command::Scribble => self.tool = Tool::Scribble,
             Command::Wand => self.tool = Tool::Wand,
@@ -402,6 +407,8 @@ impl WorkbenchApp {
             P::NetworkWeights(architecture) => self.load_network_from(architecture, path),
             P::SaveModel => self.save_model_to(path),
             P::LoadModel => self.load_model_from(path),
+            P::CalibrationFolder => self.calibration.folder = path.display().to_string(),
+            P::SaveCalibration => self.save_calibration_to(path),
         }
     }
 
@@ -483,6 +490,7 @@ impl WorkbenchApp {
         self.eval_logic();
         self.learn_logic();
         self.align_logic();
+        self.calibration_logic();
         let dropped: Option<PathBuf> =
             ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_owned()).find(|p| !p.as_os_str().is_empty()));
         if let Some(path) = dropped {

@@ -7,7 +7,9 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 
 use crate::align::calibrate::synth::CaptureSet;
-use crate::align::calibrate::{Board, BoardSize, CalibrateOptions, ModelKind, detect_all, scan_captures, solve_detections};
+use crate::align::calibrate::{
+    Board, BoardSize, CalibrateOptions, ModelKind, detect_all, scan_captures, solve_detections,
+};
 use crate::base::jobs::Progress;
 
 /// `calibrate` arguments.
@@ -182,9 +184,21 @@ pub struct SynthCalibrationArgs {
     /// Thermal noise, grey levels (standard deviation).
     #[arg(long, default_value_t = 2.0)]
     pub thermal_noise: f64,
+    /// Render with the rig `synth-rig --width W --height H` uses (WxH RGB), so that the captures
+    /// calibrate that demo dataset; by default a 1280x720 RGB + 320x256 LWIR rig.
+    #[arg(long, value_parser = parse_size)]
+    pub synth_rig: Option<(u32, u32)>,
     /// Seed; the same seed writes the same files.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let size: BoardSize = s.parse().map_err(|_| format!("{s:?} is not WIDTHxHEIGHT"))?;
+    if !(64..=4096).contains(&size.cols) || !(48..=4096).contains(&size.rows) {
+        return Err(format!("{s}: the RGB size must be 64x48 to 4096x4096"));
+    }
+    Ok((size.cols, size.rows))
 }
 
 pub(super) fn run_synth_calibration(args: &SynthCalibrationArgs) -> Result<()> {
@@ -195,7 +209,10 @@ pub(super) fn run_synth_calibration(args: &SynthCalibrationArgs) -> Result<()> {
     if args.out.exists() && std::fs::read_dir(&args.out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         bail!("{} exists and is not an empty folder", args.out.display());
     }
-    let mut set = CaptureSet::session(board, args.views, args.seed);
+    let mut set = match args.synth_rig {
+        Some(size) => CaptureSet::session_for(crate::align::scene::rig(size), board, args.views, args.seed),
+        None => CaptureSet::session(board, args.views, args.seed),
+    };
     if set.poses.len() < args.views {
         bail!("the board {board} does not fit the demo rig's thermal view {} times", args.views);
     }

@@ -92,14 +92,17 @@ pub fn board_poses(rig: &Calibration, board: &Board, count: usize, seed: u64) ->
         Vector3::new((board.cols - 1) as f64 * board.square / 2.0, (board.rows - 1) as f64 * board.square / 2.0, 0.0);
     let (tw, th) = (rig.thermal.size.0 as f64, rig.thermal.size.1 as f64);
     let mut poses = Vec::with_capacity(count);
-    let mut attempts = 0;
+    let (mut attempts, mut attempts_here) = (0, 0);
     while poses.len() < count && attempts < 100_000 {
         attempts += 1;
+        attempts_here += 1;
         let k = poses.len();
-        // Cycle the 3x3 grid of positions, with a little jitter.
+        // Cycle the 3x3 grid of positions, with a little jitter; a position where the board does
+        // not fit both views (a rig whose RGB sees less than its thermal) moves towards the centre.
         let (gx, gy) = ((k % 3) as f64, ((k / 3) % 3) as f64);
-        let u = tw * (0.12 + 0.38 * gx) + rng.random_range(-0.05..0.05) * tw;
-        let v = th * (0.12 + 0.38 * gy) + rng.random_range(-0.05..0.05) * th;
+        let inwards = 1.0 - 0.9 * (attempts_here as f64 / 400.0).min(1.0);
+        let u = tw * (0.5 + (-0.38 + 0.38 * gx) * inwards) + rng.random_range(-0.05..0.05) * tw * inwards;
+        let v = th * (0.5 + (-0.38 + 0.38 * gy) * inwards) + rng.random_range(-0.05..0.05) * th * inwards;
         let distance = rng.random_range(0.9..2.2);
         let tilt = rng.random_range(10f64..35.0).to_radians();
         let tilt_axis = rng.random_range(0.0..std::f64::consts::TAU);
@@ -117,6 +120,7 @@ pub fn board_poses(rig: &Calibration, board: &Board, count: usize, seed: u64) ->
         let pose = Pose { rotation, translation };
         if fits(rig, &thermal_from_rgb, board, &pose) {
             poses.push(pose);
+            attempts_here = 0;
         }
     }
     poses
@@ -279,7 +283,12 @@ impl CaptureSet {
     /// A session of `count` views of `board` on [`calibration_rig`] with the hard thermal look,
     /// each view's contrast 0.7-1.3 times the look's.
     pub fn session(board: Board, count: usize, seed: u64) -> Self {
-        let rig = calibration_rig();
+        Self::session_for(calibration_rig(), board, count, seed)
+    }
+
+    /// [`CaptureSet::session`] with another rig (e.g. `synth-rig`'s, so that its captures
+    /// calibrate the demo dataset).
+    pub fn session_for(rig: Calibration, board: Board, count: usize, seed: u64) -> Self {
         let poses = board_poses(&rig, &board, count, seed);
         let mut rng = SmallRng::seed_from_u64(seed ^ 0x5eed);
         let thermal_contrast = (0..poses.len()).map(|_| rng.random_range(0.7..1.3)).collect();
