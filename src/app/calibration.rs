@@ -81,6 +81,8 @@ pub struct CalibrationWindow {
     pub report: Option<CalibrationReport>,
     /// The pair shown.
     pub selected: usize,
+    /// Show only the board's part of each image.
+    pub zoom_to_board: bool,
     /// What the window did last (or why not).
     pub status: String,
     detect_job: Option<Job<DetectResult>>,
@@ -107,6 +109,7 @@ impl Default for CalibrationWindow {
             excluded: Vec::new(),
             report: None,
             selected: 0,
+            zoom_to_board: true,
             status: String::new(),
             detect_job: None,
             solve_job: None,
@@ -143,6 +146,31 @@ pub fn error_colour(e: f64) -> Color32 {
 }
 
 impl CalibrationWindow {
+    /// A closed window with the remembered inputs.
+    pub fn from_settings(s: &super::settings::CalibrationSettings) -> Self {
+        Self {
+            folder: s.folder.clone(),
+            board: s.board.clone(),
+            square: s.square,
+            rgb_model: s.rgb_model,
+            thermal_model: s.thermal_model,
+            joint: s.joint,
+            ..Self::default()
+        }
+    }
+
+    /// The inputs to remember.
+    pub fn settings(&self) -> super::settings::CalibrationSettings {
+        super::settings::CalibrationSettings {
+            folder: self.folder.clone(),
+            board: self.board.clone(),
+            square: self.square,
+            rgb_model: self.rgb_model,
+            thermal_model: self.thermal_model,
+            joint: self.joint,
+        }
+    }
+
     /// The options the window's settings ask for.
     pub fn options(&self) -> CalibrateOptions {
         CalibrateOptions {
@@ -508,31 +536,43 @@ impl CalibrationWindow {
         if *shown != k {
             ui.spinner();
         }
-        let height = 240.0;
+        let zoom = self.zoom_to_board;
         ui.horizontal_top(|ui| {
-            for (texture, size, corners, errors) in [
-                (rgb, *rgb_size, view.rgb.as_ref().ok(), report.and_then(|r| r.rgb_errors.as_ref())),
-                (thermal, *thermal_size, view.thermal.as_ref().ok(), report.and_then(|r| r.thermal_errors.as_ref())),
+            for (texture, size, corners, errors, max_width) in [
+                (rgb, *rgb_size, view.rgb.as_ref().ok(), report.and_then(|r| r.rgb_errors.as_ref()), 420.0),
+                (thermal, *thermal_size, view.thermal.as_ref().ok(), report.and_then(|r| r.thermal_errors.as_ref()), 320.0),
             ] {
-                let scale = height / size.1.max(1) as f32;
-                let shown_size = Vec2::new(size.0 as f32 * scale, height);
-                let response = ui.add(egui::Image::new((texture.id(), shown_size)));
+                let full = Rect::from_min_size(Pos2::ZERO, Vec2::new(size.0 as f32, size.1 as f32));
+                // The part shown: the board with a margin (so its corners can be told apart), or all.
+                let crop = match corners {
+                    Some(found) if zoom => board_crop(&found.points, full),
+                    _ => full,
+                };
+                let scale = (240.0 / crop.height().max(1.0)).min(max_width / crop.width().max(1.0));
+                let uv = Rect::from_min_max(
+                    Pos2::new(crop.min.x / full.width(), crop.min.y / full.height()),
+                    Pos2::new(crop.max.x / full.width(), crop.max.y / full.height()),
+                );
+                let response = ui.add(egui::Image::new((texture.id(), crop.size() * scale)).uv(uv));
                 let rect = response.rect;
                 if let Some(found) = corners {
                     let painter = ui.painter_at(rect);
                     let errors_match = errors.filter(|e| e.len() == found.points.len());
+                    let radius = (0.18 * scale * corner_spacing(&found.points)).clamp(1.5, 5.0);
                     for (i, p) in found.points.iter().enumerate() {
-                        let at = rect.min + Vec2::new((p[0] as f32 + 0.5) * scale, (p[1] as f32 + 0.5) * scale);
+                        let image_at = Vec2::new(p[0] as f32 + 0.5, p[1] as f32 + 0.5) - crop.min.to_vec2();
+                        let at = rect.min + image_at * scale;
                         let colour = errors_match.map_or(Color32::from_rgb(0, 220, 255), |e| error_colour(e[i]));
-                        painter.circle_stroke(at, 3.0, Stroke::new(1.5, colour));
+                        painter.circle_stroke(at, radius, Stroke::new(1.5, colour));
                         if i == 0 {
                             // The board's origin, so that a flipped labelling shows.
-                            painter.circle_stroke(at, 6.0, Stroke::new(1.5, Color32::WHITE));
+                            painter.circle_stroke(at, 2.0 * radius + 2.0, Stroke::new(1.5, Color32::WHITE));
                         }
                     }
                 }
             }
         });
+        ui.checkbox(&mut self.zoom_to_board, "Zoom to the board");
         ui.label("Corners coloured by reprojection error; the white ring marks corner (0, 0).");
     }
 
@@ -615,8 +655,32 @@ impl CalibrationWindow {
     }
 }
 
+/// The part of an image to show for a board: its corners' bounding box grown by a fifth of its
+/// size (at least 8 px) on each side, inside the image.
+fn board_crop(points: &[[f64; 2]], full: Rect) -> Rect {
+    let (mut lo, mut hi) = (Pos2::new(f32::MAX, f32::MAX), Pos2::new(f32::MIN, f32::MIN));
+    for p in points {
+        lo = lo.min(Pos2::new(p[0] as f32, p[1] as f32));
+        hi = hi.max(Pos2::new(p[0] as f32, p[1] as f32));
+    }
+    if lo.x > hi.x {
+        return full;
+    }
+    let margin = ((hi - lo) * 0.2).max(Vec2::splat(8.0));
+    Rect::from_min_max(lo - margin, hi + margin).intersect(full)
+}
+
+/// Mean distance between neighbouring corners (the first row's), pixels.
+fn corner_spacing(points: &[[f64; 2]]) -> f32 {
+    let steps: Vec<f64> = points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).collect();
+    let mut sorted = steps;
+    sorted.sort_by(f64::total_cmp);
+    sorted.get(sorted.len() / 2).copied().unwrap_or(10.0) as f32
+}
+
 fn model_combo(ui: &mut egui::Ui, label: &str, model: &mut ModelKind) {
-    egui::ComboBox::from_label(label).selected_text(model.name()).show_ui(ui, |ui| {
+    ui.label(label);
+    egui::ComboBox::from_id_salt(label).selected_text(model.name()).show_ui(ui, |ui| {
         for kind in ModelKind::ALL {
             ui.selectable_value(model, kind, kind.name());
         }

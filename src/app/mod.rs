@@ -145,6 +145,7 @@ impl WorkbenchApp {
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
             app.settings.user_name = Some(user);
         }
+        app.calibration = calibration::CalibrationWindow::from_settings(&app.settings.calibration);
         let from_args = dataset.is_some();
         let target = dataset
             .or_else(|| app.settings.last_dataset.clone().filter(|p| p.is_dir()))
@@ -213,6 +214,7 @@ impl WorkbenchApp {
 
     /// Saves the settings file, reporting failure in the status bar.
     pub fn save_settings(&mut self) {
+        self.settings.calibration = self.calibration.settings();
         if let Some(wb) = &self.workbench {
             self.settings.last_dataset = Some(wb.dataset().root().to_owned());
             self.settings.last_frame =

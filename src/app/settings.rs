@@ -201,6 +201,39 @@ pub struct Settings {
     pub wand_source: crate::edit::assist::WandSource,
     /// Magic wand tolerance at the click (dragging changes it).
     pub wand_tolerance: u16,
+    /// The Calibration window's last inputs.
+    pub calibration: CalibrationSettings,
+}
+
+/// What the Calibration window remembers: the captures folder, the board and the models.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CalibrationSettings {
+    /// Folder of capture pairs.
+    pub folder: String,
+    /// Inner corners, `COLSxROWS`.
+    pub board: String,
+    /// Square side, metres.
+    pub square: f64,
+    /// RGB camera model.
+    pub rgb_model: crate::align::calibrate::ModelKind,
+    /// Thermal camera model.
+    pub thermal_model: crate::align::calibrate::ModelKind,
+    /// Joint refinement.
+    pub joint: bool,
+}
+
+impl Default for CalibrationSettings {
+    fn default() -> Self {
+        Self {
+            folder: String::new(),
+            board: "9x6".into(),
+            square: 0.05,
+            rgb_model: crate::align::calibrate::ModelKind::PlumbBob,
+            thermal_model: crate::align::calibrate::ModelKind::Fisheye,
+            joint: true,
+        }
+    }
 }
 
 /// Preferences of the Learn panel.
@@ -280,6 +313,7 @@ impl Default for Settings {
             learn: LearnSettings::default(),
             wand_source: crate::edit::assist::WandSource::Rgb,
             wand_tolerance: 12,
+            calibration: CalibrationSettings::default(),
         }
     }
 }
