@@ -50,6 +50,7 @@ def main():
     parser.add_argument("--classic", action="store_true")
     parser.add_argument("--truth")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--out", help="write OpenCV's result as an rgbt-label calibration file (for calib-diff)")
     args = parser.parse_args()
     cols, rows = (int(v) for v in args.board.lower().split("x"))
     size = (cols, rows)
@@ -97,6 +98,16 @@ def main():
                 [found["rgb"][n] for n in both], [found["thermal"][n] for n in both],
                 k1, d1, cv2.CALIB_MODEL_PINHOLE, k2, d2, cv2.CALIB_MODEL_FISHEYE, None, None)
             result["rms_stereo_px"] = out[0]
+            if args.out:
+                camera = lambda k, d, size, model: {"K": k.tolist(), "distortion_model": model, "D": d.ravel().tolist(), "size": list(size)}
+                calib = {
+                    "rgb": camera(k1, d1, shapes["rgb"], "plumb_bob"),
+                    "thermal": camera(k2, d2, shapes["thermal"], "fisheye"),
+                    "thermal_from_rgb": {"R": out[1].tolist(), "t": out[2].ravel().tolist()},
+                    "depth_scale": 2560,
+                    "pixel_convention": "opencv",
+                }
+                pathlib.Path(args.out).write_text(json.dumps(calib, indent=1))
         except cv2.error as e:
             result["stereo_error"] = str(e).strip().splitlines()[-1]
     result["seconds"] = time.perf_counter() - started

@@ -160,6 +160,55 @@ fn found<E: std::fmt::Display>(r: &Result<crate::align::calibrate::BoardCorners,
     }
 }
 
+/// `calib-diff` arguments.
+#[derive(Debug, clap::Args)]
+pub struct CalibDiffArgs {
+    /// One calibration file.
+    pub a: PathBuf,
+    /// The other (same image sizes).
+    pub b: PathBuf,
+    /// Depths in metres along the RGB axis at which RGB pixels are sent into the thermal image.
+    #[arg(long, value_delimiter = ',', default_value = "0.7,1.5,3,6")]
+    pub depths: Vec<f64>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub(super) fn run_calib_diff(args: &CalibDiffArgs) -> Result<()> {
+    let a = crate::align::Calibration::read(&args.a)?;
+    let b = crate::align::Calibration::read(&args.b)?;
+    if a.rgb.size != b.rgb.size || a.thermal.size != b.thermal.size {
+        bail!(
+            "the calibrations are for different image sizes (RGB {:?} / {:?}, thermal {:?} / {:?})",
+            a.rgb.size,
+            b.rgb.size,
+            a.thermal.size,
+            b.thermal.size
+        );
+    }
+    if args.depths.is_empty() || args.depths.iter().any(|d| !(d.is_finite() && *d > 0.0 && *d < 1e4)) {
+        bail!("--depths must be positive distances in metres");
+    }
+    let step = (a.rgb.size.0 / 160).max(1);
+    let landing = crate::align::calibrate::solve::landing_difference(&a, &b, &args.depths, step);
+    if landing.count == 0 {
+        bail!("no RGB pixel lands inside the thermal image under both calibrations");
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"rms_px": landing.rms, "p99_px": landing.p99, "max_px": landing.max, "samples": landing.count, "depths_m": args.depths})
+        );
+    } else {
+        println!(
+            "where RGB pixels land in the thermal image: {:.3} px RMS apart, 99 % within {:.3} px, at most {:.3} px ({} samples at {:?} m)",
+            landing.rms, landing.p99, landing.max, landing.count, args.depths
+        );
+    }
+    Ok(())
+}
+
 /// `synth-calibration` arguments.
 #[derive(Debug, clap::Args)]
 pub struct SynthCalibrationArgs {

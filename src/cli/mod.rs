@@ -173,6 +173,9 @@ pub enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// Write capture pairs of a board rendered with a known rig (truth.json), to try calibrate.
     SynthCalibration(calibrate::SynthCalibrationArgs),
+    /// How far apart two calibrations put RGB pixels in the thermal image (thermal pixels, at
+    /// several depths): what a recalibration changes for registration.
+    CalibDiff(calibrate::CalibDiffArgs),
     /// Score how well each frame's thermal agrees with its RGB (edge correlation and the shift
     /// where it peaks), worst-aligned first.
     AlignCheck(align::AlignCheckArgs),
@@ -390,6 +393,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         Some(Command::AlignCheck(args)) => align::run_align_check(&args).map(|_| Outcome::Done),
         Some(Command::Calibrate(args)) => calibrate::run_calibrate(&args).map(|_| Outcome::Done),
         Some(Command::SynthCalibration(args)) => calibrate::run_synth_calibration(&args).map(|_| Outcome::Done),
+        Some(Command::CalibDiff(args)) => calibrate::run_calib_diff(&args).map(|_| Outcome::Done),
         Some(Command::AlignNudge(args)) => {
             let user = args.user.clone().or(cli.user);
             align::run_align_nudge(&args, user).map(|_| Outcome::Done)

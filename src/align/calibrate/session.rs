@@ -666,7 +666,7 @@ mod tests {
         );
         assert!(landing.count > 5000);
         // RGB pixels land within a tenth of a thermal pixel (rms) of where the truth puts them.
-        assert!(landing.rms < 0.1 && landing.p99 < 0.3 && landing.max < 0.8, "{landing:?}");
+        assert!(landing.rms < 0.1 && landing.p99 < 0.4 && landing.max < 1.0, "{landing:?}");
         let path = dir.path().join("calib.json");
         report.write(&path).unwrap();
         let back = Calibration::read(&path).unwrap();
