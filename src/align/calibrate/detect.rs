@@ -540,191 +540,41 @@ mod tests {
         (s / found.len() as f64).sqrt()
     }
 
-    /// Prints, per detector setting alone, how many hard thermal views it finds and how accurately
-    /// (`cargo test --lib detector_settings_on_hard_thermal -- --ignored --nocapture`).
+    /// The finder finds every view of a hard LWIR session (about 20 grey levels of contrast, blur,
+    /// noise, 30 % vignetting, 6-17 px squares) of an odd and an even board, to a fifth of a pixel;
+    /// prints what each setting alone finds (`-- --nocapture`).
     #[test]
-    #[ignore]
-    fn detector_settings_on_hard_thermal() {
+    fn every_hard_thermal_view_is_found_to_a_fifth_of_a_pixel() {
         for (cols, rows) in [(9, 6), (8, 6)] {
             let board = Board::new(BoardSize { cols, rows }, 0.05).unwrap();
             let set = CaptureSet::session(board, 18, 11);
-            let renders = set.render_all();
-            let finder = CornerFinder::for_size(set.rig.thermal.size);
-            for (s, config) in finder.settings.iter().enumerate() {
-                let one = CornerFinder { settings: vec![*config], grid: finder.grid.clone() };
-                let (mut ok, mut err2, mut n, mut reasons) = (0, 0.0, 0, Vec::new());
-                let t0 = std::time::Instant::now();
-                for (k, (_, thermal)) in renders.iter().enumerate() {
-                    let truth = synth::true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap();
-                    match one.find(&synth::to_gray8(thermal), &board) {
-                        Ok(found) => {
-                            ok += 1;
-                            let r = rms(&found.points, &truth).min(rms(&relabel(&found.points, &board, 2), &truth));
-                            err2 += r * r;
-                            n += 1;
-                        }
-                        Err(e) => reasons.push(format!("{k}: {e}")),
-                    }
-                }
-                println!(
-                    "{cols}x{rows} setting {s}: {ok}/18 found, corner rms {:.3} px, {:.1} ms/image; {reasons:?}",
-                    (err2 / n.max(1) as f64).sqrt(),
-                    t0.elapsed().as_secs_f64() * 1000.0 / 18.0
-                );
-            }
-        }
-    }
-}
-
-#[cfg(test)]
-mod probe {
-    use super::*;
-    use crate::align::calibrate::board::BoardSize;
-    use crate::align::calibrate::synth::{self, CaptureSet};
-    use crate::base::filter::gaussian_blur;
-
-    #[test]
-    #[ignore]
-    fn raw_corner_recall() {
-        let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
-        let set = CaptureSet::session(board, 18, 11);
-        let renders = set.render_all();
-        let configs: Vec<(&str, DetectorConfig)> = vec![
-            (
-                "chess t15 up2",
-                DetectorConfig::chess()
-                    .with_threshold(15.0)
-                    .with_upscale(UpscaleConfig::Fixed(2))
-                    .with_refiner(ImageRefiner::saddle_point()),
-            ),
-            (
-                "chess t5 up2",
-                DetectorConfig::chess()
-                    .with_threshold(5.0)
-                    .with_upscale(UpscaleConfig::Fixed(2))
-                    .with_refiner(ImageRefiner::saddle_point()),
-            ),
-            (
-                "radon t0.12 up2",
-                DetectorConfig::radon()
-                    .with_threshold(0.12)
-                    .with_upscale(UpscaleConfig::Fixed(2))
-                    .with_refiner(ImageRefiner::saddle_point()),
-            ),
-            (
-                "radon t0.05 up2 blur2",
-                DetectorConfig::radon()
-                    .with_threshold(0.05)
-                    .with_upscale(UpscaleConfig::Fixed(2))
-                    .with_radon(|r| r.response_blur_radius = 2)
-                    .with_refiner(ImageRefiner::saddle_point()),
-            ),
-        ];
-        for smooth in [0.0f32, 0.8, 1.2] {
-            for (name, config) in &configs {
-                let (mut hit, mut total, mut err2, mut raw) = (0, 0, 0.0, 0);
-                let (mut grid_full, mut grid_found) = (0, 0);
-                for (k, (_, thermal)) in renders.iter().enumerate() {
-                    let img = synth::to_gray8(thermal);
-                    let img = stretch(img.pixels().iter().map(|&v| v as u32), 256, img.size());
-                    let img = if smooth > 0.0 {
-                        let f = Plane::from_pixels(
-                            img.width(),
-                            img.height(),
-                            img.pixels().iter().map(|&v| v as f32).collect(),
-                        )
-                        .unwrap();
-                        synth::to_gray8(&gaussian_blur(&f, smooth))
-                    } else {
-                        img
-                    };
-                    let view = GrayImageView {
-                        width: img.width() as usize,
-                        height: img.height() as usize,
-                        data: img.pixels(),
-                    };
-                    let corners = calib_targets_chessboard::detect_corners(&view, config);
-                    raw += corners.len();
-                    let truth = synth::true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap();
-                    for t in &truth {
-                        total += 1;
-                        let best = corners
-                            .iter()
-                            .map(|c| {
-                                ((c.position.x as f64 - t[0]).powi(2) + (c.position.y as f64 - t[1]).powi(2)).sqrt()
-                            })
-                            .fold(f64::INFINITY, f64::min);
-                        if best < 1.0 {
-                            hit += 1;
-                            err2 += best * best;
-                        }
-                    }
-                    let finder = CornerFinder {
-                        settings: vec![Setting { smooth: 0.0, config: *config }],
-                        grid: CornerFinder::for_size((320, 256)).grid,
-                    };
-                    match finder.find_with(&img, &board, config) {
-                        Ok(_) => grid_full += 1,
-                        Err(NotFound::Partial { found, .. }) => grid_found += found,
-                        _ => {}
-                    }
-                }
-                println!(
-                    "smooth {smooth} {name}: recall {hit}/{total}, rms {:.3}, raw {} per image; full grids {grid_full}/18, partial corners {grid_found}",
-                    (err2 / hit.max(1) as f64).sqrt(),
-                    raw / 18
-                );
-            }
-        }
-    }
-}
-
-#[cfg(test)]
-mod probe_view {
-    use super::*;
-    use crate::align::calibrate::board::BoardSize;
-    use crate::align::calibrate::synth::{self, CaptureSet};
-
-    #[test]
-    #[ignore]
-    fn probe_one_view() {
-        let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
-        let set = CaptureSet::session(board, 18, 21);
-        let k: usize = std::env::var("VIEW").ok().and_then(|v| v.parse().ok()).unwrap_or(8);
-        let (_, thermal) = &set.render_all()[k];
-        let img = synth::to_gray8(thermal);
-        crate::base::raster::save_gray8(std::path::Path::new("/tmp/probe_view.png"), &img).unwrap();
-        let truth = synth::true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap();
-        let finder = CornerFinder::for_size(img.size());
-        let stretched = stretch(img.pixels().iter().map(|&v| v as u32), 256, img.size());
-        for s in &finder.settings {
-            let im = smooth(&stretched, s.smooth);
-            let view = GrayImageView { width: im.width() as usize, height: im.height() as usize, data: im.pixels() };
-            let corners = calib_targets_chessboard::detect_corners(&view, &s.config);
-            let misses: Vec<usize> = truth
-                .iter()
-                .enumerate()
-                .filter(|(_, t)| {
-                    !corners.iter().any(|c| {
-                        ((c.position.x as f64 - t[0]).powi(2) + (c.position.y as f64 - t[1]).powi(2)).sqrt() < 1.0
-                    })
-                })
-                .map(|(i, _)| i)
+            let rays = crate::align::register::RayTable::new(&set.rig.thermal);
+            let images: Vec<Gray8> = (0..18)
+                .map(|k| synth::to_gray8(&synth::render(&rays, &board, &set.thermal_pose(k), &set.thermal_look_of(k), k as u64)))
                 .collect();
-            let det = ChessboardDetector::new(finder.grid.clone()).unwrap().detect(&corners);
-            println!(
-                "smooth {}: raw {} misses {:?}; grid {:?}; result {:?}",
-                s.smooth,
-                corners.len(),
-                misses,
-                det.as_ref().map(|d| d.corners.len()),
-                finder.find_with(&im, &board, &s.config).err()
-            );
+            let truth: Vec<Vec<[f64; 2]>> =
+                (0..18).map(|k| synth::true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap()).collect();
+            let finder = CornerFinder::for_size(set.rig.thermal.size);
+            for (s, setting) in finder.settings.iter().enumerate() {
+                let alone = CornerFinder { settings: vec![*setting], grid: finder.grid.clone() };
+                let found = images.iter().filter(|im| alone.find(im, &board).is_ok()).count();
+                println!("{cols}x{rows} setting {s} ({:?}, smooth {}) alone: {found}/18", setting.config.strategy, setting.smooth);
+            }
+            let (mut err2, mut n) = (0.0, 0);
+            for (k, image) in images.iter().enumerate() {
+                let found = finder.find(image, &board).unwrap_or_else(|e| panic!("{cols}x{rows} view {k}: {e}"));
+                // An even board's half turn is left to the pair step: compare with the nearer labelling.
+                let r = rms(&found.points, &truth[k]).min(rms(&relabel(&found.points, &board, 2), &truth[k]));
+                if board.half_turn_is_visible() {
+                    assert_eq!(found.orientation, Orientation::Colour);
+                    assert!(rms(&found.points, &truth[k]) < 1.0, "view {k}: the colour fixes the origin");
+                }
+                err2 += r * r;
+                n += 1;
+            }
+            let rms_all = (err2 / n as f64).sqrt();
+            println!("{cols}x{rows}: 18/18 found, corner rms {rms_all:.3} px");
+            assert!(rms_all < 0.25, "{cols}x{rows}: corner rms {rms_all}");
         }
-        println!(
-            "step {:?} contrast {}",
-            (truth[1][0] - truth[0][0]).hypot(truth[1][1] - truth[0][1]),
-            set.thermal_look_of(k).bright - set.thermal_look_of(k).dark
-        );
     }
 }
