@@ -540,7 +540,13 @@ impl CalibrationWindow {
         ui.horizontal_top(|ui| {
             for (texture, size, corners, errors, max_width) in [
                 (rgb, *rgb_size, view.rgb.as_ref().ok(), report.and_then(|r| r.rgb_errors.as_ref()), 420.0),
-                (thermal, *thermal_size, view.thermal.as_ref().ok(), report.and_then(|r| r.thermal_errors.as_ref()), 320.0),
+                (
+                    thermal,
+                    *thermal_size,
+                    view.thermal.as_ref().ok(),
+                    report.and_then(|r| r.thermal_errors.as_ref()),
+                    320.0,
+                ),
             ] {
                 let full = Rect::from_min_size(Pos2::ZERO, Vec2::new(size.0 as f32, size.1 as f32));
                 // The part shown: the board with a margin (so its corners can be told apart), or all.

@@ -220,7 +220,9 @@ fn complete_grid(
 ) -> Vec<(i32, i32, [f64; 2])> {
     use std::collections::HashMap;
     let mut at: HashMap<(i32, i32), [f64; 2]> = grid.iter().map(|&(u, v, p)| ((u, v), p)).collect();
-    if at.len() < 4 {
+    let (w0, h0) = grid.iter().fold((0, 0), |(w, h), &(u, v, _)| (w.max(u + 1), h.max(v + 1)));
+    // Work is per cell of the grid's extent: one far larger than the board is no board of ours.
+    if at.len() < 4 || (w0 as i64) * (h0 as i64) > 4 * board.corner_count() as i64 {
         return grid;
     }
     // Where a corner would be and its two grid steps, from its labelled neighbours.
@@ -550,7 +552,15 @@ mod tests {
             let set = CaptureSet::session(board, 18, 11);
             let rays = crate::align::register::RayTable::new(&set.rig.thermal);
             let images: Vec<Gray8> = (0..18)
-                .map(|k| synth::to_gray8(&synth::render(&rays, &board, &set.thermal_pose(k), &set.thermal_look_of(k), k as u64)))
+                .map(|k| {
+                    synth::to_gray8(&synth::render(
+                        &rays,
+                        &board,
+                        &set.thermal_pose(k),
+                        &set.thermal_look_of(k),
+                        k as u64,
+                    ))
+                })
                 .collect();
             let truth: Vec<Vec<[f64; 2]>> =
                 (0..18).map(|k| synth::true_corners(&set.rig.thermal, &board, &set.thermal_pose(k)).unwrap()).collect();
@@ -558,7 +568,10 @@ mod tests {
             for (s, setting) in finder.settings.iter().enumerate() {
                 let alone = CornerFinder { settings: vec![*setting], grid: finder.grid.clone() };
                 let found = images.iter().filter(|im| alone.find(im, &board).is_ok()).count();
-                println!("{cols}x{rows} setting {s} ({:?}, smooth {}) alone: {found}/18", setting.config.strategy, setting.smooth);
+                println!(
+                    "{cols}x{rows} setting {s} ({:?}, smooth {}) alone: {found}/18",
+                    setting.config.strategy, setting.smooth
+                );
             }
             let (mut err2, mut n) = (0.0, 0);
             for (k, image) in images.iter().enumerate() {
