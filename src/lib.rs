@@ -6,9 +6,10 @@
 //! | layer | what lives there |
 //! |---|---|
 //! | [`base`] | pixel planes and PNG I/O, atomic writes, bounded binary reads, jobs, class sets |
+//! | [`thermal`] | thermal cameras' own files (FLIR JPEG, FFF, SEQ, 16-bit TIFF), raw counts to °C |
 //! | [`render`] | thermal display, hole filling, overlays |
 //! | [`dataset`] | layouts, the frame index, frame decoding, every path under a split, the cache, synth |
-//! | [`align`] | the RGB-thermal calibration file and the camera models (OpenCV's) for registration |
+//! | [`align`] | the calibration file, camera models (OpenCV's), registration, rig calibration from board captures |
 //! | [`workflow`] | states and transitions, review records, sidecars, leases, actions on a dataset, export |
 //! | [`eval`] | metrics, evaluation, prediction sets, statistics |
 //! | [`predict`] | predictions, accept, batch runs; the pixel forest and the networks |
@@ -26,6 +27,7 @@ pub mod edit;
 pub mod eval;
 pub mod predict;
 pub mod render;
+pub mod thermal;
 pub mod workflow;
 
 pub mod cli;

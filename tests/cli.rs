@@ -1618,3 +1618,61 @@ fn calibrate_refuses_bad_captures_with_the_reason_and_writes_nothing() {
     ]);
     failed(&out, &["degenerate", "parallel"]);
 }
+
+#[test]
+fn thermal_info_and_export_read_a_flir_jpeg_and_a_seq() {
+    let Some(root) = realdata() else { return };
+    let dir = root.join("thermal16");
+    let ax8 = dir.join("fie_flir_ax8.jpg");
+    let out = run(&["thermal-info", ax8.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let info: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(info["format"], "flir_jpeg");
+    assert_eq!(info["frames"], 1);
+    assert_eq!((info["raw"]["width"].as_u64(), info["raw"]["height"].as_u64()), (Some(80), Some(60)));
+    assert_eq!((info["raw"]["min"].as_u64(), info["raw"]["max"].as_u64()), (Some(16711), Some(16876)));
+    assert_eq!(info["camera"]["model"], "FLIR AX8");
+    assert!((info["camera"]["planck_r1"].as_f64().unwrap() - 16951.796875).abs() < 1e-3);
+    assert_eq!(info["embedded"]["width"], 640);
+    let seq = dir.join("thermimage_SampleSEQ.seq");
+    let out = run(&["thermal-info", seq.to_str().unwrap(), "--frame", "1", "--json"]);
+    let info: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((info["frames"].as_u64(), info["raw"]["max"].as_u64()), (Some(2), Some(20640)));
+    let out = run(&["thermal-info", seq.to_str().unwrap(), "--frame", "2"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("there is no frame 2"));
+    // Export: raw PNG, °C .npy, visible PNG.
+    let tmp = tempfile::tempdir().unwrap();
+    let (raw, celsius, visible) = (tmp.path().join("raw.png"), tmp.path().join("c.npy"), tmp.path().join("v.png"));
+    let out = run(&[
+        "thermal-export",
+        ax8.to_str().unwrap(),
+        "--raw",
+        raw.to_str().unwrap(),
+        "--celsius",
+        celsius.to_str().unwrap(),
+        "--visible",
+        visible.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let counts = rgbt_label::base::raster::read_gray16(&raw).unwrap();
+    assert_eq!(counts.get(40, 30), Some(16868));
+    let bytes = std::fs::read(&celsius).unwrap();
+    let header = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    assert!(std::str::from_utf8(&bytes[10..10 + header]).unwrap().contains("'shape': (60, 80)"));
+    let at = 10 + header + (30 * 80 + 40) * 4;
+    let c = f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+    assert!((c - 25.4157).abs() < 0.01, "{c}");
+    assert_eq!(rgbt_label::base::raster::read_rgb8(&visible).unwrap().size(), (640, 480));
+    // With an emissivity override the same pixel reads warmer.
+    let out =
+        run(&["thermal-export", ax8.to_str().unwrap(), "--celsius", celsius.to_str().unwrap(), "--emissivity", "0.8"]);
+    assert!(out.status.success());
+    let bytes = std::fs::read(&celsius).unwrap();
+    assert!(f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) > c + 0.5);
+    // A TIFF has no constants: no °C, and nothing is written.
+    let tiff = dir.join("flirpy_duopror_radiometric_u16.tiff");
+    let none = tmp.path().join("none.npy");
+    let out = run(&["thermal-export", tiff.to_str().unwrap(), "--celsius", none.to_str().unwrap()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no camera constants"));
+    assert!(!none.exists());
+}

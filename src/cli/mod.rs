@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 mod align;
 mod calibrate;
 mod learn;
+mod thermal;
 
 pub use learn::{Arch, ExportOnnxArgs, InferArgs, LearnArgs, PrelabelArgs};
 
@@ -167,6 +168,12 @@ pub enum Command {
     /// thermal_raw_native/): writes thermal/ and thermal_raw/, resumable, never overwriting
     /// without --overwrite, applying the corrections verifiers saved.
     RegisterDataset(align::RegisterDatasetArgs),
+    /// Describe a thermal camera's own file (FLIR radiometric JPEG, FFF, SEQ, 16-bit TIFF): its
+    /// frames, raw size and range, camera constants, temperature range, visible image.
+    ThermalInfo(thermal::ThermalInfoArgs),
+    /// Write a thermal camera file's raw counts (16-bit PNG), temperatures (°C, float32 .npy) and
+    /// visible image (PNG).
+    ThermalExport(thermal::ThermalExportArgs),
     /// Calibrate an RGB-thermal rig from capture pairs of a passive chessboard (rgb/<name>.png,
     /// thermal/<name>.png): both cameras' intrinsics and distortion and the thermal camera's pose,
     /// written as the calibration file register and register-dataset read.
@@ -393,6 +400,8 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         Some(Command::AlignCheck(args)) => align::run_align_check(&args).map(|_| Outcome::Done),
         Some(Command::Calibrate(args)) => calibrate::run_calibrate(&args).map(|_| Outcome::Done),
         Some(Command::SynthCalibration(args)) => calibrate::run_synth_calibration(&args).map(|_| Outcome::Done),
+        Some(Command::ThermalInfo(args)) => thermal::run_thermal_info(&args).map(|_| Outcome::Done),
+        Some(Command::ThermalExport(args)) => thermal::run_thermal_export(&args).map(|_| Outcome::Done),
         Some(Command::CalibDiff(args)) => calibrate::run_calib_diff(&args).map(|_| Outcome::Done),
         Some(Command::AlignNudge(args)) => {
             let user = args.user.clone().or(cli.user);
