@@ -23,6 +23,7 @@ fn frame() -> (FrameData, &'static str) {
         let (w, h) = l.size();
         return (
             FrameData {
+                celsius: None,
                 rgb: Some(rgb),
                 thermal: Some(t),
                 thermal_raw: None,
@@ -38,6 +39,7 @@ fn frame() -> (FrameData, &'static str) {
     let (w, h) = f.labels.size();
     (
         FrameData {
+            celsius: None,
             rgb: Some(f.rgb),
             thermal: Some(f.thermal),
             thermal_raw: None,

@@ -41,6 +41,7 @@ fn painting(c: &mut Criterion) {
 
     c.bench_function("stroke of 120 dabs + overlay updates", |b| {
         let data = std::sync::Arc::new(rgbt_label::dataset::FrameData {
+            celsius: None,
             rgb: Some(frame.rgb.clone()),
             thermal: None,
             thermal_raw: None,

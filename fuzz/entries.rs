@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 /// The fuzz targets, by the name of their corpus folder (`fuzz/corpus/<name>/`).
 pub const TARGETS: &[&str] =
-    &["png", "sidecar", "lease", "config", "checkpoint", "forest", "onnx", "issue_spec", "calibration"];
+    &["png", "sidecar", "lease", "config", "checkpoint", "forest", "onnx", "issue_spec", "calibration", "thermal"];
 
 /// Runs target `name` on one input. Panics on a finding; an unknown name panics too.
 pub fn run(name: &str, data: &[u8]) {
@@ -23,6 +23,7 @@ pub fn run(name: &str, data: &[u8]) {
         "onnx" => onnx(data),
         "issue_spec" => issue_spec(data),
         "calibration" => calibration(data),
+        "thermal" => thermal(data),
         other => panic!("no fuzz target called {other}"),
     }
 }
@@ -99,4 +100,20 @@ pub fn issue_spec(data: &[u8]) {
 /// An RGB-thermal calibration file (`register --calib`).
 pub fn calibration(data: &[u8]) {
     on_file("rig.json", data, rgbt_label::align::Calibration::read);
+}
+
+/// A thermal camera's file (FLIR JPEG, FFF, SEQ by content; `.seq` so that blocks chain): every
+/// frame read, its visible image decoded.
+pub fn thermal(data: &[u8]) {
+    use rgbt_label::thermal::ThermalFile;
+    on_file("frames.seq", data, |p| {
+        let file = ThermalFile::open(p)?;
+        for k in 0..file.frame_count().min(8) {
+            let frame = file.read_frame(k)?;
+            if let Some(e) = &frame.embedded {
+                e.decode(p)?;
+            }
+        }
+        Ok::<(), rgbt_label::thermal::ThermalError>(())
+    });
 }

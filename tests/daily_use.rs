@@ -567,3 +567,76 @@ fn a_rig_is_calibrated_in_the_calibration_window_and_saved_as_the_datasets_calib
     let file: serde_json::Value = serde_json::from_str(&after).unwrap();
     assert_eq!(file["quality"]["used"], used - 1);
 }
+
+/// A folder of the real FLIR files (copied), opened in the app.
+fn camera_fixture() -> Option<Fixture> {
+    let real = common::realdata("thermal16")?;
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("flir");
+    std::fs::create_dir_all(&root).unwrap();
+    for name in ["wikimedia_cc0_flir_b60_aqua_tower.jpg", "fie_flir_ax8.jpg"] {
+        std::fs::copy(real.join(name), root.join(name)).unwrap();
+    }
+    let config = dir.path().join("config/settings.json");
+    Some(Fixture { root, config, _dir: dir })
+}
+
+#[test]
+fn a_flir_frame_shows_in_celsius_with_the_inspector_in_degrees_and_its_mapping_is_nudged_and_saved() {
+    let Some(f) = camera_fixture() else { return };
+    let mut h = harness_sized(&f, "tester", Role::Annotator, egui::Vec2::new(1500.0, 1400.0));
+    assert_eq!(h.state().workbench().unwrap().dataset().format(), rgbt_label::dataset::Format::Camera);
+    assert!(h.state().current_has_celsius());
+    h.get_by_label("°C").click();
+    h.run_steps(3);
+    assert_eq!(h.state().settings().thermal_source, rgbt_label::app::settings::ThermalSource::Celsius);
+    let (lo, hi) = h.state().celsius_range().expect("a °C range");
+    assert!(lo < hi && lo > -80.0 && hi < 80.0, "{lo} {hi}");
+    // The inspector reads °C where the pointer is over thermal.
+    let at = screen_of(&h, "Thermal pane", 320.0, 240.0);
+    h.hover_at(at);
+    h.run_steps(2);
+    let text = h.state().inspector_text();
+    assert!(text.contains("°C") && text.contains("raw"), "{text}");
+    // A chosen range replaces the stretch.
+    h.state_mut().settings_mut().celsius_range = Some([-20.0, 10.0]);
+    h.run_steps(2);
+    assert_eq!(h.state().celsius_range(), Some((-20.0, 10.0)));
+    // F6: move the thermal 1 px right twice; saved for the dataset and applied to the frame.
+    let before = h.state().workbench().unwrap().current().unwrap().data().thermal_raw.clone().unwrap();
+    h.key_press(Key::F6);
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("mapping from tags").is_some());
+    h.get_by_label("Right").click();
+    h.run_steps(2);
+    h.get_by_label("Right").click();
+    h.run_steps(2);
+    let after = h.state().workbench().unwrap().current().unwrap().data().thermal_raw.clone().unwrap();
+    let row = 240;
+    let seen: Vec<i64> = (0..470).filter(|&x| before.get(x, row).is_some_and(|v| v != 0)).collect();
+    let agree = seen
+        .iter()
+        .filter(|&&x| {
+            before.get(x, row).zip(after.get(x + 2, row)).is_some_and(|(p, q)| (p as i32 - q as i32).abs() <= 1)
+        })
+        .count();
+    assert!(seen.len() > 200 && agree * 100 >= seen.len() * 97, "moved 2 px: {agree} of {}", seen.len());
+    let config = std::fs::read_to_string(f.root.join("rgbt-label.json")).unwrap();
+    assert!(config.contains("tags, adjusted"), "{config}");
+    // Object parameters: an emissivity override applied to the dataset.
+    let c0 = h.state().workbench().unwrap().current().unwrap().data().celsius.clone().unwrap();
+    h.state_mut().apply_camera_intent(rgbt_label::app::camera_settings::CameraIntent::SaveObject(
+        rgbt_label::thermal::ObjectOverrides { emissivity: Some(0.6), ..Default::default() },
+    ));
+    h.run_steps(2);
+    let c1 = h.state().workbench().unwrap().current().unwrap().data().celsius.clone().unwrap();
+    let count = after.get(320, 240).unwrap();
+    assert!((c1.get(count) - c0.get(count)).abs() > 0.3, "{} vs {}", c1.get(count), c0.get(count));
+    assert!(std::fs::read_to_string(f.root.join("rgbt-label.json")).unwrap().contains("\"emissivity\": 0.6"));
+    // Paint a label in the visible frame and save: it lands beside the camera files.
+    h.key_press(Key::B);
+    drag_image(&mut h, "RGB pane", &[(100.0, 100.0), (140.0, 100.0)]);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, Key::S);
+    h.run_steps(2);
+    assert!(f.root.join("labels").read_dir().unwrap().count() >= 1);
+}

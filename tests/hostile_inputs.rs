@@ -95,6 +95,7 @@ fn forest_seed() -> Vec<u8> {
     use rgbt_label::predict::forest::{FeatureConfig, ForestParams, NOT_ANNOTATED, TrainingSet};
     let f = rgbt_label::dataset::synth::synth_frame(32, 24, 3, 1);
     let frame = rgbt_label::dataset::FrameData {
+        celsius: None,
         rgb: Some(f.rgb),
         thermal: Some(f.thermal),
         thermal_raw: None,
@@ -210,6 +211,22 @@ fn safetensors_seed() -> Vec<u8> {
     bytes
 }
 
+/// A small generated FLIR file: an R-JPEG with a visible image and PiP in two parts, or a SEQ of
+/// two FFF frames.
+fn thermal_seed(jpeg: bool) -> Vec<u8> {
+    use rgbt_label::thermal::synth;
+    let (raw, rgb, pip) = synth::scene(1, (8, 6), (16, 12));
+    let camera = synth::ax8_like_camera();
+    if jpeg {
+        let visible = synth::encode_jpeg(&rgb, 70);
+        let block = synth::fff_block(&raw, Some(&camera), Some((16, 12, &visible)), Some(&pip));
+        synth::flir_jpeg(&block, &synth::encode_jpeg(&Plane::filled(8, 8, [9, 9, 9]), 50), block.len() / 2 + 1)
+    } else {
+        let block = synth::fff_block(&raw, Some(&camera), None, None);
+        [block.clone(), block].concat()
+    }
+}
+
 /// The fuzz targets' seeds: one valid file per reader, made by the program itself (or the committed
 /// torch fixtures), by target name.
 fn fuzz_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
@@ -238,6 +255,8 @@ fn fuzz_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
         ("issue_spec", "point", b"boundary@3,4::edge".to_vec()),
         ("issue_spec", "box", b"missed_artifact@10,20,30,40:4:randy".to_vec()),
         ("calibration", "rig", rgbt_label::align::scene::rig((96, 64)).to_json().into_bytes()),
+        ("thermal", "rjpeg", thermal_seed(true)),
+        ("thermal", "seq", thermal_seed(false)),
     ]
 }
 
@@ -270,6 +289,10 @@ fn fuzz_seeds_are_valid_files_for_their_readers() {
                 Network::load(Architecture::Onnx, &path, &options).map(|_| ()).map_err(|e| e.to_string())
             }
             "calibration" => rgbt_label::align::Calibration::read(&path).map(|_| ()).map_err(|e| e.to_string()),
+            "thermal" => rgbt_label::thermal::ThermalFile::open(&path)
+                .and_then(|f| f.read_frame(f.frame_count() - 1))
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
             "issue_spec" => rgbt_label::workflow::parse_issue_spec(std::str::from_utf8(&bytes).unwrap()).map(|_| ()),
             other => panic!("no seed check for {other}"),
         };

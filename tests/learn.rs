@@ -43,6 +43,7 @@ fn real_pst900_frame_from_two_percent_scribbles() {
     let labels = raster::read_labels(&dir.join("test140_label_index.png"), 4).unwrap();
     let (w, h) = labels.size();
     let frame = FrameData {
+        celsius: None,
         rgb: Some(rgb),
         thermal: Some(thermal),
         thermal_raw: None,

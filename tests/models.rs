@@ -56,6 +56,7 @@ fn mfnet_matches_pytorch_on_the_real_frames() {
             let (rgb, thermal) = raster::read_rgbt(&real.join("images").join(name)).unwrap();
             let (w, h) = rgb.size();
             let frame = FrameData {
+                celsius: None,
                 rgb: Some(rgb),
                 thermal: Some(thermal),
                 thermal_raw: None,

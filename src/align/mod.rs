@@ -12,6 +12,7 @@ pub mod calib;
 pub mod calibrate;
 pub mod camera;
 pub mod nudge;
+pub mod plane_mapping;
 pub mod register;
 pub mod scene;
 pub mod score;

@@ -22,6 +22,8 @@ pub(super) struct PointerState {
     pub(super) painting: Option<usize>,
     pub(super) panning: bool,
     pub(super) windowing: Option<(Pos2, Window16)>,
+    /// Right-drag on the °C display: where it started and the range then.
+    pub(super) windowing_celsius: Option<(Pos2, (f32, f32))>,
 }
 
 impl WorkbenchApp {
@@ -43,6 +45,9 @@ impl WorkbenchApp {
         }
         if let Some(t) = d.thermal_raw.as_ref().and_then(|i| i.get(x, y)) {
             parts.push(if t == 0 { "raw hole".into() } else { format!("raw {t}") });
+            if let Some(c) = d.celsius.as_ref().map(|table| table.get(t)).filter(|c| t != 0 && c.is_finite()) {
+                parts.push(format!("{c:.2} °C"));
+            }
         }
         if let Some(v) = d.depth.as_ref().and_then(|i| i.get(x, y)) {
             parts.push(if v == 0 {
@@ -66,13 +71,34 @@ impl WorkbenchApp {
             source: self.settings.thermal_source,
             window: self.raw_window.or_else(|| self.percentile_window()),
             fill_holes: self.settings.fill_holes,
+            celsius: self.celsius_range(),
         }
+    }
+
+    /// True when the current frame has temperatures (a radiometric camera file).
+    pub fn current_has_celsius(&self) -> bool {
+        self.workbench.as_ref().and_then(Workbench::current).is_some_and(|s| s.data().celsius.is_some())
+    }
+
+    /// The °C range of the temperature display: the chosen one, else the percentile stretch's.
+    pub fn celsius_range(&self) -> Option<(f32, f32)> {
+        if self.settings.thermal_source != ThermalSource::Celsius {
+            return None;
+        }
+        if let Some([lo, hi]) = self.settings.celsius_range {
+            return Some((lo.min(hi), hi.max(lo + 0.1)));
+        }
+        let session = self.workbench.as_ref()?.current()?;
+        let table = session.data().celsius.as_ref()?;
+        let w = self.percentile_window()?;
+        let (lo, hi) = (table.get(w.lo), table.get(w.hi));
+        (lo.is_finite() && hi.is_finite()).then_some((lo, hi.max(lo + 0.1)))
     }
 
     /// The percentile window of the current frame's raw thermal, computed once per frame and
     /// percentile pair (a 64 Ki-bin histogram is too much work to repeat every repaint).
     pub(super) fn percentile_window(&self) -> Option<Window16> {
-        if self.settings.thermal_source != ThermalSource::Raw16 {
+        if self.settings.thermal_source == ThermalSource::Agc8 {
             return None;
         }
         let session = self.workbench.as_ref()?.current()?;
@@ -257,6 +283,25 @@ impl WorkbenchApp {
                 }
             }
         }
+        // The same gesture on the °C display moves its range in degrees.
+        if thermal_pane && self.settings.thermal_source == ThermalSource::Celsius {
+            if secondary_pressed
+                && response.hovered()
+                && let (Some(pos), Some(range)) = (latest, self.celsius_range())
+            {
+                self.pointer.windowing_celsius = Some((pos, range));
+            }
+            if let (Some((origin, (lo, hi))), Some(pos)) = (self.pointer.windowing_celsius, latest) {
+                if secondary_down {
+                    let d = pos - origin;
+                    let width = ((hi - lo) * (d.x * 0.01).exp()).max(0.2);
+                    let level = (lo + hi) / 2.0 - d.y * (hi - lo) / rect.height().max(1.0);
+                    self.settings.celsius_range = Some([level - width / 2.0, level + width / 2.0]);
+                } else {
+                    self.pointer.windowing_celsius = None;
+                }
+            }
+        }
         if space || self.pointer.panning {
             return;
         }
@@ -346,6 +391,51 @@ impl WorkbenchApp {
         }
     }
 
+    /// The °C display's colour bar at the pane's right edge: hot at the top, with degree marks.
+    fn paint_colour_bar(&self, painter: &egui::Painter, rect: Rect, lo: f32, hi: f32) {
+        let lut = self.settings.palette.lut();
+        let bar = Rect::from_min_size(
+            Pos2::new(rect.right() - 58.0, rect.top() + rect.height() * 0.15),
+            Vec2::new(14.0, rect.height() * 0.7),
+        );
+        painter.rect_filled(bar.expand(3.0), 2.0, Color32::from_black_alpha(150));
+        let steps = 64;
+        for i in 0..steps {
+            let t = 1.0 - (i as f32 + 0.5) / steps as f32;
+            let c = lut[(t * 255.0).round() as usize];
+            let y0 = bar.top() + bar.height() * i as f32 / steps as f32;
+            let y1 = bar.top() + bar.height() * (i + 1) as f32 / steps as f32 + 0.5;
+            painter.rect_filled(
+                Rect::from_min_max(Pos2::new(bar.left(), y0), Pos2::new(bar.right(), y1)),
+                0.0,
+                Color32::from_rgb(c[0], c[1], c[2]),
+            );
+        }
+        for k in 0..=4 {
+            let f = k as f32 / 4.0;
+            let y = bar.bottom() - bar.height() * f;
+            let value = lo + (hi - lo) * f;
+            painter.line_segment(
+                [Pos2::new(bar.right(), y), Pos2::new(bar.right() + 4.0, y)],
+                Stroke::new(1.0, Color32::WHITE),
+            );
+            painter.text(
+                Pos2::new(bar.right() + 6.0, y),
+                egui::Align2::LEFT_CENTER,
+                format!("{value:.1}°"),
+                egui::FontId::proportional(11.0),
+                Color32::WHITE,
+            );
+        }
+        painter.text(
+            Pos2::new(bar.center().x, bar.top() - 6.0),
+            egui::Align2::CENTER_BOTTOM,
+            "°C",
+            egui::FontId::proportional(12.0),
+            Color32::WHITE,
+        );
+    }
+
     fn paint_pane(&self, ui: &egui::Ui, rect: Rect, content: PaneContent) {
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 0.0, Color32::from_gray(18));
@@ -359,6 +449,14 @@ impl WorkbenchApp {
         }
         if content == PaneContent::AlignmentCheck {
             self.paint_alignment_pane(&painter, rect);
+        }
+        let thermal_pane =
+            matches!(content, PaneContent::Thermal | PaneContent::LabelsOverThermal | PaneContent::ThermalOverRgb);
+        if thermal_pane
+            && layers.thermal_shown == Some(ThermalSource::Celsius)
+            && let Some((lo, hi)) = self.celsius_range()
+        {
+            self.paint_colour_bar(&painter, rect, lo, hi);
         }
         let drew_prediction = self.paint_learn_layers(&painter, Rect::from_min_max(min, max), content);
         if drew_prediction {

@@ -74,6 +74,8 @@ pub enum Command {
     Statistics,
     /// Calibration window (calibrate an RGB-thermal rig from board captures).
     Calibration,
+    /// Thermal camera window (object parameters, visible-to-thermal mapping of camera files).
+    ThermalCamera,
     /// Send the frame back for relabel with an issue at the selected error region.
     SendBack,
     /// Training-scribble brush of the pixel classifier.
@@ -100,7 +102,7 @@ pub enum Command {
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 45] = [
+    pub const ALL: [Command; 46] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -135,6 +137,7 @@ impl Command {
         Command::ModelReview,
         Command::Statistics,
         Command::Calibration,
+        Command::ThermalCamera,
         Command::SendBack,
         Command::Scribble,
         Command::Wand,
@@ -170,7 +173,7 @@ impl Command {
             Command::Fit => "Fit",
             Command::ActualSize => "1:1",
             Command::ToggleOutline => "Outline only",
-            Command::ToggleThermalSource => "Thermal 8-bit / raw 16-bit",
+            Command::ToggleThermalSource => "Thermal 8-bit / raw / °C",
             Command::FinishPolygon => "Fill polygon / commit wand",
             Command::CancelPolygon => "Cancel polygon / wand",
             Command::RemoveVertex => "Remove last vertex",
@@ -185,6 +188,7 @@ impl Command {
             Command::ModelReview => "Model review",
             Command::Statistics => "Statistics",
             Command::Calibration => "Calibrate rig…",
+            Command::ThermalCamera => "Thermal camera…",
             Command::SendBack => "Send back at error region",
             Command::Scribble => "Scribble",
             Command::Wand => "Wand",
@@ -221,7 +225,9 @@ impl Command {
             Command::Fit => "Fit the whole frame in the panes",
             Command::ActualSize => "Zoom to one image pixel per screen pixel",
             Command::ToggleOutline => "Draw label borders only",
-            Command::ToggleThermalSource => "Show the camera's 8-bit AGC image or the raw 16-bit counts",
+            Command::ToggleThermalSource => {
+                "Show the camera's 8-bit AGC image, the raw 16-bit counts, or °C (radiometric files)"
+            }
             Command::FinishPolygon => "Fill the polygon being drawn, or commit the wand region",
             Command::CancelPolygon => "Drop the polygon being drawn, or the wand region",
             Command::RemoveVertex => "Remove the polygon's last vertex",
@@ -236,6 +242,9 @@ impl Command {
             Command::ModelReview => "Prediction sets, errors, worst-first sorting, confusion matrix, A vs B",
             Command::Statistics => "Class shares, per-class IoU and frames per state as bar charts",
             Command::Calibration => "Calibrate an RGB-thermal rig from captures of the passive board",
+            Command::ThermalCamera => {
+                "Camera files: emissivity, distance, reflected and air temperature, humidity; move the thermal over the visible image"
+            }
             Command::SendBack => "Verifier: reject with an issue pinned to the largest selected error region",
             Command::Scribble => "Paint training scribbles for the pixel classifier (a layer apart from the label)",
             Command::Wand => {
@@ -292,6 +301,7 @@ impl Command {
             Command::ModelReview => const { &[plain(Key::F3)] },
             Command::Statistics => const { &[plain(Key::F4)] },
             Command::Calibration => const { &[plain(Key::F5)] },
+            Command::ThermalCamera => const { &[plain(Key::F6)] },
             Command::SendBack => const { &[plain(Key::X)] },
             Command::Scribble => const { &[plain(Key::S)] },
             Command::Wand => const { &[plain(Key::W)] },

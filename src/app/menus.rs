@@ -22,6 +22,7 @@ impl WorkbenchApp {
                     item(ui, Command::Save);
                     ui.separator();
                     item(ui, Command::Calibration);
+                    item(ui, Command::ThermalCamera);
                 });
                 ui.menu_button("Edit", |ui| {
                     item(ui, Command::Undo);

@@ -6,6 +6,7 @@
 
 pub mod align;
 pub mod calibration;
+pub mod camera_settings;
 mod canvas;
 pub mod commands;
 pub mod dialogs;
@@ -97,6 +98,8 @@ pub struct WorkbenchApp {
     align: align::AlignState,
     /// The Calibration window.
     pub calibration: calibration::CalibrationWindow,
+    /// The Thermal camera window.
+    pub camera_window: camera_settings::CameraWindow,
     /// The egui context, for background jobs to request a repaint when they finish.
     ctx: Option<egui::Context>,
 }
@@ -140,6 +143,7 @@ impl WorkbenchApp {
             learn: learn::LearnState::default(),
             align: align::AlignState::default(),
             calibration: calibration::CalibrationWindow::default(),
+            camera_window: camera_settings::CameraWindow::default(),
             ctx: None,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
@@ -297,7 +301,8 @@ impl WorkbenchApp {
             Command::ToggleThermalSource => {
                 self.settings.thermal_source = match self.settings.thermal_source {
                     ThermalSource::Agc8 => ThermalSource::Raw16,
-                    ThermalSource::Raw16 => ThermalSource::Agc8,
+                    ThermalSource::Raw16 if self.current_has_celsius() => ThermalSource::Celsius,
+                    ThermalSource::Raw16 | ThermalSource::Celsius => ThermalSource::Agc8,
                 }
             }
             Command::FinishPolygon if self.learn.wand.is_some() => self.commit_wand(),
@@ -333,6 +338,7 @@ impl WorkbenchApp {
             }
             Command::Statistics => self.eval.stats.open = !self.eval.stats.open,
             Command::Calibration => self.calibration.open = !self.calibration.open,
+            Command::ThermalCamera => self.camera_window.open = !self.camera_window.open,
             Command::SendBack => self.send_back_error_region(),
             Command::Scribble => self.tool = Tool::Scribble,
             Command::Wand => self.tool = Tool::Wand,

@@ -151,6 +151,8 @@ pub enum ThermalSource {
     Agc8,
     /// Raw 16-bit counts (`thermal_raw/`) through a percentile stretch or window.
     Raw16,
+    /// Temperatures (radiometric camera files): a °C range through the palette, with a colour bar.
+    Celsius,
 }
 
 /// Persisted preferences.
@@ -177,6 +179,8 @@ pub struct Settings {
     pub stretch_low_pct: f32,
     /// Upper percentile of the 16-bit stretch.
     pub stretch_high_pct: f32,
+    /// The °C display's range; `None` follows the percentile stretch.
+    pub celsius_range: Option<[f32; 2]>,
     /// Show holes filled (display only).
     pub fill_holes: bool,
     /// Label fill opacity.
@@ -301,6 +305,7 @@ impl Default for Settings {
             thermal_source: ThermalSource::Agc8,
             stretch_low_pct: 1.0,
             stretch_high_pct: 99.0,
+            celsius_range: None,
             fill_holes: false,
             label_opacity: 0.5,
             outline_only: false,

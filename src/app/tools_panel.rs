@@ -85,13 +85,41 @@ impl WorkbenchApp {
             ui.label("show");
             ui.selectable_value(&mut self.settings.thermal_source, ThermalSource::Agc8, "8-bit AGC");
             ui.selectable_value(&mut self.settings.thermal_source, ThermalSource::Raw16, "raw 16-bit");
+            let has_celsius = self.current_has_celsius();
+            ui.add_enabled_ui(has_celsius, |ui| {
+                ui.selectable_value(&mut self.settings.thermal_source, ThermalSource::Celsius, "°C")
+            })
+            .response
+            .on_disabled_hover_text("Temperatures need a radiometric camera file (FLIR JPEG, FFF, SEQ)");
         });
+        if self.settings.thermal_source == ThermalSource::Celsius {
+            let (auto_lo, auto_hi) = self.celsius_range().unwrap_or((0.0, 50.0));
+            let [mut lo, mut hi] = self.settings.celsius_range.unwrap_or([auto_lo, auto_hi]);
+            let mut changed = false;
+            ui.horizontal(|ui| {
+                ui.label("from");
+                changed |= ui.add(egui::DragValue::new(&mut lo).speed(0.1).suffix(" °C").max_decimals(1)).changed();
+                ui.label("to");
+                changed |= ui.add(egui::DragValue::new(&mut hi).speed(0.1).suffix(" °C").max_decimals(1)).changed();
+            });
+            if changed {
+                self.settings.celsius_range = Some([lo, hi.max(lo + 0.1)]);
+            }
+            ui.horizontal(|ui| {
+                ui.label(if self.settings.celsius_range.is_some() { "chosen range" } else { "percentile stretch" });
+                if self.settings.celsius_range.is_some() && ui.small_button("Auto").clicked() {
+                    self.settings.celsius_range = None;
+                }
+            });
+        }
         egui::ComboBox::from_label("palette").selected_text(self.settings.palette.label()).show_ui(ui, |ui| {
             for p in Palette::ALL {
                 ui.selectable_value(&mut self.settings.palette, p, p.label());
             }
         });
-        if self.settings.thermal_source == ThermalSource::Raw16 {
+        if self.settings.thermal_source == ThermalSource::Raw16
+            || (self.settings.thermal_source == ThermalSource::Celsius && self.settings.celsius_range.is_none())
+        {
             ui.add(egui::Slider::new(&mut self.settings.stretch_low_pct, 0.0..=20.0).text("low %"));
             ui.add(egui::Slider::new(&mut self.settings.stretch_high_pct, 80.0..=100.0).text("high %"));
             ui.horizontal_wrapped(|ui| {

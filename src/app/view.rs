@@ -69,6 +69,8 @@ pub struct ThermalKey {
     pub window: Option<Window16>,
     /// Display-only hole fill.
     pub fill_holes: bool,
+    /// The °C range of the temperature display.
+    pub celsius: Option<(f32, f32)>,
 }
 
 /// RGBA buffers of every pane content for one frame, and their textures.
@@ -247,10 +249,19 @@ impl Layers {
     fn render_thermal(&mut self, data: &FrameData, key: ThermalKey) {
         let style = ThermalStyle { palette: key.palette, ..Default::default() };
         let use_raw = match key.source {
-            ThermalSource::Raw16 => data.thermal_raw.is_some() || data.thermal.is_none(),
+            ThermalSource::Raw16 | ThermalSource::Celsius => data.thermal_raw.is_some() || data.thermal.is_none(),
             ThermalSource::Agc8 => data.thermal.is_none() && data.thermal_raw.is_some(),
         };
-        if use_raw && let Some(raw) = &data.thermal_raw {
+        let degrees = (key.source == ThermalSource::Celsius).then_some(()).and(data.celsius.as_ref()).zip(key.celsius);
+        if let (Some((table, (lo_c, hi_c))), Some(raw)) = (degrees, &data.thermal_raw) {
+            let raw = if key.fill_holes {
+                self.filled_thermal16.get_or_insert_with(|| thermal::fill_holes_for_display(raw))
+            } else {
+                raw
+            };
+            thermal::render_celsius(raw, table, lo_c, hi_c, &style, &mut self.thermal);
+            self.thermal_shown = Some(ThermalSource::Celsius);
+        } else if use_raw && let Some(raw) = &data.thermal_raw {
             let raw = if key.fill_holes {
                 self.filled_thermal16.get_or_insert_with(|| thermal::fill_holes_for_display(raw))
             } else {

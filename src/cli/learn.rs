@@ -139,7 +139,8 @@ pub struct LearnArgs {
     /// Feature sources: both, rgb or thermal.
     #[arg(long, default_value = "both", value_parser = parse_modalities)]
     pub features: Modalities,
-    /// Thermal input: agc8 (the 8-bit image) or raw16 (raw counts, stretched per frame).
+    /// Thermal input: agc8 (the 8-bit image), raw16 (raw counts, stretched per frame) or celsius
+    /// (temperatures of radiometric camera files, one scale for all frames).
     #[arg(long, default_value = "agc8", value_parser = parse_thermal)]
     pub thermal: ThermalInput,
     /// Add Hessian eigenvalue features.
@@ -244,7 +245,8 @@ fn parse_thermal(s: &str) -> Result<ThermalInput, String> {
     match s {
         "agc8" | "8" => Ok(ThermalInput::Agc8),
         "raw16" | "16" => Ok(ThermalInput::Raw16),
-        _ => Err(format!("{s:?}: expected agc8 or raw16")),
+        "celsius" | "c" => Ok(ThermalInput::Celsius),
+        _ => Err(format!("{s:?}: expected agc8, raw16 or celsius")),
     }
 }
 
@@ -575,6 +577,7 @@ fn read_inputs(args: &InferArgs) -> Result<FrameData> {
         bail!("the {name} image is {x}x{y}, the {} image {w}x{h}", sizes[0].0);
     }
     Ok(FrameData {
+        celsius: None,
         rgb,
         thermal,
         thermal_raw: raw,

@@ -174,6 +174,13 @@ pub enum Command {
     /// Write a thermal camera file's raw counts (16-bit PNG), temperatures (°C, float32 .npy) and
     /// visible image (PNG).
     ThermalExport(thermal::ThermalExportArgs),
+    /// Write a PST900-layout dataset from a folder of thermal camera files: rgb/ (the visible
+    /// image), thermal/ (8-bit stretch), thermal_raw/ (u16), thermal_celsius/ (centi-kelvin u16),
+    /// labels/, manifest.json; resumable.
+    ImportThermal(thermal::ImportThermalArgs),
+    /// Show or change a camera folder's saved settings: the visible-to-thermal mapping per camera
+    /// model (shift, scale, from a calibration) and object parameters (emissivity, distance, ...).
+    CameraSettings(thermal::CameraSettingsArgs),
     /// Calibrate an RGB-thermal rig from capture pairs of a passive chessboard (rgb/<name>.png,
     /// thermal/<name>.png): both cameras' intrinsics and distortion and the thermal camera's pose,
     /// written as the calibration file register and register-dataset read.
@@ -402,6 +409,8 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         Some(Command::SynthCalibration(args)) => calibrate::run_synth_calibration(&args).map(|_| Outcome::Done),
         Some(Command::ThermalInfo(args)) => thermal::run_thermal_info(&args).map(|_| Outcome::Done),
         Some(Command::ThermalExport(args)) => thermal::run_thermal_export(&args).map(|_| Outcome::Done),
+        Some(Command::ImportThermal(args)) => thermal::run_import_thermal(&args).map(|_| Outcome::Done),
+        Some(Command::CameraSettings(args)) => thermal::run_camera_settings(&args).map(|_| Outcome::Done),
         Some(Command::CalibDiff(args)) => calibrate::run_calib_diff(&args).map(|_| Outcome::Done),
         Some(Command::AlignNudge(args)) => {
             let user = args.user.clone().or(cli.user);

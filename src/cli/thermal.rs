@@ -7,6 +7,7 @@ use anyhow::{Context, Result, bail};
 use serde_json::json;
 
 use crate::base::raster;
+use crate::dataset::camera;
 use crate::thermal::{CelsiusTable, ObjectOverrides, ThermalFile, npy};
 
 /// Object parameters overriding the file's.
@@ -176,6 +177,207 @@ pub(super) fn run_thermal_export(args: &ThermalExportArgs) -> Result<()> {
     }
     if let (Some(path), Some(rgb)) = (&args.visible, &visible) {
         raster::save_rgb8(path, rgb)?;
+    }
+    Ok(())
+}
+
+/// `import-thermal` arguments.
+#[derive(Debug, clap::Args)]
+pub struct ImportThermalArgs {
+    /// A folder of thermal camera files (FLIR .jpg, .fff, .seq, 16-bit .tif).
+    pub dir: PathBuf,
+    /// Where the PST900-layout dataset is written.
+    pub out: PathBuf,
+    /// Split folder under OUT.
+    #[arg(long, default_value = "train")]
+    pub split: String,
+    /// Convert frames again even when their files exist (otherwise an interrupted import resumes).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub(super) fn run_import_thermal(args: &ImportThermalArgs) -> Result<()> {
+    let dataset = super::open(&args.dir)?;
+    if dataset.format() != crate::dataset::Format::Camera {
+        bail!("{} is a {} dataset, not a folder of thermal camera files", args.dir.display(), dataset.format().name());
+    }
+    for w in dataset.warnings() {
+        eprintln!("warning: {w}");
+    }
+    let options = camera::ImportOptions { split: args.split.clone(), overwrite: args.overwrite };
+    let cancel = super::learn::cancel_on_ctrl_c();
+    let progress = crate::base::jobs::Progress::default();
+    let started = std::time::Instant::now();
+    let report = super::learn::with_progress_bar_of(&progress, "import", "frames", || {
+        camera::import_camera_folder(&dataset, &args.out, &options, &cancel, &progress)
+    })??;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        eprintln!(
+            "{} frames written, {} already done, {} failed, in {:.1} s; manifest {}",
+            report.written,
+            report.skipped,
+            report.failed.len(),
+            started.elapsed().as_secs_f64(),
+            report.manifest.display()
+        );
+        for f in report.failed.iter().take(20) {
+            eprintln!("  {f}");
+        }
+    }
+    if cancel.is_cancelled() {
+        bail!("cancelled; run again to resume");
+    }
+    if !report.failed.is_empty() {
+        bail!("{} frames could not be converted", report.failed.len());
+    }
+    Ok(())
+}
+
+/// `camera-settings` arguments.
+#[derive(Debug, clap::Args)]
+pub struct CameraSettingsArgs {
+    /// A folder of thermal camera files opened as a dataset.
+    pub dir: PathBuf,
+    /// The camera model whose mapping changes (default: the only model in the folder).
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Move the thermal image over the visible one by DX,DY visible pixels.
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    pub shift: Option<(f64, f64)>,
+    /// Grow (> 1) or shrink the thermal image about the visible centre.
+    #[arg(long)]
+    pub scale: Option<f64>,
+    /// Make the mapping from a rig calibration file (the plane at --plane-distance metres).
+    #[arg(long, requires = "plane_distance")]
+    pub from_calibration: Option<PathBuf>,
+    /// Distance of the plane for --from-calibration, metres.
+    #[arg(long)]
+    pub plane_distance: Option<f64>,
+    /// Forget the saved mapping of the model (back to the camera's own tags).
+    #[arg(long)]
+    pub reset: bool,
+    /// Forget every object parameter override.
+    #[arg(long)]
+    pub clear_overrides: bool,
+    /// Object parameters for the whole dataset, replacing the files' own.
+    #[command(flatten)]
+    pub overrides: OverrideArgs,
+    /// Print the settings as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_pair(s: &str) -> std::result::Result<(f64, f64), String> {
+    let (a, b) = s.split_once(',').ok_or_else(|| format!("expected DX,DY, got {s:?}"))?;
+    let parse = |v: &str| v.trim().parse::<f64>().map_err(|e| format!("{v:?} in {s:?}: {e}"));
+    Ok((parse(a)?, parse(b)?))
+}
+
+pub(super) fn run_camera_settings(args: &CameraSettingsArgs) -> Result<()> {
+    let mut dataset = super::open(&args.dir)?;
+    if dataset.format() != crate::dataset::Format::Camera {
+        bail!("{} is a {} dataset, not a folder of thermal camera files", args.dir.display(), dataset.format().name());
+    }
+    let mut settings = dataset.config().thermal_camera.clone();
+    let changes_mapping = args.shift.is_some() || args.scale.is_some() || args.from_calibration.is_some() || args.reset;
+    if changes_mapping {
+        // One decoded frame per file tells the models; the first frame of the model is its sample.
+        let infos: Vec<(usize, camera::CameraFrameInfo)> = dataset
+            .frames()
+            .iter()
+            .enumerate()
+            .filter_map(|(i, e)| {
+                let source = e.camera.as_ref().filter(|c| c.has_visible && c.frame == 0)?;
+                camera::load_camera_frame(e, source, dataset.classes(), &settings).ok().map(|(_, info)| (i, info))
+            })
+            .collect();
+        let models: std::collections::BTreeSet<&str> = infos.iter().map(|(_, i)| i.model.as_str()).collect();
+        let model = match &args.model {
+            Some(m) => m.clone(),
+            None if models.len() == 1 => models.iter().next().map(|m| m.to_string()).unwrap_or_default(),
+            None if models.is_empty() => bail!("no file in {} holds a visible image to map onto", args.dir.display()),
+            None => bail!("the folder has several camera models ({}): choose one with --model", {
+                models.iter().map(|m| format!("{m:?}")).collect::<Vec<_>>().join(", ")
+            }),
+        };
+        let Some(&(index, _)) = infos.iter().find(|(_, i)| i.model == model) else {
+            bail!("no file of camera model {model:?} with a visible image in {}", args.dir.display());
+        };
+        if args.reset {
+            settings.mappings.remove(&model);
+        }
+        // The model's current mapping (saved, or from the camera's tags) and the frame's sizes.
+        let entry = &dataset.frames()[index];
+        let source = entry.camera.as_ref().context("camera frame")?;
+        let (data, info) = camera::load_camera_frame(entry, source, dataset.classes(), &settings)?;
+        let visible = (data.width, data.height);
+        let mut mapping = info.mapping.clone().context("the frame has no visible image")?;
+        if let Some(path) = &args.from_calibration {
+            let calib = crate::align::Calibration::read(path)?;
+            let distance = args.plane_distance.context("--from-calibration needs --plane-distance")?;
+            let fitted =
+                crate::align::plane_mapping::mapping_from_calibration(&calib, visible, info.thermal_size, distance)
+                    .with_context(|| format!("{} does not fit these files", path.display()))?;
+            eprintln!(
+                "mapping of the plane at {distance} m: a homography is off the calibration by {:.3} px rms, {:.3} px at most",
+                fitted.rms_px, fitted.max_px
+            );
+            mapping = fitted.mapping;
+            mapping.source = format!("calibration {} at {distance} m", path.display());
+        }
+        if let Some((dx, dy)) = args.shift {
+            mapping = mapping.shifted(dx, dy);
+        }
+        if let Some(f) = args.scale {
+            if !(f.is_finite() && f > 0.0) {
+                bail!("--scale must be a positive number, got {f}");
+            }
+            mapping = mapping.scaled(f, visible.0 as f64 / 2.0, visible.1 as f64 / 2.0);
+        }
+        if args.from_calibration.is_some() || args.shift.is_some() || args.scale.is_some() {
+            mapping.check().map_err(anyhow::Error::msg)?;
+            settings.mappings.insert(model, mapping);
+        }
+    }
+    if args.clear_overrides {
+        settings.object = ObjectOverrides::default();
+    }
+    let o = args.overrides.overrides();
+    let object = &mut settings.object;
+    object.emissivity = o.emissivity.or(object.emissivity);
+    object.object_distance_m = o.object_distance_m.or(object.object_distance_m);
+    object.reflected_temperature_c = o.reflected_temperature_c.or(object.reflected_temperature_c);
+    object.atmospheric_temperature_c = o.atmospheric_temperature_c.or(object.atmospheric_temperature_c);
+    object.relative_humidity = o.relative_humidity.or(object.relative_humidity);
+    if settings != dataset.config().thermal_camera {
+        // A parameter the model refuses (emissivity 0, say) is caught before it is saved.
+        if let Some(e) = dataset.frames().first() {
+            let source = e.camera.as_ref().context("camera frame")?;
+            camera::load_camera_frame(e, source, dataset.classes(), &settings)
+                .with_context(|| format!("not saved: these settings do not work on {}", source.path.display()))?;
+        }
+        let path = dataset.set_camera_settings(settings.clone())?;
+        eprintln!("saved in {}", path.display());
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&settings)?);
+    } else {
+        for (model, m) in &settings.mappings {
+            let h = &m.visible_to_thermal;
+            println!(
+                "{model:?}: {} [{:.5} {:.5} {:.3}; {:.5} {:.5} {:.3}; {:.3e} {:.3e} 1]",
+                m.source, h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7]
+            );
+        }
+        if settings.mappings.is_empty() {
+            println!("mappings: the cameras' own tags");
+        }
+        println!("object overrides: {}", serde_json::to_string(&settings.object)?);
     }
     Ok(())
 }

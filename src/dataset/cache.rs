@@ -27,6 +27,7 @@ struct Shared {
     done: Condvar,
     format: Format,
     classes: ClassSet,
+    camera: crate::dataset::camera::CameraSettings,
 }
 
 impl Shared {
@@ -37,7 +38,7 @@ impl Shared {
     }
 
     fn load(&self, entry: &FrameEntry) -> Loaded {
-        crate::dataset::load_entry(entry, self.format, &self.classes).map(Arc::new).map_err(Arc::new)
+        crate::dataset::load_entry(entry, self.format, &self.classes, &self.camera).map(Arc::new).map_err(Arc::new)
     }
 
     /// Decodes `index` unless it is cached or being decoded; waits for an in-flight decode.
@@ -82,6 +83,7 @@ impl FrameCache {
             done: Condvar::new(),
             format: dataset.format(),
             classes: dataset.classes().clone(),
+            camera: dataset.config().thermal_camera.clone(),
         });
         let (tx, rx) = mpsc::channel::<(usize, FrameEntry)>();
         let worker_shared = Arc::clone(&shared);

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::camera::CameraSettings;
 use super::layout::{DatasetError, Format, FrameEntry};
 use crate::base::classes::ClassSet;
 use crate::base::raster::{self, Gray8, Gray16, Labels, Plane, RasterError, Rgb8};
@@ -24,10 +25,20 @@ pub struct FrameData {
     pub width: u32,
     /// Frame size.
     pub height: u32,
+    /// °C of each raw count, for frames from a radiometric camera file.
+    pub celsius: Option<std::sync::Arc<crate::thermal::CelsiusTable>>,
 }
 
 /// Decodes the files of one frame entry and checks that their sizes agree.
-pub fn load_entry(entry: &FrameEntry, format: Format, classes: &ClassSet) -> Result<FrameData, DatasetError> {
+pub fn load_entry(
+    entry: &FrameEntry,
+    format: Format,
+    classes: &ClassSet,
+    camera: &CameraSettings,
+) -> Result<FrameData, DatasetError> {
+    if let Some(source) = &entry.camera {
+        return super::camera::load_camera_frame(entry, source, classes, camera).map(|(data, _)| data);
+    }
     fn opt<T: Send>(
         path: Option<&PathBuf>,
         read: fn(&Path) -> Result<T, RasterError>,
@@ -44,7 +55,9 @@ pub fn load_entry(entry: &FrameEntry, format: Format, classes: &ClassSet) -> Res
                     Format::Mfnet => {
                         opt(entry.rgb.as_ref(), raster::read_rgbt).map(|o| o.map(|(rgb, t)| (rgb, Some(t))))
                     }
-                    Format::Pst900 => opt(entry.rgb.as_ref(), raster::read_rgb8).map(|o| o.map(|rgb| (rgb, None))),
+                    Format::Pst900 | Format::Camera => {
+                        opt(entry.rgb.as_ref(), raster::read_rgb8).map(|o| o.map(|rgb| (rgb, None)))
+                    }
                 },
                 || opt(entry.thermal.as_ref(), raster::read_gray8),
             )
@@ -101,5 +114,5 @@ pub fn load_entry(entry: &FrameEntry, format: Format, classes: &ClassSet) -> Res
         return Err(DatasetError::NoImage { name: entry.name.clone() });
     }
     let labels = labels.unwrap_or_else(|| Plane::filled(width, height, 0));
-    Ok(FrameData { rgb, thermal, thermal_raw: raw, depth, labels, width, height })
+    Ok(FrameData { rgb, thermal, thermal_raw: raw, depth, labels, width, height, celsius: None })
 }

@@ -23,6 +23,8 @@ pub enum Format {
     Pst900,
     /// `images/<name>.png` (RGBA, thermal in alpha), `labels/<name>.png`, split lists.
     Mfnet,
+    /// A folder of thermal cameras' own files (FLIR R-JPEG, FFF, SEQ, 16-bit TIFF), `labels/<name>.png`.
+    Camera,
 }
 
 impl Format {
@@ -31,6 +33,7 @@ impl Format {
         match self {
             Format::Pst900 => "pst900",
             Format::Mfnet => "mfnet",
+            Format::Camera => "camera",
         }
     }
 }
@@ -90,12 +93,24 @@ pub struct FrameEntry {
     pub label_path: PathBuf,
     /// Whether the label file existed when the dataset was opened.
     pub labelled: bool,
+    /// For a folder of camera files: the file and frame that hold every image.
+    pub camera: Option<super::camera::CameraSource>,
 }
 
 impl FrameEntry {
     /// Modalities present on disk.
     pub fn modalities(&self, format: Format) -> Vec<Modality> {
         let mut m = Vec::new();
+        if let Some(camera) = &self.camera {
+            if camera.has_visible {
+                m.push(Modality::Rgb);
+            }
+            m.extend([Modality::Thermal, Modality::ThermalRaw]);
+            if self.labelled {
+                m.push(Modality::Labels);
+            }
+            return m;
+        }
         if self.rgb.is_some() {
             m.push(Modality::Rgb);
         }
@@ -128,7 +143,7 @@ pub enum DatasetError {
     },
     /// The folder matches no known layout.
     #[error(
-        "{path} is not a PST900 or MFNet dataset: expected train/ or test/ with rgb/ thermal/ labels/ inside, a split folder with rgb/ etc., or images/ + labels/ (MFNet)"
+        "{path} is not a PST900 or MFNet dataset or a folder of thermal camera files: expected train/ or test/ with rgb/ thermal/ labels/ inside, a split folder with rgb/ etc., images/ + labels/ (MFNet), or FLIR .jpg/.fff/.seq/16-bit .tif files"
     )]
     UnknownLayout {
         /// The folder.
@@ -177,6 +192,25 @@ pub enum DatasetError {
     /// Frame index out of range.
     #[error("no frame with index {0}")]
     NoSuchFrame(usize),
+    /// A thermal camera's file could not be read.
+    #[error(transparent)]
+    Thermal(#[from] crate::thermal::ThermalError),
+    /// A camera file's parameters give no temperature model.
+    #[error("{path}: no temperatures: {source}")]
+    Temperature {
+        /// The camera file.
+        path: PathBuf,
+        /// The parameter at fault.
+        source: crate::thermal::ModelError,
+    },
+    /// The dataset's `rgbt-label.json` could not be written.
+    #[error("cannot write {path}: {source}")]
+    ConfigWrite {
+        /// The config file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
 }
 
 /// An opened dataset: its layout, classes and frame index.
@@ -271,9 +305,10 @@ impl Dataset {
                 }
             }
             if d.splits.is_empty() {
-                return Err(DatasetError::UnknownLayout { path: root });
+                d = Self::open_camera_folder(&root)?;
+            } else {
+                d.sort_splits();
             }
-            d.sort_splits();
             d
         };
         if let Some(classes) = config.classes.clone() {
@@ -358,6 +393,7 @@ impl Dataset {
                 depth: depth.get(name).cloned(),
                 label_path: labels.get(name).cloned().unwrap_or_else(|| dir.join("labels").join(format!("{name}.png"))),
                 labelled: labels.contains_key(name),
+                camera: None,
             };
             // A modality is missing when the split has that folder populated but not this frame.
             let missing: Vec<&str> = expected
@@ -372,6 +408,24 @@ impl Dataset {
         }
         self.splits.push(split.to_owned());
         Ok(())
+    }
+
+    /// A folder of camera files; `UnknownLayout` when it holds none.
+    fn open_camera_folder(root: &Path) -> Result<Self, DatasetError> {
+        let split = root
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .unwrap_or_else(|| "camera".to_owned());
+        let (frames, warnings) = super::camera::list_camera_frames(root, &split)?;
+        if frames.is_empty() {
+            return Err(DatasetError::UnknownLayout { path: root.to_owned() });
+        }
+        let mut d = Self::empty(root.to_owned(), Format::Camera, ClassSet::pst900());
+        d.frames = frames;
+        d.warnings = warnings;
+        d.splits.push(split);
+        Ok(d)
     }
 
     fn open_mfnet(root: &Path) -> Result<Self, DatasetError> {
@@ -412,6 +466,7 @@ impl Dataset {
                     .cloned()
                     .unwrap_or_else(|| root.join("labels").join(format!("{name}.png"))),
                 labelled: labels.contains_key(name),
+                camera: None,
             });
             if !d.splits.contains(&split) {
                 d.splits.push(split);
@@ -490,7 +545,19 @@ impl Dataset {
     /// Decodes every modality of a frame and checks that their sizes agree.
     pub fn load_frame(&self, index: usize) -> Result<FrameData, DatasetError> {
         let entry = self.frame(index)?;
-        load_entry(entry, self.format, &self.classes)
+        load_entry(entry, self.format, &self.classes, &self.config.thermal_camera)
+    }
+
+    /// Replaces the `thermal_camera` settings (mappings, object parameters) and saves them in the
+    /// root's `rgbt-label.json`, keeping its other keys. Frames decoded before must be decoded again.
+    pub fn set_camera_settings(&mut self, settings: super::camera::CameraSettings) -> Result<PathBuf, DatasetError> {
+        let path = self.root.join(super::store::DATASET_CONFIG_FILE);
+        if self.read_only {
+            return Err(DatasetError::ReadOnly { path });
+        }
+        super::store::save_camera_settings(&self.root, &settings)?;
+        self.config.thermal_camera = settings;
+        Ok(path)
     }
 
     /// Saves a frame's labels atomically. The first time an existing label file is overwritten, its

@@ -6,6 +6,7 @@
 //! milliseconds. Frames are decoded on demand (see [`cache`]).
 
 pub mod cache;
+pub mod camera;
 mod frame;
 mod info;
 mod layout;

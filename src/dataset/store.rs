@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::layout::FrameEntry;
+use super::layout::{DatasetError, FrameEntry};
 use crate::base::classes::{Class, ClassSet, ClassSetError};
 
 /// Name of the optional per-dataset settings file at the root.
@@ -46,6 +46,7 @@ impl FrameEntry {
             depth: None,
             label_path: root.join(split).join("labels").join(format!("{name}.png")),
             labelled: false,
+            camera: None,
         }
     }
 
@@ -120,12 +121,14 @@ pub fn predictions_dir(split_dir: &Path) -> PathBuf {
 }
 
 /// The dataset's `rgbt-label.json`, every key optional. Read once by [`super::Dataset::open`].
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct DatasetConfig {
     /// A class set replacing the format's, when the file has `classes`.
     pub classes: Option<ClassSet>,
     /// Verifiers may verify labels they submitted themselves (default false).
     pub allow_self_verify: bool,
+    /// For folders of camera files: mappings per camera model and object parameters.
+    pub thermal_camera: super::camera::CameraSettings,
 }
 
 impl DatasetConfig {
@@ -149,6 +152,8 @@ impl DatasetConfig {
             classes: Option<Vec<Class>>,
             #[serde(default)]
             allow_self_verify: bool,
+            #[serde(default)]
+            thermal_camera: super::camera::CameraSettings,
         }
         let text = crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE)
             .map_err(|source| ClassSetError::Io { path: path.to_owned(), source })?;
@@ -159,8 +164,38 @@ impl DatasetConfig {
             .map(|classes| ClassSet::from_classes(parsed.name.unwrap_or_else(|| "custom".into()), classes))
             .transpose()
             .map_err(|reason| ClassSetError::Invalid { path: path.to_owned(), reason })?;
-        Ok(Self { classes, allow_self_verify: parsed.allow_self_verify })
+        for (model, mapping) in &parsed.thermal_camera.mappings {
+            mapping.check().map_err(|why| ClassSetError::Invalid {
+                path: path.to_owned(),
+                reason: format!("thermal_camera.mappings[{model:?}]: {why}"),
+            })?;
+        }
+        Ok(Self { classes, allow_self_verify: parsed.allow_self_verify, thermal_camera: parsed.thermal_camera })
     }
+}
+
+/// Writes `settings` as the `thermal_camera` key of `<root>/rgbt-label.json` (atomically), keeping
+/// every other key of the file.
+pub fn save_camera_settings(root: &Path, settings: &super::camera::CameraSettings) -> Result<(), DatasetError> {
+    let path = root.join(DATASET_CONFIG_FILE);
+    let write_err = |source: std::io::Error| DatasetError::ConfigWrite { path: path.clone(), source };
+    let mut value: serde_json::Value = if path.exists() {
+        let text = crate::base::files::read_bounded_text(&path, crate::base::files::MAX_SMALL_FILE)
+            .map_err(|source| DatasetError::Io { path: path.clone(), source })?;
+        serde_json::from_str(&text)
+            .map_err(|source| DatasetError::Classes(ClassSetError::Json { path: path.clone(), source }))?
+    } else {
+        serde_json::json!({})
+    };
+    let Some(object) = value.as_object_mut() else {
+        return Err(write_err(std::io::Error::other("the file is not a JSON object")));
+    };
+    object.insert(
+        "thermal_camera".into(),
+        serde_json::to_value(settings).map_err(|e| write_err(std::io::Error::other(e)))?,
+    );
+    let text = serde_json::to_string_pretty(&value).map_err(|e| write_err(std::io::Error::other(e)))?;
+    crate::base::raster::write_file_atomic(&path, format!("{text}\n").as_bytes()).map_err(write_err)
 }
 
 #[cfg(test)]

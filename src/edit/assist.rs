@@ -24,12 +24,14 @@ pub enum WandSource {
     Thermal16,
     /// Colour and 8-bit thermal: the larger of the two differences, 0..=255.
     RgbThermal,
+    /// Temperature difference in tenths of a degree (radiometric camera files), 0..=1000.
+    Celsius,
 }
 
 impl WandSource {
     /// Every choice, for menus.
-    pub const ALL: [WandSource; 4] =
-        [WandSource::Rgb, WandSource::Thermal8, WandSource::Thermal16, WandSource::RgbThermal];
+    pub const ALL: [WandSource; 5] =
+        [WandSource::Rgb, WandSource::Thermal8, WandSource::Thermal16, WandSource::RgbThermal, WandSource::Celsius];
 
     /// Name for menus.
     pub fn label(self) -> &'static str {
@@ -38,12 +40,26 @@ impl WandSource {
             WandSource::Thermal8 => "thermal 8-bit",
             WandSource::Thermal16 => "thermal raw 16-bit",
             WandSource::RgbThermal => "RGB + thermal",
+            WandSource::Celsius => "thermal °C",
         }
     }
 
     /// Largest meaningful tolerance.
     pub fn max_tolerance(self) -> u16 {
-        if self == WandSource::Thermal16 { u16::MAX - 1 } else { 255 }
+        match self {
+            WandSource::Thermal16 => u16::MAX - 1,
+            WandSource::Celsius => 1000,
+            _ => 255,
+        }
+    }
+
+    /// What one step of tolerance is.
+    pub fn tolerance_unit(self) -> &'static str {
+        match self {
+            WandSource::Thermal16 => "counts",
+            WandSource::Celsius => "0.1 °C",
+            _ => "levels",
+        }
     }
 }
 
@@ -104,6 +120,22 @@ fn differences(frame: &FrameData, source: WandSource, seed: usize) -> Result<Vec
         WandSource::RgbThermal => {
             let (a, b) = (rgb_diff(frame)?, t8_diff(frame)?);
             Ok(a.into_iter().zip(b).map(|(a, b)| a.max(b)).collect())
+        }
+        WandSource::Celsius => {
+            let t = frame.thermal_raw.as_ref().ok_or(AssistError::Missing("raw 16-bit thermal"))?;
+            let table = frame.celsius.as_ref().ok_or(AssistError::Missing("radiometric (°C)"))?;
+            let s = table.get(t.pixels()[seed]);
+            Ok(t.pixels()
+                .iter()
+                .map(|&v| {
+                    let c = table.get(v);
+                    if v == 0 || !c.is_finite() || !s.is_finite() {
+                        UNREACHABLE
+                    } else {
+                        ((c - s).abs() * 10.0).round().min(1000.0) as u16
+                    }
+                })
+                .collect())
         }
     }
 }
@@ -205,6 +237,7 @@ mod tests {
 
     fn frame_t8(w: u32, h: u32, t: &[u8]) -> FrameData {
         FrameData {
+            celsius: None,
             rgb: Some(Plane::from_pixels(w, h, t.iter().map(|&v| [v, v, 0]).collect()).unwrap()),
             thermal: Some(Plane::from_pixels(w, h, t.to_vec()).unwrap()),
             thermal_raw: Some(Plane::from_pixels(w, h, t.iter().map(|&v| v as u16 * 100).collect()).unwrap()),
@@ -236,6 +269,35 @@ mod tests {
         assert_eq!(c.area(5), 5);
         assert_eq!(c.area(10), 10);
         assert_eq!(c.area(40), 12);
+    }
+
+    #[test]
+    fn the_celsius_wand_compares_tenths_of_a_degree() {
+        let camera = crate::thermal::CameraInfo {
+            planck_r1: 21106.77,
+            planck_b: 1501.0,
+            planck_f: 1.0,
+            planck_o: -7340.0,
+            planck_r2: 0.012545258,
+            emissivity: 1.0,
+            ir_window_transmission: 1.0,
+            ..crate::thermal::CameraInfo::default()
+        };
+        let model = crate::thermal::TemperatureModel::new(&camera, &camera.object()).unwrap();
+        let raw: Vec<u16> = vec![18000, 18010, 18200, 0];
+        let mut f = frame_t8(4, 1, &[1, 1, 1, 1]);
+        f.thermal_raw = Some(Plane::from_pixels(4, 1, raw.clone()).unwrap());
+        let table = model.table(17000, 19000);
+        let tenths = |a: u16, b: u16| ((table.get(a) - table.get(b)).abs() * 10.0).round() as u16;
+        f.celsius = Some(std::sync::Arc::new(table.clone()));
+        let c = WandCosts::compute(&f, WandSource::Celsius, (0, 0)).unwrap();
+        assert_eq!(c.cost.pixels()[..3], [0, tenths(18010, 18000), tenths(18200, 18000).max(tenths(18010, 18000))]);
+        assert_eq!(c.cost.pixels()[3], UNREACHABLE, "holes are never reached");
+        f.celsius = None;
+        assert_eq!(
+            WandCosts::compute(&f, WandSource::Celsius, (0, 0)).unwrap_err(),
+            AssistError::Missing("radiometric (°C)")
+        );
     }
 
     #[test]

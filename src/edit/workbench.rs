@@ -314,6 +314,20 @@ impl Workbench {
         Ok(())
     }
 
+    /// Saves a camera folder's settings (mapping per model, object parameters) for the dataset and
+    /// decodes the current frame again with them (frames parked with unsaved edits keep the images
+    /// they were opened with).
+    pub fn set_camera_settings(
+        &mut self,
+        settings: crate::dataset::camera::CameraSettings,
+    ) -> Result<PathBuf, WorkbenchError> {
+        let path = self.dataset.set_camera_settings(settings)?;
+        // The cache holds decodes made with the old settings, and a copy of them.
+        self.cache = FrameCache::new(&self.dataset, CACHE_FRAMES);
+        self.reload_current_images()?;
+        Ok(path)
+    }
+
     /// A problem with the current frame's saved scribbles, if any (taken once).
     pub fn take_scribble_warning(&mut self) -> Option<String> {
         self.scribble_warning.take()

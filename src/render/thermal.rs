@@ -197,6 +197,52 @@ pub fn render_gray16(raw: &Gray16, window: Window16, style: &ThermalStyle, out: 
     }
 }
 
+/// Renders raw counts through their °C: `lo_c` maps to the palette's first colour, `hi_c` to its
+/// last, linearly in degrees (not in counts: the camera's response is not linear). Holes (0) and
+/// counts without a temperature get the hole colour.
+pub fn render_celsius(
+    raw: &Gray16,
+    celsius: &crate::thermal::CelsiusTable,
+    lo_c: f32,
+    hi_c: f32,
+    style: &ThermalStyle,
+    out: &mut [u8],
+) {
+    let palette = style.palette.lut();
+    let h = style.hole_color;
+    let hole = [h[0], h[1], h[2], 255];
+    let span = (hi_c - lo_c).max(1e-3);
+    let (first, last) = celsius.raw_range();
+    // One entry per count of the frame's range: a lookup per pixel.
+    let lut: Vec<[u8; 4]> = (first..=last)
+        .map(|v| {
+            let c = celsius.get(v);
+            if !c.is_finite() {
+                return hole;
+            }
+            let t = ((c - lo_c) / span).clamp(0.0, 1.0);
+            let k = palette[(t * 255.0).round() as usize];
+            [k[0], k[1], k[2], 255]
+        })
+        .collect();
+    for (px, &v) in out.chunks_exact_mut(4).zip(raw.pixels()) {
+        let colour = if v == 0 { None } else { v.checked_sub(first).and_then(|i| lut.get(i as usize)) };
+        px.copy_from_slice(colour.unwrap_or(&hole));
+    }
+}
+
+/// The `lo_pct` and `hi_pct` percentiles of a frame's temperatures (holes left out), °C.
+pub fn percentile_celsius(
+    raw: &Gray16,
+    celsius: &crate::thermal::CelsiusTable,
+    lo_pct: f32,
+    hi_pct: f32,
+) -> Option<(f32, f32)> {
+    let w = percentile_window(raw, lo_pct, hi_pct)?;
+    let (lo, hi) = (celsius.get(w.lo), celsius.get(w.hi));
+    (lo.is_finite() && hi.is_finite()).then_some((lo, hi.max(lo + 0.1)))
+}
+
 /// Fills holes (value 0) for display only: each hole pixel takes the mean of its already-known
 /// 8-neighbours, working inwards from the hole border (an onion-peel fill). Returns a new image; the
 /// input is untouched. Pixels in a frame that is all holes stay 0.
@@ -298,6 +344,36 @@ mod tests {
         assert_eq!(&out[4..8], &[0, 0, 0, 255]);
         assert_eq!(out[8], 128);
         assert_eq!(&out[12..16], &[255, 255, 255, 255]);
+    }
+
+    #[test]
+    fn celsius_rendering_is_linear_in_degrees() {
+        let camera = crate::thermal::CameraInfo {
+            planck_r1: 21106.77,
+            planck_b: 1501.0,
+            planck_f: 1.0,
+            planck_o: -7340.0,
+            planck_r2: 0.012545258,
+            emissivity: 1.0,
+            ir_window_transmission: 1.0,
+            object_distance_m: 0.0,
+            ..crate::thermal::CameraInfo::default()
+        };
+        let model = crate::thermal::TemperatureModel::new(&camera, &camera.object()).unwrap();
+        let raw = Plane::from_pixels(4, 1, vec![0u16, 16000, 18000, 20000]).unwrap();
+        let table = crate::thermal::CelsiusTable::for_frame(
+            &model,
+            &Plane::from_pixels(3, 1, vec![16000, 18000, 20000]).unwrap(),
+        );
+        let (lo, hi) = (table.get(16000), table.get(20000));
+        let mut out = vec![0u8; 16];
+        render_celsius(&raw, &table, lo, hi, &ThermalStyle::default(), &mut out);
+        assert_eq!(&out[0..3], &HOLE_COLOR, "hole");
+        assert_eq!((out[4], out[12]), (0, 255), "range ends");
+        let mid = table.get(18000);
+        let expected = ((mid - lo) / (hi - lo) * 255.0).round() as u8;
+        assert_eq!(out[8], expected, "white-hot grey follows degrees");
+        assert!(percentile_celsius(&raw, &table, 0.0, 100.0).unwrap().0 == lo);
     }
 
     #[test]

@@ -13,6 +13,7 @@
 pub mod fff;
 pub mod jpeg;
 pub mod npy;
+pub mod synth;
 pub mod temperature;
 pub mod tiff16;
 
@@ -388,6 +389,8 @@ pub struct ThermalFile {
     frames: Vec<(u64, u64)>,
     /// Problems that did not stop the reading (trailing bytes of a SEQ).
     pub warnings: Vec<String>,
+    /// The (first) frame's directory has an embedded visible image record.
+    has_visible: bool,
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> ThermalError + '_ {
@@ -431,18 +434,20 @@ impl ThermalFile {
             };
             return Err(ThermalError::NotThermal { path: path.to_owned(), found });
         };
-        let mut file = Self { path: path.to_owned(), format, frames: Vec::new(), warnings: Vec::new() };
+        let mut file =
+            Self { path: path.to_owned(), format, frames: Vec::new(), warnings: Vec::new(), has_visible: false };
         match format {
             ThermalFormat::Seq | ThermalFormat::Fff => file.index_frames()?,
             ThermalFormat::FlirJpeg => {
                 // A JPEG without FLIR parts is a plain photograph.
                 let bytes = file.read_whole()?;
-                if jpeg::flir_block(&bytes, path)?.is_none() {
+                let Some(block) = jpeg::flir_block(&bytes, path)? else {
                     return Err(ThermalError::NotThermal {
                         path: path.to_owned(),
                         found: "a JPEG without FLIR radiometric data".into(),
                     });
-                }
+                };
+                file.has_visible = fff::parse(&block, path, 0)?.entry(fff::kind::EMBEDDED_IMAGE).is_some();
                 file.frames.push((0, 0));
             }
             ThermalFormat::Tiff16 => file.frames.push((0, 0)),
@@ -519,6 +524,9 @@ impl ThermalFile {
                 if f.u16(at).unwrap_or(0) == 0 {
                     continue;
                 }
+                if frame == 0 && f.u16(at).unwrap_or(0) == fff::kind::EMBEDDED_IMAGE {
+                    self.has_visible = true;
+                }
                 let record_end = f.u32(at + 0x0C).unwrap_or(0) as u64 + f.u32(at + 0x10).unwrap_or(0) as u64;
                 end = end.max(record_end);
             }
@@ -549,6 +557,11 @@ impl ThermalFile {
             return Err(ThermalError::Header { path, frame: 0, problem: "no frame".into() });
         }
         Ok(())
+    }
+
+    /// Whether the file's (first) frame holds the visible camera's image, known without decoding it.
+    pub fn has_visible(&self) -> bool {
+        self.has_visible
     }
 
     /// Number of frames.

@@ -34,18 +34,28 @@ pub struct ObjectParams {
 #[serde(default, deny_unknown_fields)]
 pub struct ObjectOverrides {
     /// Emissivity.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub emissivity: Option<f64>,
     /// Object distance, metres.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub object_distance_m: Option<f64>,
     /// Reflected apparent temperature, °C.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub reflected_temperature_c: Option<f64>,
     /// Atmospheric temperature, °C.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub atmospheric_temperature_c: Option<f64>,
     /// Relative humidity, 0-1.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub relative_humidity: Option<f64>,
 }
 
 impl ObjectOverrides {
+    /// True when nothing is overridden.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
     /// `params` with these overrides applied.
     pub fn apply(&self, mut params: ObjectParams) -> ObjectParams {
         if let Some(v) = self.emissivity {
@@ -177,6 +187,11 @@ impl CelsiusTable {
     pub fn for_frame(model: &TemperatureModel, raw: &Gray16) -> Self {
         let (lo, hi) = raw.pixels().iter().fold((u16::MAX, 0u16), |(a, b), &v| (a.min(v), b.max(v)));
         model.table(lo.min(hi), hi)
+    }
+
+    /// The first and last count the table covers.
+    pub fn raw_range(&self) -> (u16, u16) {
+        (self.lo, self.lo.saturating_add(self.table.len().saturating_sub(1) as u16))
     }
 
     /// °C of a count (NaN outside the table or where the model cannot invert it).

@@ -150,6 +150,18 @@ fn fill(
                     }
                 }
             }
+            Format::Camera => {
+                // Camera files become PST900 frames (the same conversion as `import-thermal`).
+                let written = crate::dataset::camera::write_camera_frame(
+                    frame,
+                    dataset.classes(),
+                    &dataset.config().thermal_camera,
+                    out,
+                    &frame.split,
+                )
+                .map_err(|e| ExportError::Io { path: out.join(&frame.split), source: std::io::Error::other(e) })?;
+                files.extend(written.files);
+            }
             Format::Mfnet => {
                 if let Some(p) = &frame.rgb {
                     add(p, Path::new("images").join(&file))?;

@@ -42,6 +42,10 @@ pub struct ThermalRange {
     pub lo: u32,
     /// Upper bound.
     pub hi: u32,
+    /// Lower bound in °C (when the range reads temperatures).
+    pub lo_c: f32,
+    /// Upper bound in °C.
+    pub hi_c: f32,
     /// The next click in a pane sets a bound.
     pub picking: Option<RangePick>,
     mask: Option<(MaskKey, Arc<Vec<bool>>)>,
@@ -56,6 +60,13 @@ pub enum AssistIntent {
     SetTolerance(u16),
     /// Commit the wand region.
     CommitWand,
+}
+
+impl ThermalRange {
+    /// Drops the cached mask (the frame's images changed).
+    pub(in crate::app) fn forget_mask(&mut self) {
+        self.mask = None;
+    }
 }
 
 impl WorkbenchApp {
@@ -164,7 +175,12 @@ impl WorkbenchApp {
         }
         let session = self.workbench.as_ref()?.current()?;
         let source = self.range_source();
-        let key = (session.index(), self.learn.range.lo, self.learn.range.hi, source);
+        let key = match source {
+            ThermalSource::Celsius => {
+                (session.index(), self.learn.range.lo_c.to_bits(), self.learn.range.hi_c.to_bits(), source)
+            }
+            _ => (session.index(), self.learn.range.lo, self.learn.range.hi, source),
+        };
         if let Some((k, m)) = &self.learn.range.mask
             && *k == key
         {
@@ -173,6 +189,14 @@ impl WorkbenchApp {
         let d = session.data();
         let (lo, hi) = (self.learn.range.lo.min(self.learn.range.hi), self.learn.range.lo.max(self.learn.range.hi));
         let mask = match source {
+            ThermalSource::Celsius => {
+                let raw = d.thermal_raw.as_ref()?;
+                let (lo_c, hi_c) = (self.learn.range.lo_c, self.learn.range.hi_c);
+                match d.celsius.as_ref()?.raw_bounds(lo_c.min(hi_c), lo_c.max(hi_c)) {
+                    Some((lo, hi)) => crate::edit::assist::thermal_range_mask(raw, lo as u32, hi as u32),
+                    None => vec![false; raw.pixels().len()],
+                }
+            }
             ThermalSource::Raw16 => crate::edit::assist::thermal_range_mask(d.thermal_raw.as_ref()?, lo, hi),
             ThermalSource::Agc8 => crate::edit::assist::thermal_range_mask(d.thermal.as_ref()?, lo, hi),
         };
@@ -181,15 +205,24 @@ impl WorkbenchApp {
         Some(mask)
     }
 
-    /// Which thermal plane the range reads: raw when shown and present, else 8-bit.
+    /// Which thermal plane the range reads: °C or raw when shown and present, else 8-bit.
     pub fn range_source(&self) -> ThermalSource {
-        let has_raw =
-            self.workbench.as_ref().and_then(Workbench::current).is_some_and(|s| s.data().thermal_raw.is_some());
-        if self.settings.thermal_source == ThermalSource::Raw16 && has_raw {
-            ThermalSource::Raw16
-        } else {
-            ThermalSource::Agc8
+        let data = self.workbench.as_ref().and_then(Workbench::current).map(|s| s.data());
+        let has_raw = data.is_some_and(|d| d.thermal_raw.is_some());
+        let has_celsius = has_raw && data.is_some_and(|d| d.celsius.is_some());
+        match self.settings.thermal_source {
+            ThermalSource::Celsius if has_celsius => ThermalSource::Celsius,
+            ThermalSource::Raw16 | ThermalSource::Celsius if has_raw => ThermalSource::Raw16,
+            _ => ThermalSource::Agc8,
         }
+    }
+
+    /// Temperature at an image pixel, °C (holes and counts outside the camera's range: `None`).
+    fn celsius_at(&self, pos_in_image: (f32, f32)) -> Option<f32> {
+        let d = self.workbench.as_ref()?.current()?.data();
+        let (x, y) = (pos_in_image.0.floor() as i64, pos_in_image.1.floor() as i64);
+        let raw = d.thermal_raw.as_ref()?.get(x, y).filter(|&v| v != 0)?;
+        Some(d.celsius.as_ref()?.get(raw)).filter(|c| c.is_finite())
     }
 
     /// Thermal value at an image pixel in the range's units.
@@ -197,7 +230,7 @@ impl WorkbenchApp {
         let d = self.workbench.as_ref()?.current()?.data().clone();
         let (x, y) = (pos_in_image.0.floor() as i64, pos_in_image.1.floor() as i64);
         match self.range_source() {
-            ThermalSource::Raw16 => d.thermal_raw.as_ref()?.get(x, y).map(u32::from),
+            ThermalSource::Raw16 | ThermalSource::Celsius => d.thermal_raw.as_ref()?.get(x, y).map(u32::from),
             ThermalSource::Agc8 => d.thermal.as_ref()?.get(x, y).map(u32::from),
         }
     }
@@ -205,6 +238,21 @@ impl WorkbenchApp {
     /// Sets a range bound from the pixel clicked while picking. Returns true when it consumed the click.
     pub(in crate::app) fn pick_range(&mut self, pos_in_image: (f32, f32)) -> bool {
         let Some(which) = self.learn.range.picking.take() else { return false };
+        if self.range_source() == ThermalSource::Celsius {
+            match self.celsius_at(pos_in_image) {
+                None => self.status = "No temperature there (hole or outside)".into(),
+                Some(c) => {
+                    match which {
+                        RangePick::Lo => self.learn.range.lo_c = c,
+                        RangePick::Hi => self.learn.range.hi_c = c,
+                    }
+                    self.learn.range.enabled = true;
+                    self.status =
+                        format!("Thermal range {:.1}..={:.1} °C", self.learn.range.lo_c, self.learn.range.hi_c);
+                }
+            }
+            return true;
+        }
         match self.thermal_at(pos_in_image) {
             Some(0) | None => self.status = "No thermal value there (hole or outside)".into(),
             Some(v) => {
@@ -236,7 +284,8 @@ impl WorkbenchApp {
             });
             let max = self.settings.wand_source.max_tolerance();
             let mut t = self.learn.wand.as_ref().map_or(self.settings.wand_tolerance, |w| w.tolerance).min(max);
-            if ui.add(egui::Slider::new(&mut t, 0..=max).text("tolerance")).changed() {
+            let unit = self.settings.wand_source.tolerance_unit();
+            if ui.add(egui::Slider::new(&mut t, 0..=max).text(format!("tolerance ({unit})"))).changed() {
                 out.push(AssistIntent::SetTolerance(t));
             }
             if let Some(w) = &self.learn.wand {
@@ -259,15 +308,29 @@ impl WorkbenchApp {
         ui.horizontal(|ui| {
             ui.checkbox(&mut self.learn.range.enabled, "Only where thermal in range")
                 .on_hover_text(Command::ToggleThermalRange.help());
-            ui.weak(if source == ThermalSource::Raw16 { "(raw)" } else { "(8-bit)" });
+            ui.weak(match source {
+                ThermalSource::Raw16 => "(raw)",
+                ThermalSource::Celsius => "(°C)",
+                ThermalSource::Agc8 => "(8-bit)",
+            });
         });
-        if self.learn.range.enabled {
+        if self.learn.range.enabled && source == ThermalSource::Celsius {
+            ui.horizontal(|ui| {
+                ui.label("from");
+                ui.add(egui::DragValue::new(&mut self.learn.range.lo_c).speed(0.1).suffix(" °C").max_decimals(2));
+                ui.label("to");
+                ui.add(egui::DragValue::new(&mut self.learn.range.hi_c).speed(0.1).suffix(" °C").max_decimals(2));
+            });
+        }
+        if self.learn.range.enabled && source != ThermalSource::Celsius {
             if self.learn.range.hi == 0 || self.learn.range.hi > max {
                 self.learn.range.hi = max;
             }
             self.learn.range.lo = self.learn.range.lo.min(max);
             ui.add(egui::Slider::new(&mut self.learn.range.lo, 0..=max).text("low"));
             ui.add(egui::Slider::new(&mut self.learn.range.hi, 0..=max).text("high"));
+        }
+        if self.learn.range.enabled {
             ui.horizontal(|ui| {
                 let picking = self.learn.range.picking;
                 if ui.selectable_label(picking == Some(RangePick::Lo), "Pick low").clicked() {

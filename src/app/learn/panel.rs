@@ -92,10 +92,13 @@ impl LearnPanel {
                 .selected_text(match settings.thermal {
                     forest::ThermalInput::Agc8 => "8-bit AGC",
                     forest::ThermalInput::Raw16 => "raw 16-bit",
+                    forest::ThermalInput::Celsius => "°C",
                 })
                 .show_ui(ui, |ui| {
                     ui.selectable_value(&mut settings.thermal, forest::ThermalInput::Agc8, "8-bit AGC");
                     ui.selectable_value(&mut settings.thermal, forest::ThermalInput::Raw16, "raw 16-bit");
+                    ui.selectable_value(&mut settings.thermal, forest::ThermalInput::Celsius, "°C")
+                        .on_hover_text("Temperatures, one scale for every frame (radiometric camera files)");
                 });
             ui.checkbox(&mut settings.include_reviewed, "Also learn from submitted / verified labels").on_hover_text(
                 format!("Adds up to {} reviewed frames, sampled per class", recipe::MAX_REVIEWED_FRAMES),

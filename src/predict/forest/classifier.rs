@@ -267,6 +267,7 @@ mod tests {
         let t = Plane::from_pixels(w, h, (0..w * h).map(|i| if i % w < w / 2 { 60 } else { 220 }).collect()).unwrap();
         let labels = Plane::from_pixels(w, h, (0..w * h).map(|i| (i % w >= w / 2) as u8).collect()).unwrap();
         let frame = FrameData {
+            celsius: None,
             rgb: Some(rgb),
             thermal: Some(t),
             thermal_raw: None,

@@ -57,6 +57,9 @@ pub enum ThermalInput {
     Agc8,
     /// Raw 16-bit counts, stretched per frame between the 1st and 99th percentile.
     Raw16,
+    /// Temperatures of radiometric camera files, °C / 100: one scale for every frame, so a
+    /// survivor at 34 °C has the same value in each.
+    Celsius,
 }
 
 /// What features to compute.
@@ -263,6 +266,20 @@ pub fn input_channels(frame: &FrameData, config: &FeatureConfig) -> Result<Vec<P
                     if t.pixels().contains(&0) { crate::render::thermal::fill_holes_for_display(t) } else { t.clone() };
                 let (lo, span) = (window.lo as f32, window.width());
                 t.pixels().iter().map(|&v| ((v as f32 - lo) / span).clamp(-0.5, 1.5)).collect()
+            }
+            ThermalInput::Celsius => {
+                let t = frame.thermal_raw.as_ref().ok_or(FeatureError::MissingModality("raw 16-bit thermal"))?;
+                let table = frame.celsius.as_ref().ok_or(FeatureError::MissingModality("radiometric (°C) thermal"))?;
+                let t =
+                    if t.pixels().contains(&0) { crate::render::thermal::fill_holes_for_display(t) } else { t.clone() };
+                // Counts below the camera's range (no temperature) read as 0 °C.
+                t.pixels()
+                    .iter()
+                    .map(|&v| {
+                        let c = table.get(v);
+                        if c.is_finite() { c / 100.0 } else { 0.0 }
+                    })
+                    .collect()
             }
         };
         out.push(Plane::from_pixels(w, h, thermal).ok_or(FeatureError::Invalid("thermal size".into()))?);

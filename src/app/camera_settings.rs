@@ -1,0 +1,238 @@
+//! The Thermal camera window (F6): for frames from thermal cameras' own files, the file's object
+//! parameters beside the dataset's overrides, and the visible-to-thermal mapping of the frame's
+//! camera model with buttons that move and scale it. Widgets send [`CameraIntent`]s; every change
+//! is saved for the dataset (`rgbt-label.json`, `thermal_camera`) and the frame decoded again.
+
+use crate::app::WorkbenchApp;
+use crate::dataset::Format;
+use crate::dataset::camera::{self, CameraFrameInfo, CameraSettings};
+use crate::edit::workbench::Workbench;
+use crate::thermal::ObjectOverrides;
+
+/// State of the Thermal camera window.
+#[derive(Default)]
+pub struct CameraWindow {
+    /// Shown.
+    pub open: bool,
+    /// Object parameters being edited (`None`: not started, shows the dataset's).
+    draft: Option<ObjectOverrides>,
+    /// Step of the move buttons, visible pixels.
+    step_px: f64,
+    /// The frame the info is for, and what was read (or why not).
+    info: Option<(usize, Result<CameraFrameInfo, String>)>,
+}
+
+/// What the window asks for.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CameraIntent {
+    /// Save these object parameters for the dataset.
+    SaveObject(ObjectOverrides),
+    /// Move the thermal image by (dx, dy) visible pixels.
+    Shift(f64, f64),
+    /// Grow the thermal image by a factor about the visible centre.
+    Scale(f64),
+    /// Forget the model's saved mapping (back to the camera's own tags).
+    ResetMapping,
+}
+
+impl WorkbenchApp {
+    /// The current frame's camera info, read once per frame (and again after a change).
+    fn camera_info(&mut self) -> Option<Result<CameraFrameInfo, String>> {
+        let wb = self.workbench.as_ref()?;
+        let index = wb.current_index()?;
+        if let Some((i, info)) = &self.camera_window.info
+            && *i == index
+        {
+            return Some(info.clone());
+        }
+        let entry = wb.dataset().frames().get(index)?;
+        let source = entry.camera.as_ref()?;
+        let info = camera::camera_frame_info(source, &wb.dataset().config().thermal_camera).map_err(|e| e.to_string());
+        self.camera_window.info = Some((index, info.clone()));
+        Some(info)
+    }
+
+    /// Saves new camera settings for the dataset and shows the frame decoded with them.
+    pub fn apply_camera_intent(&mut self, intent: CameraIntent) {
+        let Some(wb) = self.workbench.as_ref() else { return };
+        let mut settings: CameraSettings = wb.dataset().config().thermal_camera.clone();
+        let info = match self.camera_info() {
+            Some(Ok(info)) => info,
+            Some(Err(e)) => {
+                self.status = format!("Thermal camera: {e}");
+                return;
+            }
+            None => return,
+        };
+        let what = match &intent {
+            CameraIntent::SaveObject(o) => {
+                settings.object = *o;
+                "object parameters".to_owned()
+            }
+            CameraIntent::ResetMapping => {
+                settings.mappings.remove(&info.model);
+                format!("{:?} mapping back to the camera's tags", info.model)
+            }
+            CameraIntent::Shift(..) | CameraIntent::Scale(_) => {
+                let Some(mapping) = info.mapping.clone() else {
+                    self.status = "This file has no visible image: there is nothing to map onto".into();
+                    return;
+                };
+                let (vw, vh) = self
+                    .workbench
+                    .as_ref()
+                    .and_then(Workbench::current)
+                    .map_or((0.0, 0.0), |s| (s.data().width as f64, s.data().height as f64));
+                let moved = match intent {
+                    CameraIntent::Shift(dx, dy) => mapping.shifted(dx, dy),
+                    CameraIntent::Scale(f) => mapping.scaled(f, vw / 2.0, vh / 2.0),
+                    _ => mapping,
+                };
+                settings.mappings.insert(info.model.clone(), moved);
+                format!("{:?} mapping", info.model)
+            }
+        };
+        let Some(wb) = self.workbench.as_mut() else { return };
+        match wb.set_camera_settings(settings) {
+            Ok(path) => self.status = format!("Saved the {what} in {}", path.display()),
+            Err(e) => self.status = format!("Thermal camera settings not applied: {e}"),
+        }
+        // Everything derived from the frame's images is stale.
+        self.camera_window.info = None;
+        self.camera_window.draft = None;
+        self.layers = None;
+        self.learn.wand = None;
+        self.learn.range.forget_mask();
+        *self.stretch_cache.borrow_mut() = None;
+    }
+
+    pub(in crate::app) fn camera_window_ui(&mut self, ctx: &egui::Context) {
+        if !self.camera_window.open {
+            return;
+        }
+        let mut open = true;
+        let mut intents = Vec::new();
+        let is_camera = self.workbench.as_ref().is_some_and(|w| w.dataset().format() == Format::Camera);
+        let info = if is_camera { self.camera_info() } else { None };
+        let saved = self.workbench.as_ref().map(|w| w.dataset().config().thermal_camera.object).unwrap_or_default();
+        egui::Window::new("Thermal camera").open(&mut open).default_width(420.0).resizable(false).show(ctx, |ui| {
+            let Some(info) = info else {
+                ui.label(
+                    "Open a folder of thermal cameras' own files (FLIR .jpg, .fff, .seq, 16-bit .tif) to set the \
+                     object parameters and the thermal-to-visible mapping here.",
+                );
+                return;
+            };
+            let info = match info {
+                Ok(info) => info,
+                Err(e) => {
+                    ui.colored_label(egui::Color32::LIGHT_RED, e);
+                    return;
+                }
+            };
+            ui.label(format!(
+                "Camera {:?}, thermal {}x{}",
+                if info.model.is_empty() { "(unnamed)" } else { info.model.as_str() },
+                info.thermal_size.0,
+                info.thermal_size.1
+            ));
+            ui.separator();
+            ui.heading("Object parameters");
+            let Some(cam) = &info.camera else {
+                ui.label("This file has no camera constants: raw counts only, no °C.");
+                return;
+            };
+            let draft = self.camera_window.draft.get_or_insert(saved);
+            let file_object = cam.object();
+            egui::Grid::new("object-params").num_columns(3).striped(true).show(ui, |ui| {
+                ui.strong("");
+                ui.strong("file");
+                ui.strong("dataset");
+                ui.end_row();
+                let row =
+                    |ui: &mut egui::Ui, name: &str, file: f64, value: &mut Option<f64>, unit: &str, speed: f64| {
+                        ui.label(name);
+                        ui.label(format!("{file:.3}{unit}"));
+                        ui.horizontal(|ui| {
+                            let mut on = value.is_some();
+                            if ui
+                                .checkbox(&mut on, "")
+                                .on_hover_text("Override the file's value for the whole dataset")
+                                .changed()
+                            {
+                                *value = on.then_some(file);
+                            }
+                            if let Some(v) = value {
+                                ui.add(egui::DragValue::new(v).speed(speed).suffix(unit).max_decimals(3));
+                            }
+                        });
+                        ui.end_row();
+                    };
+                row(ui, "emissivity", file_object.emissivity, &mut draft.emissivity, "", 0.005);
+                row(ui, "distance", file_object.object_distance_m, &mut draft.object_distance_m, " m", 0.05);
+                row(
+                    ui,
+                    "reflected",
+                    file_object.reflected_temperature_c,
+                    &mut draft.reflected_temperature_c,
+                    " °C",
+                    0.1,
+                );
+                row(ui, "air", file_object.atmospheric_temperature_c, &mut draft.atmospheric_temperature_c, " °C", 0.1);
+                row(ui, "humidity (0-1)", file_object.relative_humidity, &mut draft.relative_humidity, "", 0.01);
+            });
+            let draft = *draft;
+            ui.horizontal(|ui| {
+                if ui.add_enabled(draft != saved, egui::Button::new("Apply to the dataset")).clicked() {
+                    intents.push(CameraIntent::SaveObject(draft));
+                }
+                if ui.add_enabled(!saved.is_empty(), egui::Button::new("Use the files' values")).clicked() {
+                    intents.push(CameraIntent::SaveObject(ObjectOverrides::default()));
+                }
+            });
+            ui.separator();
+            ui.heading("Thermal over visible");
+            let Some(mapping) = &info.mapping else {
+                ui.label("This file has no visible image: labels are drawn on the thermal image itself.");
+                return;
+            };
+            ui.label(format!("mapping from {}", mapping.source));
+            if let (Some((u0, v0)), Some((u1, v1))) = (mapping.thermal_at(0.0, 0.0), mapping.thermal_at(1.0, 1.0)) {
+                let (sx, sy) = (1.0 / (u1 - u0), 1.0 / (v1 - v0));
+                ui.weak(format!("one thermal pixel = {sx:.2} x {sy:.2} visible pixels"));
+            }
+            if self.camera_window.step_px <= 0.0 {
+                self.camera_window.step_px = 1.0;
+            }
+            let step = self.camera_window.step_px;
+            ui.horizontal(|ui| {
+                ui.label("move by");
+                ui.add(
+                    egui::DragValue::new(&mut self.camera_window.step_px).range(0.25..=50.0).speed(0.25).suffix(" px"),
+                );
+                for (label, dx, dy) in [("Left", -step, 0.0), ("Right", step, 0.0), ("Up", 0.0, -step), ("Down", 0.0, step)]
+                {
+                    if ui.button(label).on_hover_text("Move the thermal image over the visible one").clicked() {
+                        intents.push(CameraIntent::Shift(dx, dy));
+                    }
+                }
+            });
+            ui.horizontal(|ui| {
+                if ui.button("Smaller").on_hover_text("Shrink the thermal image by 1 %").clicked() {
+                    intents.push(CameraIntent::Scale(1.0 / 1.01));
+                }
+                if ui.button("Larger").on_hover_text("Grow the thermal image by 1 %").clicked() {
+                    intents.push(CameraIntent::Scale(1.01));
+                }
+                if ui.button("Camera's own tags").on_hover_text("Forget this model's saved mapping").clicked() {
+                    intents.push(CameraIntent::ResetMapping);
+                }
+            });
+            ui.weak("Saved per camera model for the whole dataset. Check it in a thermal-over-RGB pane.");
+        });
+        self.camera_window.open = open;
+        for intent in intents {
+            self.apply_camera_intent(intent);
+        }
+    }
+}
