@@ -4,7 +4,8 @@
 //!   opened, its frame read (segments, parts, FFF, records) and every pixel converted to °C;
 //! - `flir_example_png_raw_and_celsius`: the same for a FLIR R-JPEG whose raw data is a PNG;
 //! - `open_1000_files`: opening (indexing) 1,000 R-JPEGs, as a folder of them would be listed;
-//! and on generated files (always):
+//!
+//! On generated files (always):
 //! - `index_folder_of_1000`: `Dataset::open` on a folder of 1,000 generated R-JPEGs (160x120 raw,
 //!   640x480 visible): the frame index of a camera folder;
 //! - `camera_frame_640x480`: one such frame decoded as the app shows it (visible JPEG, raw,

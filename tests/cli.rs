@@ -1676,3 +1676,54 @@ fn thermal_info_and_export_read_a_flir_jpeg_and_a_seq() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no camera constants"));
     assert!(!none.exists());
 }
+
+#[test]
+fn a_generated_camera_folder_opens_is_adjusted_and_imports_as_pst900() {
+    let dir = tempfile::tempdir().unwrap();
+    let cams = dir.path().join("flir");
+    rgbt_label::thermal::synth::write_camera_folder(&cams, 3).unwrap();
+    std::fs::write(cams.join("notes.jpg"), b"not a picture").unwrap();
+    let info = info_json(&cams, &[]);
+    assert_eq!(info["format"], "camera");
+    assert_eq!(info["frames"], 3);
+    assert!(info["warnings"].to_string().contains("notes.jpg"), "{info}");
+    // Settings: shift the model's mapping and override the emissivity; printed back as JSON.
+    let out = run(&["camera-settings", cams.to_str().unwrap(), "--shift", "3,-2", "--emissivity", "0.9", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let settings: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(settings["object"]["emissivity"], 0.9);
+    let mapping = &settings["mappings"]["rgbt-label synthetic AX8"];
+    assert_eq!(mapping["source"], "tags, adjusted");
+    // The tags put the thermal over the middle 1/1.25 of 640 px: 160 px over 512, so 0.3125
+    // thermal px per visible px; moving 3 px right subtracts 3 * 0.3125 from the offset.
+    let h = mapping["visible_to_thermal"].as_array().unwrap();
+    assert!((h[0].as_f64().unwrap() - 0.3125).abs() < 1e-9);
+    assert!((h[2].as_f64().unwrap() - (80.0 - 320.0 * 0.3125 - 3.0 * 0.3125)).abs() < 1e-9, "{h:?}");
+    let bad = run(&["camera-settings", cams.to_str().unwrap(), "--emissivity", "0"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("emissivity"), "{}", String::from_utf8_lossy(&bad.stderr));
+    // Import: a PST900 dataset with °C; the second run resumes.
+    let pst = dir.path().join("pst");
+    let out = run(&["import-thermal", cams.to_str().unwrap(), pst.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((report["written"].as_u64(), report["skipped"].as_u64()), (Some(3), Some(0)));
+    let again: Value = serde_json::from_slice(
+        &run(&["import-thermal", cams.to_str().unwrap(), pst.to_str().unwrap(), "--json"]).stdout,
+    )
+    .unwrap();
+    assert_eq!((again["written"].as_u64(), again["skipped"].as_u64()), (Some(0), Some(3)));
+    let info = info_json(&pst, &["--decode"]);
+    assert_eq!(info["format"], "pst900");
+    assert_eq!(info["frames"], 3);
+    assert!(info["problems"].as_array().unwrap().is_empty(), "{info}");
+    // The warm disc is 34 °C with the file's emissivity; 0.9 reads it warmer (it is above the room).
+    let ck = rgbt_label::base::raster::read_gray16(&pst.join("train/thermal_celsius/frame_0000.png")).unwrap();
+    let hottest = ck.pixels().iter().copied().max().unwrap() as f64 / 100.0 - 273.15;
+    assert!(hottest > 34.0 && hottest < 36.0, "{hottest}");
+    assert_eq!(ck.size(), (640, 480));
+    assert_eq!(ck.get(0, 0), Some(0), "outside the thermal field of view: a hole");
+    // Not a camera folder: a clear error.
+    let other = run(&["import-thermal", pst.to_str().unwrap(), dir.path().join("x").to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&other.stderr).contains("not a folder of thermal camera files"));
+}

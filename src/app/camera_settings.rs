@@ -210,7 +210,8 @@ impl WorkbenchApp {
                 ui.add(
                     egui::DragValue::new(&mut self.camera_window.step_px).range(0.25..=50.0).speed(0.25).suffix(" px"),
                 );
-                for (label, dx, dy) in [("Left", -step, 0.0), ("Right", step, 0.0), ("Up", 0.0, -step), ("Down", 0.0, step)]
+                for (label, dx, dy) in
+                    [("Left", -step, 0.0), ("Right", step, 0.0), ("Up", 0.0, -step), ("Down", 0.0, step)]
                 {
                     if ui.button(label).on_hover_text("Move the thermal image over the visible one").clicked() {
                         intents.push(CameraIntent::Shift(dx, dy));
