@@ -1723,6 +1723,13 @@ fn a_generated_camera_folder_opens_is_adjusted_and_imports_as_pst900() {
     assert!(hottest > 34.0 && hottest < 36.0, "{hottest}");
     assert_eq!(ck.size(), (640, 480));
     assert_eq!(ck.get(0, 0), Some(0), "outside the thermal field of view: a hole");
+    // Export of the camera folder's (unlabelled) frames: the same PST900 files.
+    let exported = dir.path().join("exported");
+    let out = run(&["export", cams.to_str().unwrap(), exported.to_str().unwrap(), "--only", "unlabeled"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let info = info_json(&exported, &["--decode"]);
+    assert_eq!((info["format"].as_str(), info["frames"].as_u64()), (Some("pst900"), Some(3)), "{info}");
+    assert!(exported.join("flir/thermal_celsius/frame_0002.png").is_file());
     // Not a camera folder: a clear error.
     let other = run(&["import-thermal", pst.to_str().unwrap(), dir.path().join("x").to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&other.stderr).contains("not a folder of thermal camera files"));

@@ -633,6 +633,27 @@ fn a_flir_frame_shows_in_celsius_with_the_inspector_in_degrees_and_its_mapping_i
     let count = after.get(320, 240).unwrap();
     assert!((c1.get(count) - c0.get(count)).abs() > 0.3, "{} vs {}", c1.get(count), c0.get(count));
     assert!(std::fs::read_to_string(f.root.join("rgbt-label.json")).unwrap().contains("\"emissivity\": 0.6"));
+    // A rig calibration of the camera (visible 640x480, thermal 80x60) becomes the model's mapping.
+    use rgbt_label::align::{Calibration, Camera, CameraModel, Extrinsics};
+    let calib = Calibration {
+        rgb: Camera::new(560.0, 560.0, 319.5, 239.5, CameraModel::None, (640, 480)),
+        thermal: Camera::new(70.0, 70.0, 39.5, 29.5, CameraModel::None, (80, 60)),
+        thermal_from_rgb: Extrinsics {
+            rotation: nalgebra::Matrix3::identity(),
+            translation: nalgebra::Vector3::new(-0.02, 0.0, 0.0),
+        },
+        depth_scale: 1000.0,
+    };
+    let calib_path = f.root.parent().unwrap().join("rig.json");
+    std::fs::write(&calib_path, calib.to_json()).unwrap();
+    h.state_mut()
+        .apply_camera_intent(rgbt_label::app::camera_settings::CameraIntent::FromCalibration(calib_path, 2.0));
+    h.run_steps(2);
+    assert!(h.state().status().contains("from the calibration"), "{}", h.state().status());
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(f.root.join("rgbt-label.json")).unwrap()).unwrap();
+    let mappings = config["thermal_camera"]["mappings"].as_object().unwrap();
+    assert!(mappings.values().any(|m| m["source"].as_str().unwrap().starts_with("calibration")), "{config}");
     // Paint a label in the visible frame and save: it lands beside the camera files.
     h.key_press(Key::B);
     drag_image(&mut h, "RGB pane", &[(100.0, 100.0), (140.0, 100.0)]);

@@ -308,3 +308,34 @@ fn hostile_corruptions_of_the_real_files_are_errors_naming_the_file() {
     cases += 1;
     assert!(cases >= 20, "{cases} hostile cases");
 }
+
+#[test]
+fn camera_palettes_match_exiftool() {
+    let Some(dir) = dir() else { return };
+    // (file, PaletteName, PaletteFileName) as `exiftool -PaletteName -PaletteFileName` prints them;
+    // every one has 224 colours.
+    let expected = [
+        ("fie_flir_ax8.jpg", "Rainbow HC", "rainHC"),
+        ("fie_flir_example.jpg", "Iron", "iron.pal"),
+        ("thermimage_flir_sc660_IR_2412.jpg", "Iron", "iron"),
+        ("wikimedia_cc0_flir_b60_aqua_tower.jpg", "Iron", "/FlashFS/system/iron.pal"),
+        ("wikimedia_cc0_flir_e60_fussbodenheizung.jpg", "Iron", "\\FlashFS\\system\\iron.pal"),
+        ("wikimedia_cc0_infracam_200deg_neutral.jpg", "Rainbow", "/FlashFS/system/rainbow.pal"),
+    ];
+    for (name, palette, file) in expected {
+        let frame = ThermalFile::open(&dir.join(name)).unwrap().read_frame(0).unwrap();
+        let p = frame.palette.unwrap_or_else(|| panic!("{name}: no palette"));
+        assert_eq!((p.name.as_str(), p.file_name.as_str(), p.colors.len()), (palette, file, 224), "{name}");
+        assert_eq!(p.method, 0, "{name}");
+        if palette == "Iron" {
+            // Iron runs from a dark blue-black to near white: the stored first and last Y Cr Cb are
+            // (16, 101, 140) and (235, 121, 130).
+            let (first, last) = (p.colors[0], p.colors[223]);
+            assert!(first.iter().map(|&c| c as u32).sum::<u32>() < 120 && first[2] > first[0], "{name}: {first:?}");
+            assert!(last.iter().all(|&c| c > 215), "{name}: {last:?}");
+        }
+    }
+    // Files without the record have none.
+    let fff = ThermalFile::open(&dir.join("flirpy_duopror_frame_000000.fff")).unwrap().read_frame(0).unwrap();
+    assert!(fff.palette.is_none());
+}

@@ -20,6 +20,10 @@ pub struct CameraWindow {
     step_px: f64,
     /// The frame the info is for, and what was read (or why not).
     info: Option<(usize, Result<CameraFrameInfo, String>)>,
+    /// A rig calibration to make the mapping from.
+    pub calibration_path: String,
+    /// Distance of the plane the calibration's mapping is exact for, metres (0: not chosen yet).
+    pub plane_distance_m: f64,
 }
 
 /// What the window asks for.
@@ -33,6 +37,10 @@ pub enum CameraIntent {
     Scale(f64),
     /// Forget the model's saved mapping (back to the camera's own tags).
     ResetMapping,
+    /// Make the mapping from a rig calibration: the plane at a distance (metres).
+    FromCalibration(std::path::PathBuf, f64),
+    /// Choose the calibration file.
+    ChooseCalibration,
 }
 
 impl WorkbenchApp {
@@ -65,6 +73,36 @@ impl WorkbenchApp {
             None => return,
         };
         let what = match &intent {
+            CameraIntent::ChooseCalibration => {
+                self.ask_path(crate::app::file_dialog::PathPurpose::CameraCalibration);
+                return;
+            }
+            CameraIntent::FromCalibration(path, distance) => {
+                let (vw, vh) = self
+                    .workbench
+                    .as_ref()
+                    .and_then(Workbench::current)
+                    .map_or((0, 0), |s| (s.data().width, s.data().height));
+                let fitted = crate::align::Calibration::read(path).map_err(|e| e.to_string()).and_then(|calib| {
+                    crate::align::plane_mapping::mapping_from_calibration(&calib, (vw, vh), info.thermal_size, *distance)
+                        .map_err(|e| format!("{} does not fit these files: {e}", path.display()))
+                });
+                match fitted {
+                    Ok(fitted) => {
+                        let mut mapping = fitted.mapping;
+                        mapping.source = format!("calibration {} at {distance} m", path.display());
+                        settings.mappings.insert(info.model.clone(), mapping);
+                        format!(
+                            "{:?} mapping from the calibration (a homography is off it by {:.2} px rms, {:.2} px at most)",
+                            info.model, fitted.rms_px, fitted.max_px
+                        )
+                    }
+                    Err(e) => {
+                        self.status = format!("Thermal camera: {e}");
+                        return;
+                    }
+                }
+            }
             CameraIntent::SaveObject(o) => {
                 settings.object = *o;
                 "object parameters".to_owned()
@@ -230,6 +268,25 @@ impl WorkbenchApp {
                 }
             });
             ui.weak("Saved per camera model for the whole dataset. Check it in a thermal-over-RGB pane.");
+            ui.separator();
+            ui.label("From a rig calibration (its RGB camera is the visible one):");
+            if self.camera_window.plane_distance_m <= 0.0 {
+                self.camera_window.plane_distance_m = cam.object_distance_m.max(0.5);
+            }
+            ui.horizontal(|ui| {
+                ui.add(egui::TextEdit::singleline(&mut self.camera_window.calibration_path).hint_text("calibration.json").desired_width(220.0));
+                if ui.button("Browse…").clicked() {
+                    intents.push(CameraIntent::ChooseCalibration);
+                }
+            });
+            ui.horizontal(|ui| {
+                ui.label("exact for a plane at");
+                ui.add(egui::DragValue::new(&mut self.camera_window.plane_distance_m).range(0.1..=1000.0).speed(0.05).suffix(" m"));
+                let path = self.camera_window.calibration_path.trim();
+                if ui.add_enabled(!path.is_empty(), egui::Button::new("Use calibration")).clicked() {
+                    intents.push(CameraIntent::FromCalibration(path.into(), self.camera_window.plane_distance_m));
+                }
+            });
         });
         self.camera_window.open = open;
         for intent in intents {

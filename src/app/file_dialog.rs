@@ -30,6 +30,8 @@ pub enum PathPurpose {
     CalibrationFolder,
     /// Where to save a calibration file.
     SaveCalibration,
+    /// A rig calibration for a camera folder's thermal-to-visible mapping.
+    CameraCalibration,
 }
 
 /// What kind of path a purpose needs.
@@ -56,6 +58,7 @@ impl PathPurpose {
             PathPurpose::LoadModel => "Pixel classifier to load (.rgbtrf)",
             PathPurpose::CalibrationFolder => "Folder of capture pairs (rgb/ and thermal/)",
             PathPurpose::SaveCalibration => "Save the calibration as",
+            PathPurpose::CameraCalibration => "Rig calibration (its RGB camera is the visible one)",
         }
     }
 
@@ -70,6 +73,7 @@ impl PathPurpose {
             PathPurpose::SaveModel => PathKind::NewFile("rgbtrf"),
             PathPurpose::LoadModel => PathKind::ExistingFile(&["rgbtrf"]),
             PathPurpose::SaveCalibration => PathKind::NewFile("json"),
+            PathPurpose::CameraCalibration => PathKind::ExistingFile(&["json"]),
         }
     }
 }

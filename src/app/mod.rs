@@ -417,6 +417,7 @@ impl WorkbenchApp {
             P::LoadModel => self.load_model_from(path),
             P::CalibrationFolder => self.calibration.folder = path.display().to_string(),
             P::SaveCalibration => self.save_calibration_to(path),
+            P::CameraCalibration => self.camera_window.calibration_path = path.display().to_string(),
         }
     }
 

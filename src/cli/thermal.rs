@@ -108,6 +108,7 @@ pub(super) fn run_thermal_info(args: &ThermalInfoArgs) -> Result<()> {
         "camera": camera,
         "embedded": frame.embedded.as_ref().map(|e| json!({"width": e.width, "height": e.height, "encoding": e.kind})),
         "pip": frame.pip,
+        "palette": frame.palette.as_ref().map(|p| json!({"name": p.name, "file_name": p.file_name, "colors": p.colors.len()})),
         "warnings": file.warnings,
     });
     if args.json {
@@ -135,6 +136,9 @@ pub(super) fn run_thermal_info(args: &ThermalInfoArgs) -> Result<()> {
     }
     if let Some(e) = &frame.embedded {
         println!("visible image {}x{} ({:?})", e.width, e.height, e.kind);
+    }
+    if let Some(p) = &frame.palette {
+        println!("camera palette {:?} ({} colours, {:?})", p.name, p.colors.len(), p.file_name);
     }
     if let Some(p) = &frame.pip {
         println!("thermal in the visible image: Real2IR {:.5}, offset ({}, {})", p.real2ir, p.offset_x, p.offset_y);

@@ -25,6 +25,8 @@ pub mod kind {
     pub const CAMERA_INFO: u16 = 32;
     /// Picture-in-picture geometry (Real2IR, offsets).
     pub const PIP: u16 = 42;
+    /// The camera's display palette.
+    pub const PALETTE: u16 = 34;
 }
 
 /// The name of a record type, for messages.
@@ -265,7 +267,15 @@ pub fn raw_data(
         return Err(ThermalError::Unsupported { path: path.to_owned(), what: "JPEG-compressed raw data".into() });
     }
     if payload.starts_with(b"II*\0") || payload.starts_with(b"MM\0*") {
-        return Err(ThermalError::Unsupported { path: path.to_owned(), what: "TIFF inside a RawData record".into() });
+        let raw = super::tiff16::decode(std::io::Cursor::new(payload), path)?;
+        if raw.size() != (w, h) {
+            return Err(err(RecordProblem::Decode(format!(
+                "the TIFF is {}x{}, the record says {w}x{h}",
+                raw.width(),
+                raw.height()
+            ))));
+        }
+        return Ok(raw);
     }
     if payload.len() < n * 2 {
         return Err(err(RecordProblem::Size { expected: n as u64 * 2, found: payload.len() as u64 }));
@@ -355,6 +365,29 @@ pub fn pip_info(bytes: &[u8]) -> Option<PipInfo> {
         pip_x2: f.i16(10)?,
         pip_y1: f.i16(12)?,
         pip_y2: f.i16(14)?,
+    })
+}
+
+/// Reads the PaletteInfo record (ExifTool's offsets: colour count at 0, method at 0x1A, file name
+/// at 0x30, name at 0x50, the colours as Y Cr Cb triples from 0x70). `None` when it is too short
+/// for the colours it declares.
+pub fn palette_info(bytes: &[u8]) -> Option<super::PaletteInfo> {
+    let f = Fields::new(bytes, true);
+    let count = *bytes.first()? as usize;
+    let stored = bytes.get(0x70..0x70 + 3 * count)?;
+    let clamp = |v: f64| v.round().clamp(0.0, 255.0) as u8;
+    let colors = stored
+        .chunks_exact(3)
+        .map(|c| {
+            let (y, cr, cb) = (1.164 * (c[0] as f64 - 16.0), c[1] as f64 - 128.0, c[2] as f64 - 128.0);
+            [clamp(y + 1.596 * cr), clamp(y - 0.813 * cr - 0.391 * cb), clamp(y + 2.018 * cb)]
+        })
+        .collect();
+    Some(super::PaletteInfo {
+        name: f.text(0x50, 32)?,
+        file_name: f.text(0x30, 32)?,
+        method: *bytes.get(0x1A)?,
+        colors,
     })
 }
 

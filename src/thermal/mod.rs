@@ -368,6 +368,21 @@ pub struct ThermalFrame {
     pub embedded: Option<EmbeddedImage>,
     /// Where the thermal sits in the visible image, where the file says.
     pub pip: Option<PipInfo>,
+    /// The palette the camera showed the frame with, where the file says.
+    pub palette: Option<PaletteInfo>,
+}
+
+/// The camera's display palette (FFF record PaletteInfo).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PaletteInfo {
+    /// Its name ("Iron", "Rainbow HC").
+    pub name: String,
+    /// The palette file the camera loaded it from.
+    pub file_name: String,
+    /// FLIR's palette method byte.
+    pub method: u8,
+    /// The colours, coldest first, converted from the stored Y Cr Cb (BT.601, studio range) to RGB.
+    pub colors: Vec<[u8; 3]>,
 }
 
 impl ThermalFrame {
@@ -578,7 +593,7 @@ impl ThermalFile {
         let block: Vec<u8> = match self.format {
             ThermalFormat::Tiff16 => {
                 let raw = tiff16::read(path)?;
-                return Ok(ThermalFrame { raw, camera: None, embedded: None, pip: None });
+                return Ok(ThermalFrame { raw, camera: None, embedded: None, pip: None, palette: None });
             }
             ThermalFormat::FlirJpeg => {
                 let bytes = self.read_whole()?;
@@ -622,5 +637,9 @@ pub fn frame_from_block(block: &[u8], path: &Path, frame: usize) -> Result<Therm
         Some(e) => fff::pip_info(parsed.record(&e, path, frame)?),
         None => None,
     };
-    Ok(ThermalFrame { raw, camera, embedded, pip })
+    let palette = match parsed.entry(fff::kind::PALETTE) {
+        Some(e) => fff::palette_info(parsed.record(&e, path, frame)?),
+        None => None,
+    };
+    Ok(ThermalFrame { raw, camera, embedded, pip, palette })
 }

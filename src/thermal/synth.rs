@@ -126,6 +126,11 @@ pub fn fff_block(
     if let Some(p) = pip {
         records.push((kind::PIP, 1, pip_record(p)));
     }
+    block_of(&records)
+}
+
+/// An FFF block of `(kind, subtype, record)`s: header, directory, records in order.
+fn block_of(records: &[(u16, u16, Vec<u8>)]) -> Vec<u8> {
     let directory_end = HEADER_LEN + records.len() * ENTRY_LEN;
     let mut block = vec![0u8; directory_end];
     block[..4].copy_from_slice(b"FFF\0");
@@ -247,6 +252,23 @@ pub fn write_camera_folder(dir: &Path, count: usize) -> std::io::Result<()> {
 mod tests {
     use super::*;
     use crate::thermal::{ObjectOverrides, ThermalFile, ThermalFormat};
+
+    #[test]
+    fn a_tiff_inside_a_raw_data_record_is_read() {
+        let raw = Plane::from_pixels(3, 2, vec![1u16, 2, 3, 400, 500, 60000]).unwrap();
+        let mut tiff = std::io::Cursor::new(Vec::new());
+        tiff::encoder::TiffEncoder::new(&mut tiff)
+            .unwrap()
+            .write_image::<tiff::encoder::colortype::Gray16>(3, 2, raw.pixels())
+            .unwrap();
+        let block = block_of(&[(kind::RAW_DATA, 3, image_record(3, 2, tiff.get_ref()))]);
+        let path = std::path::Path::new("t.fff");
+        assert_eq!(crate::thermal::frame_from_block(&block, path, 0).unwrap().raw, raw);
+        // A TIFF of another size than the record says is an error naming the record.
+        let block = block_of(&[(kind::RAW_DATA, 3, image_record(4, 2, tiff.get_ref()))]);
+        let err = crate::thermal::frame_from_block(&block, path, 0).unwrap_err().to_string();
+        assert!(err.contains("RawData") && err.contains("3x2"), "{err}");
+    }
 
     #[test]
     fn generated_files_read_back_exactly() {

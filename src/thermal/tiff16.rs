@@ -12,12 +12,18 @@ use crate::thermal::ThermalError;
 
 /// Reads a 16-bit grey TIFF's first image as raw counts.
 pub fn read(path: &Path) -> Result<Gray16, ThermalError> {
-    let tiff = |message: String| ThermalError::Tiff { path: path.to_owned(), message };
     let file =
         crate::base::files::open_regular(path).map_err(|source| ThermalError::Io { path: path.to_owned(), source })?;
+    decode(BufReader::new(file), path)
+}
+
+/// Decodes a 16-bit grey TIFF from `reader` (a file, or the bytes of a RawData record inside
+/// `path`); errors name `path`.
+pub fn decode<R: std::io::Read + std::io::Seek>(reader: R, path: &Path) -> Result<Gray16, ThermalError> {
+    let tiff = |message: String| ThermalError::Tiff { path: path.to_owned(), message };
     let mut limits = Limits::default();
     limits.decoding_buffer_size = usize::try_from(max_pixels().saturating_mul(2)).unwrap_or(usize::MAX);
-    let mut decoder = Decoder::new(BufReader::new(file)).map_err(|e| tiff(e.to_string()))?.with_limits(limits);
+    let mut decoder = Decoder::new(reader).map_err(|e| tiff(e.to_string()))?.with_limits(limits);
     let (w, h) = decoder.dimensions().map_err(|e| tiff(e.to_string()))?;
     if w == 0 || h == 0 || w as u64 * h as u64 > max_pixels() {
         return Err(tiff(format!("declares {w}x{h} pixels (at most {} are decoded)", max_pixels())));
