@@ -646,8 +646,7 @@ fn a_flir_frame_shows_in_celsius_with_the_inspector_in_degrees_and_its_mapping_i
     };
     let calib_path = f.root.parent().unwrap().join("rig.json");
     std::fs::write(&calib_path, calib.to_json()).unwrap();
-    h.state_mut()
-        .apply_camera_intent(rgbt_label::app::camera_settings::CameraIntent::FromCalibration(calib_path, 2.0));
+    h.state_mut().apply_camera_intent(rgbt_label::app::camera_settings::CameraIntent::FromCalibration(calib_path, 2.0));
     h.run_steps(2);
     assert!(h.state().status().contains("from the calibration"), "{}", h.state().status());
     let config: serde_json::Value =

@@ -84,8 +84,13 @@ impl WorkbenchApp {
                     .and_then(Workbench::current)
                     .map_or((0, 0), |s| (s.data().width, s.data().height));
                 let fitted = crate::align::Calibration::read(path).map_err(|e| e.to_string()).and_then(|calib| {
-                    crate::align::plane_mapping::mapping_from_calibration(&calib, (vw, vh), info.thermal_size, *distance)
-                        .map_err(|e| format!("{} does not fit these files: {e}", path.display()))
+                    crate::align::plane_mapping::mapping_from_calibration(
+                        &calib,
+                        (vw, vh),
+                        info.thermal_size,
+                        *distance,
+                    )
+                    .map_err(|e| format!("{} does not fit these files: {e}", path.display()))
                 });
                 match fitted {
                     Ok(fitted) => {
@@ -274,14 +279,23 @@ impl WorkbenchApp {
                 self.camera_window.plane_distance_m = cam.object_distance_m.max(0.5);
             }
             ui.horizontal(|ui| {
-                ui.add(egui::TextEdit::singleline(&mut self.camera_window.calibration_path).hint_text("calibration.json").desired_width(220.0));
+                ui.add(
+                    egui::TextEdit::singleline(&mut self.camera_window.calibration_path)
+                        .hint_text("calibration.json")
+                        .desired_width(220.0),
+                );
                 if ui.button("Browse…").clicked() {
                     intents.push(CameraIntent::ChooseCalibration);
                 }
             });
             ui.horizontal(|ui| {
                 ui.label("exact for a plane at");
-                ui.add(egui::DragValue::new(&mut self.camera_window.plane_distance_m).range(0.1..=1000.0).speed(0.05).suffix(" m"));
+                ui.add(
+                    egui::DragValue::new(&mut self.camera_window.plane_distance_m)
+                        .range(0.1..=1000.0)
+                        .speed(0.05)
+                        .suffix(" m"),
+                );
                 let path = self.camera_window.calibration_path.trim();
                 if ui.add_enabled(!path.is_empty(), egui::Button::new("Use calibration")).clicked() {
                     intents.push(CameraIntent::FromCalibration(path.into(), self.camera_window.plane_distance_m));
