@@ -159,6 +159,11 @@ proptest! {
     #![proptest_config(replay(64))]
 
     #[test]
+    fn thermal_camera_files_never_panic(m in mutation(), jpeg in any::<bool>()) {
+        entries::thermal(&mutate(&thermal_seed(jpeg), &m));
+    }
+
+    #[test]
     fn forest_model_reader_never_panics(m in mutation()) {
         on_file("m.rgbtrf", &mutate(&forest_seed(), &m), rgbt_label::predict::forest::Classifier::load);
     }

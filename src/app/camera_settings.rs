@@ -6,7 +6,6 @@
 use crate::app::WorkbenchApp;
 use crate::dataset::Format;
 use crate::dataset::camera::{self, CameraFrameInfo, CameraSettings};
-use crate::edit::workbench::Workbench;
 use crate::thermal::ObjectOverrides;
 
 /// State of the Thermal camera window.
@@ -78,11 +77,10 @@ impl WorkbenchApp {
                 return;
             }
             CameraIntent::FromCalibration(path, distance) => {
-                let (vw, vh) = self
-                    .workbench
-                    .as_ref()
-                    .and_then(Workbench::current)
-                    .map_or((0, 0), |s| (s.data().width, s.data().height));
+                let Some((vw, vh)) = info.visible_size else {
+                    self.status = "This file has no visible image: there is nothing to map onto".into();
+                    return;
+                };
                 let fitted = crate::align::Calibration::read(path).map_err(|e| e.to_string()).and_then(|calib| {
                     crate::align::plane_mapping::mapping_from_calibration(
                         &calib,
@@ -117,18 +115,13 @@ impl WorkbenchApp {
                 format!("{:?} mapping back to the camera's tags", info.model)
             }
             CameraIntent::Shift(..) | CameraIntent::Scale(_) => {
-                let Some(mapping) = info.mapping.clone() else {
+                let (Some(mapping), Some((vw, vh))) = (info.mapping.clone(), info.visible_size) else {
                     self.status = "This file has no visible image: there is nothing to map onto".into();
                     return;
                 };
-                let (vw, vh) = self
-                    .workbench
-                    .as_ref()
-                    .and_then(Workbench::current)
-                    .map_or((0.0, 0.0), |s| (s.data().width as f64, s.data().height as f64));
                 let moved = match intent {
                     CameraIntent::Shift(dx, dy) => mapping.shifted(dx, dy),
-                    CameraIntent::Scale(f) => mapping.scaled(f, vw / 2.0, vh / 2.0),
+                    CameraIntent::Scale(f) => mapping.scaled(f, vw as f64 / 2.0, vh as f64 / 2.0),
                     _ => mapping,
                 };
                 settings.mappings.insert(info.model.clone(), moved);

@@ -290,14 +290,15 @@ pub(super) fn run_camera_settings(args: &CameraSettingsArgs) -> Result<()> {
     let mut settings = dataset.config().thermal_camera.clone();
     let changes_mapping = args.shift.is_some() || args.scale.is_some() || args.from_calibration.is_some() || args.reset;
     if changes_mapping {
-        // One decoded frame per file tells the models; the first frame of the model is its sample.
+        // Each file's first frame tells its model (no visible image is decoded); the first frame of
+        // the model is its sample.
         let infos: Vec<(usize, camera::CameraFrameInfo)> = dataset
             .frames()
             .iter()
             .enumerate()
             .filter_map(|(i, e)| {
                 let source = e.camera.as_ref().filter(|c| c.has_visible && c.frame == 0)?;
-                camera::load_camera_frame(e, source, dataset.classes(), &settings).ok().map(|(_, info)| (i, info))
+                camera::camera_frame_info(source, &settings).ok().map(|info| (i, info))
             })
             .collect();
         let models: std::collections::BTreeSet<&str> = infos.iter().map(|(_, i)| i.model.as_str()).collect();
@@ -318,8 +319,8 @@ pub(super) fn run_camera_settings(args: &CameraSettingsArgs) -> Result<()> {
         // The model's current mapping (saved, or from the camera's tags) and the frame's sizes.
         let entry = &dataset.frames()[index];
         let source = entry.camera.as_ref().context("camera frame")?;
-        let (data, info) = camera::load_camera_frame(entry, source, dataset.classes(), &settings)?;
-        let visible = (data.width, data.height);
+        let info = camera::camera_frame_info(source, &settings)?;
+        let visible = info.visible_size.context("the frame has no visible image")?;
         let mut mapping = info.mapping.clone().context("the frame has no visible image")?;
         if let Some(path) = &args.from_calibration {
             let calib = crate::align::Calibration::read(path)?;

@@ -144,6 +144,22 @@ pub struct CameraFrameInfo {
     pub mapping: Option<CameraMapping>,
     /// The file's camera and object parameters (before overrides).
     pub camera: Option<CameraInfo>,
+    /// The visible image's declared size, where the file holds one.
+    pub visible_size: Option<(u32, u32)>,
+}
+
+/// The mapping a frame uses: the dataset's saved one for its camera model, else the tags'.
+fn mapping_for(
+    settings: &CameraSettings,
+    model: &str,
+    pip: Option<&PipInfo>,
+    visible: (u32, u32),
+    thermal: (u32, u32),
+) -> CameraMapping {
+    match settings.mappings.get(model) {
+        Some(m) => m.clone(),
+        None => CameraMapping::default_for(pip, visible, thermal),
+    }
 }
 
 fn stem_of(path: &Path) -> String {
@@ -258,11 +274,9 @@ pub fn camera_frame_info(source: &CameraSource, settings: &CameraSettings) -> Re
     let frame = ThermalFile::open(&source.path)?.read_frame(source.frame)?;
     let model = frame.camera.as_ref().map(|c| c.model.clone()).unwrap_or_default();
     let thermal_size = frame.raw.size();
-    let mapping = frame.embedded.as_ref().map(|e| match settings.mappings.get(&model) {
-        Some(m) => m.clone(),
-        None => CameraMapping::default_for(frame.pip.as_ref(), (e.width, e.height), thermal_size),
-    });
-    Ok(CameraFrameInfo { model, thermal_size, mapping, camera: frame.camera })
+    let visible_size = frame.embedded.as_ref().map(|e| (e.width, e.height));
+    let mapping = visible_size.map(|v| mapping_for(settings, &model, frame.pip.as_ref(), v, thermal_size));
+    Ok(CameraFrameInfo { model, thermal_size, mapping, camera: frame.camera, visible_size })
 }
 
 /// Decodes a camera frame: the visible image (when the file has one) as RGB, the raw thermal
@@ -287,10 +301,7 @@ pub fn load_camera_frame(
     let (rgb, raw, mapping) = match visible {
         Some(rgb) => {
             let size = rgb.size();
-            let mapping = match settings.mappings.get(&model) {
-                Some(m) => m.clone(),
-                None => CameraMapping::default_for(frame.pip.as_ref(), size, thermal_size),
-            };
+            let mapping = mapping_for(settings, &model, frame.pip.as_ref(), size, thermal_size);
             let registered = register_raw(&frame.raw, &mapping, size);
             (Some(rgb), registered, Some(mapping))
         }
@@ -323,7 +334,8 @@ pub fn load_camera_frame(
         height,
         celsius,
     };
-    Ok((data, CameraFrameInfo { model, thermal_size, mapping, camera: frame.camera }))
+    let visible_size = data.rgb.as_ref().map(|_| (width, height));
+    Ok((data, CameraFrameInfo { model, thermal_size, mapping, camera: frame.camera, visible_size }))
 }
 
 /// Centi-kelvin of a temperature for `thermal_celsius/` PNGs: `round((°C + 273.15) * 100)`,

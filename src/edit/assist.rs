@@ -273,16 +273,7 @@ mod tests {
 
     #[test]
     fn the_celsius_wand_compares_tenths_of_a_degree() {
-        let camera = crate::thermal::CameraInfo {
-            planck_r1: 21106.77,
-            planck_b: 1501.0,
-            planck_f: 1.0,
-            planck_o: -7340.0,
-            planck_r2: 0.012545258,
-            emissivity: 1.0,
-            ir_window_transmission: 1.0,
-            ..crate::thermal::CameraInfo::default()
-        };
+        let camera = crate::thermal::synth::ax8_like_camera();
         let model = crate::thermal::TemperatureModel::new(&camera, &camera.object()).unwrap();
         let raw: Vec<u16> = vec![18000, 18010, 18200, 0];
         let mut f = frame_t8(4, 1, &[1, 1, 1, 1]);

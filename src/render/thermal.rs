@@ -348,17 +348,7 @@ mod tests {
 
     #[test]
     fn celsius_rendering_is_linear_in_degrees() {
-        let camera = crate::thermal::CameraInfo {
-            planck_r1: 21106.77,
-            planck_b: 1501.0,
-            planck_f: 1.0,
-            planck_o: -7340.0,
-            planck_r2: 0.012545258,
-            emissivity: 1.0,
-            ir_window_transmission: 1.0,
-            object_distance_m: 0.0,
-            ..crate::thermal::CameraInfo::default()
-        };
+        let camera = crate::thermal::synth::ax8_like_camera();
         let model = crate::thermal::TemperatureModel::new(&camera, &camera.object()).unwrap();
         let raw = Plane::from_pixels(4, 1, vec![0u16, 16000, 18000, 20000]).unwrap();
         let table = crate::thermal::CelsiusTable::for_frame(
