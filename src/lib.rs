@@ -25,6 +25,7 @@ pub mod base;
 pub mod dataset;
 pub mod edit;
 pub mod eval;
+pub mod interchange;
 pub mod predict;
 pub mod render;
 pub mod thermal;

@@ -4,8 +4,20 @@
 use std::path::Path;
 
 /// The layers in order; each may use the ones before it.
-const ORDER: [&str; 11] =
-    ["base", "thermal", "render", "dataset", "align", "workflow", "eval", "predict", "edit", "cli", "app"];
+const ORDER: [&str; 12] = [
+    "base",
+    "thermal",
+    "render",
+    "dataset",
+    "align",
+    "workflow",
+    "interchange",
+    "eval",
+    "predict",
+    "edit",
+    "cli",
+    "app",
+];
 
 /// The code of a file without its test module and without comments (doc links are not uses).
 fn code_of(text: &str) -> String {

@@ -403,6 +403,72 @@ pub fn read_rgbt(path: &Path) -> Result<(Rgb8, Gray8), RasterError> {
     }
 }
 
+/// An 8-bit mask as another tool wrote it: one channel (ids, 0/1) or colour (palette PNGs come
+/// out as colour; alpha is dropped).
+#[derive(Clone, Debug)]
+pub enum Mask8 {
+    /// One channel.
+    Gray(Gray8),
+    /// Three channels.
+    Rgb(Rgb8),
+}
+
+impl Mask8 {
+    /// `(width, height)`.
+    pub fn size(&self) -> (u32, u32) {
+        match self {
+            Mask8::Gray(p) => p.size(),
+            Mask8::Rgb(p) => p.size(),
+        }
+    }
+}
+
+fn mask8_of(img: DynamicImage, path: &Path) -> Result<Mask8, RasterError> {
+    let (w, h) = (img.width(), img.height());
+    match img {
+        DynamicImage::ImageLuma8(buf) => plane(path, w, h, buf.into_raw()).map(Mask8::Gray),
+        DynamicImage::ImageLumaA8(buf) => {
+            plane(path, w, h, buf.into_raw().chunks_exact(2).map(|p| p[0]).collect()).map(Mask8::Gray)
+        }
+        DynamicImage::ImageRgb8(buf) => {
+            plane(path, w, h, buf.into_raw().chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()).map(Mask8::Rgb)
+        }
+        DynamicImage::ImageRgba8(buf) => {
+            plane(path, w, h, buf.into_raw().chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect()).map(Mask8::Rgb)
+        }
+        other => Err(RasterError::Format {
+            path: path.to_owned(),
+            found: describe(other.color()),
+            expected: "an 8-bit mask (grey, RGB or palette)",
+        }),
+    }
+}
+
+/// Reads an 8-bit PNG mask, grey or colour.
+pub fn read_mask8(path: &Path) -> Result<Mask8, RasterError> {
+    mask8_of(decode(path)?, path)
+}
+
+/// Decodes an 8-bit PNG mask held in memory (labelme's base64 masks); `what` names it in errors.
+pub fn decode_mask8_png(bytes: &[u8], what: &Path) -> Result<Mask8, RasterError> {
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(max_decode_bytes());
+    let decode_err = |e: image::ImageError| RasterError::Decode { path: what.to_owned(), message: e.to_string() };
+    let decoder =
+        image::codecs::png::PngDecoder::with_limits(std::io::Cursor::new(bytes), limits).map_err(decode_err)?;
+    let (w, h) = decoder.dimensions();
+    check_size(what, w, h)?;
+    mask8_of(DynamicImage::from_decoder(decoder).map_err(decode_err)?, what)
+}
+
+/// An 8-bit grey PNG in memory.
+pub fn encode_gray8_png(img: &Gray8) -> Vec<u8> {
+    let mut out = Vec::new();
+    // Writing into a Vec cannot fail for a well-formed plane.
+    let _ = encode_png(&mut out, img.width, img.height, &img.pixels, image::ExtendedColorType::L8);
+    out
+}
+
 /// Reads a label map and checks every id is at most `max_class_id`.
 pub fn read_labels(path: &Path, max_class_id: u8) -> Result<Labels, RasterError> {
     let labels = read_gray8(path)?;

@@ -73,6 +73,81 @@ pub fn decode(counts: &[u32], width: u32, height: u32) -> Result<Vec<bool>, RleE
     Ok(mask)
 }
 
+/// Run lengths of the pixels inside `bbox` (`[x0, y0, x1, y1]`, inclusive) for which `set(x, y)`
+/// holds, for a `width x height` image: [`encode`] of a mask that is empty outside the box, touching
+/// only the box (one object of a large frame costs its box, not the frame).
+pub fn encode_box(width: u32, height: u32, bbox: [u32; 4], mut set: impl FnMut(u32, u32) -> bool) -> Vec<u32> {
+    let h = height as u64;
+    let mut counts: Vec<u32> = Vec::new();
+    let (mut current, mut run) = (false, 0u64);
+    let push = |value: bool, n: u64, counts: &mut Vec<u32>, current: &mut bool, run: &mut u64| {
+        if n == 0 {
+            return;
+        }
+        if value != *current {
+            counts.push(*run as u32);
+            *current = value;
+            *run = 0;
+        }
+        *run += n;
+    };
+    let [x0, y0, x1, y1] = bbox;
+    push(false, x0 as u64 * h + y0 as u64, &mut counts, &mut current, &mut run);
+    for x in x0..=x1.min(width.saturating_sub(1)) {
+        if x > x0 {
+            push(false, y0 as u64 + (h - 1 - y1 as u64), &mut counts, &mut current, &mut run);
+        }
+        for y in y0..=y1.min(height.saturating_sub(1)) {
+            push(set(x, y), 1, &mut counts, &mut current, &mut run);
+        }
+    }
+    push(false, (h - 1 - y1 as u64) + (width as u64 - 1 - x1 as u64) * h, &mut counts, &mut current, &mut run);
+    counts.push(run as u32);
+    counts
+}
+
+/// `counts` with empty runs after the first merged away (two RLEs of one mask compare equal).
+pub fn canonical(counts: &[u32]) -> Vec<u32> {
+    let mut out: Vec<u32> = Vec::with_capacity(counts.len());
+    let mut pending_merge = false;
+    for (i, &c) in counts.iter().enumerate() {
+        if i > 0 && c == 0 {
+            pending_merge = !pending_merge;
+            continue;
+        }
+        if pending_merge {
+            if let Some(last) = out.last_mut() {
+                *last += c;
+            }
+            pending_merge = false;
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Calls `paint(x, y)` for every set pixel of `counts` (checked to cover `width x height`), column
+/// by column: no full-size mask is built.
+pub fn for_each_set(counts: &[u32], width: u32, height: u32, mut paint: impl FnMut(u32, u32)) -> Result<(), RleError> {
+    let want = width as u64 * height as u64;
+    let got: u64 = counts.iter().map(|&c| c as u64).sum();
+    if got != want {
+        return Err(RleError::WrongTotal { got, want, height, width });
+    }
+    let h = height.max(1) as u64;
+    let mut at = 0u64;
+    for (i, &c) in counts.iter().enumerate() {
+        if i % 2 == 1 {
+            for k in at..at + c as u64 {
+                paint((k / h) as u32, (k % h) as u32);
+            }
+        }
+        at += c as u64;
+    }
+    Ok(())
+}
+
 /// The compressed string of `counts` (`rleToString`).
 pub fn to_string(counts: &[u32]) -> String {
     let mut out = String::new();
@@ -172,6 +247,24 @@ pub fn bbox(counts: &[u32], height: u32) -> [f64; 4] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn box_encoding_equals_full_encoding_and_canonical_merges_empty_runs() {
+        let (w, h) = (7u32, 5u32);
+        let mask: Vec<bool> =
+            (0..w * h).map(|i| (i % w) >= 2 && (i % w) <= 4 && (i / w) >= 1 && (i / w) <= 3 && i % 3 != 0).collect();
+        let full = encode(&mask, w, h);
+        let boxed = encode_box(w, h, [2, 1, 4, 3], |x, y| mask[(y * w + x) as usize]);
+        assert_eq!(full, boxed);
+        let corner = encode_box(3, 2, [0, 0, 2, 1], |_, _| true);
+        assert_eq!(corner, [0, 6]);
+        assert_eq!(canonical(&[3, 0, 2, 4]), [5, 4]);
+        assert_eq!(canonical(&[0, 4, 2]), [0, 4, 2]);
+        let mut seen = Vec::new();
+        for_each_set(&full, w, h, |x, y| seen.push((x, y))).unwrap();
+        assert_eq!(seen.len() as u64, area(&full));
+        assert!(for_each_set(&[3], w, h, |_, _| {}).is_err());
+    }
     use proptest::prelude::*;
 
     /// A 5-wide, 4-high mask with rows 1..=2 and columns 1..=3 set.

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod align;
 mod calibrate;
+mod interchange;
 mod learn;
 mod thermal;
 
@@ -228,16 +229,11 @@ pub enum Command {
         #[arg(long, default_value_t = crate::eval::stats::DEFAULT_MIN_AREA)]
         min_area: u32,
     },
-    /// Copy the frames in one state (default: verified) into a clean dataset with a manifest.
-    Export {
-        /// Dataset folder.
-        path: PathBuf,
-        /// Output folder (must not exist or be empty).
-        out: PathBuf,
-        /// Workflow state of the frames to copy.
-        #[arg(long, default_value = "verified")]
-        only: String,
-    },
+    /// Copy the frames in one state (default: verified) into a clean dataset with a manifest, or
+    /// write their labels as CVAT masks, COCO, labelme or Datumaro (--format).
+    Export(interchange::ExportArgs),
+    /// Read labels from CVAT masks, COCO, labelme or Datumaro into a dataset's frames.
+    Import(interchange::ImportArgs),
     /// Train the RGB + thermal pixel forest from scribbles or labels and save it as a model file.
     Learn(LearnArgs),
     /// Predict frames of a dataset with a model and store the predictions (resumable).
@@ -351,7 +347,11 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             let user = user.or(cli.user);
             run_workflow(&path, &frame, action, user, role, &note, &issue, take_over).map(|_| Outcome::Done)
         }
-        Some(Command::Export { path, out, only }) => run_export(&path, &out, &only).map(|_| Outcome::Done),
+        Some(Command::Export(args)) => interchange::run_export(&args).map(|_| Outcome::Done),
+        Some(Command::Import(args)) => {
+            let user = args.user.clone().or(cli.user);
+            interchange::run_import(&args, user).map(|_| Outcome::Done)
+        }
         Some(Command::Learn(args)) => learn::run_learn(&args).map(|_| Outcome::Done),
         Some(Command::Prelabel(args)) => learn::run_prelabel(&args).map(|_| Outcome::Done),
         Some(Command::Infer(args)) => learn::run_infer(&args).map(|_| Outcome::Done),
@@ -500,22 +500,6 @@ fn run_workflow(
     let state =
         ops::act(&dataset, index, ops::ActionRequest { action, user: &user, role, note, issues, take_over_expired })?;
     println!("{}: {action} by {user} ({role}) -> {state}", dataset.frames()[index].name);
-    Ok(())
-}
-
-fn run_export(path: &Path, out: &Path, only: &str) -> Result<()> {
-    let dataset = open(path)?;
-    let wanted = FrameState::ALL.into_iter().find(|s| s.name() == only).with_context(|| {
-        format!("unknown state {only:?}; one of {}", FrameState::ALL.map(FrameState::name).join(", "))
-    })?;
-    if out.exists()
-        && std::fs::read_dir(out).with_context(|| format!("cannot read {}", out.display()))?.next().is_some()
-    {
-        bail!("{} is not empty; export writes into a new folder", out.display());
-    }
-    let statuses = ops::all_status(&dataset);
-    let report = crate::workflow::export::export(&dataset, &statuses, wanted, out)?;
-    println!("exported {} {only} frames to {} (manifest {})", report.frames, out.display(), report.manifest.display());
     Ok(())
 }
 

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::dataset::{Dataset, Format, Modality};
+use crate::dataset::{Dataset, Format, FrameEntry, Modality};
 use crate::workflow::ops::FrameStatus;
 use crate::workflow::{self, FrameState};
 
@@ -27,11 +27,47 @@ struct ManifestEntry {
     files: Vec<String>,
 }
 
+/// Which frames an export takes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Selection {
+    /// Frames in this effective state; `None` = every labelled frame.
+    pub only: Option<FrameState>,
+    /// Only this split.
+    pub split: Option<String>,
+}
+
+impl Selection {
+    /// Frames in state `only`, every split.
+    pub fn state(only: FrameState) -> Self {
+        Self { only: Some(only), split: None }
+    }
+
+    /// Whether the frame is taken (damaged frames never are).
+    pub fn picks(&self, frame: &FrameEntry, status: &FrameStatus) -> bool {
+        status.damaged.is_none()
+            && self.split.as_ref().is_none_or(|s| *s == frame.split)
+            && match self.only {
+                Some(state) => status.state.state == state,
+                None => frame.labelled,
+            }
+    }
+
+    /// `verified`, `all`, with ` of split S`.
+    pub fn describe(&self) -> String {
+        let what = self.only.map_or("labelled".to_owned(), |s| s.name().to_owned());
+        match &self.split {
+            Some(s) => format!("{what} frames of split {s}"),
+            None => format!("{what} frames"),
+        }
+    }
+}
+
 #[derive(Serialize)]
 struct Manifest {
     source: String,
     format: Format,
-    only: FrameState,
+    only: String,
+    split: Option<String>,
     exported: String,
     frames: Vec<ManifestEntry>,
 }
@@ -68,9 +104,16 @@ fn copy(from: &Path, to: &Path) -> Result<(), ExportError> {
 pub fn export(
     dataset: &Dataset,
     statuses: &[FrameStatus],
-    only: FrameState,
+    selection: &Selection,
     destination: &Path,
 ) -> Result<ExportReport, ExportError> {
+    staged(destination, |staging| fill(dataset, statuses, selection, staging, destination))
+}
+
+/// Runs `fill` on a fresh staging folder beside `destination` and renames it into place when
+/// `fill` succeeds (an empty `destination` folder gives way); a failed or killed fill leaves no
+/// half-written destination, and staging folders of dead processes are removed first.
+pub fn staged<T, E: From<ExportError>>(destination: &Path, fill: impl FnOnce(&Path) -> Result<T, E>) -> Result<T, E> {
     fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ExportError + '_ {
         move |source| ExportError::Io { path: path.to_owned(), source }
     }
@@ -82,8 +125,14 @@ pub fn export(
     if staging.exists() {
         std::fs::remove_dir_all(&staging).map_err(io(&staging))?;
     }
-    let report = fill(dataset, statuses, only, &staging, destination)?;
-    // An empty destination folder (the CLI refuses a non-empty one) gives way to the staged one.
+    std::fs::create_dir_all(&staging).map_err(io(&staging))?;
+    let report = match fill(&staging) {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
+    };
     if destination.is_dir() {
         std::fs::remove_dir(destination).map_err(io(destination))?;
     }
@@ -108,14 +157,14 @@ fn remove_stale_staging(parent: &Path, name: &str) {
 fn fill(
     dataset: &Dataset,
     statuses: &[FrameStatus],
-    only: FrameState,
+    selection: &Selection,
     out: &Path,
     destination: &Path,
 ) -> Result<ExportReport, ExportError> {
     use rayon::prelude::*;
     // Decode every frame first: nothing is copied when one of them is broken.
     let chosen: Vec<usize> = (0..dataset.frames().len())
-        .filter(|&i| statuses.get(i).is_some_and(|s| s.damaged.is_none() && s.state.state == only))
+        .filter(|&i| statuses.get(i).is_some_and(|s| selection.picks(&dataset.frames()[i], s)))
         .collect();
     let broken: Vec<String> =
         chosen.par_iter().filter_map(|&i| dataset.load_frame(i).err().map(|e| e.to_string())).collect();
@@ -125,7 +174,7 @@ fn fill(
     let mut entries = Vec::new();
     let mut split_lists: std::collections::BTreeMap<String, Vec<String>> = Default::default();
     for (frame, status) in dataset.frames().iter().zip(statuses) {
-        if status.damaged.is_some() || status.state.state != only {
+        if !selection.picks(frame, status) {
             continue;
         }
         let mut files = Vec::new();
@@ -190,7 +239,8 @@ fn fill(
     let manifest = Manifest {
         source: dataset.root().display().to_string(),
         format: dataset.format(),
-        only,
+        only: selection.only.map_or("all".to_owned(), |s| s.name().to_owned()),
+        split: selection.split.clone(),
         exported: workflow::utc_now(),
         frames: entries,
     };

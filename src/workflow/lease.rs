@@ -140,6 +140,12 @@ pub fn host_name() -> String {
         .unwrap_or_else(|| "unknown-host".into())
 }
 
+/// The live lease of a frame held by someone other than `user` (not expired, not stale), if any:
+/// what a batch writer (an import) must not write over.
+pub fn held_by_other(path: &Path, user: &str) -> Result<Option<Lease>, LeaseError> {
+    Ok(read(path)?.filter(|l| !l.is_expired() && !l.is_stale() && !l.is_held_by(user)))
+}
+
 fn read(path: &Path) -> Result<Option<Lease>, LeaseError> {
     match crate::base::files::read_bounded_text(path, crate::base::files::MAX_SMALL_FILE) {
         // A half-written or foreign file counts as an expired lease of nobody, so it can be taken over.

@@ -250,6 +250,27 @@ pub fn record_save(
     Ok(())
 }
 
+/// Records an import of the frame's labels from another tool by `user` (see
+/// [`ReviewRecord::record_import`]); the label file must already be written.
+pub fn record_import(
+    entry: &FrameEntry,
+    was_labelled: bool,
+    user: &str,
+    role: Role,
+    note: &str,
+) -> Result<(), ReviewError> {
+    entry.check_review_dir().map_err(ReviewError::UnsafeReviewDir)?;
+    let mut review = match workflow::read_sidecar(&entry.sidecar_path())? {
+        Some(r) => r,
+        None => ReviewRecord::new(&entry.name, &entry.split, was_labelled),
+    };
+    let hash = workflow::label_hash(&entry.label_path)
+        .map_err(|source| ReviewError::Label { path: entry.label_path.clone(), source })?;
+    review.record_import(user, role, note, hash);
+    workflow::write_sidecar(&entry.sidecar_path(), &review)?;
+    Ok(())
+}
+
 /// Updates a frame's review record with `change` (issue edits by the person holding the frame).
 pub fn update(dataset: &Dataset, index: usize, change: impl FnOnce(&mut ReviewRecord)) -> Result<(), ReviewError> {
     let entry = dataset.frame(index).map_err(|_| ReviewError::NoSuchFrame(index.to_string()))?;
@@ -494,10 +515,22 @@ mod tests {
         act(&d, 1, req(Action::Verify, "ver", Role::Verifier)).unwrap();
         let statuses = all_status(&d);
         let out = dir.path().join("export");
-        let err = crate::workflow::export::export(&d, &statuses, FrameState::Submitted, &out).unwrap_err();
+        let err = crate::workflow::export::export(
+            &d,
+            &statuses,
+            &crate::workflow::export::Selection::state(FrameState::Submitted),
+            &out,
+        )
+        .unwrap_err();
         assert!(err.to_string().contains("cannot be read"), "{err}");
         assert!(!out.exists(), "nothing copied");
-        crate::workflow::export::export(&d, &statuses, FrameState::Verified, &out).unwrap();
+        crate::workflow::export::export(
+            &d,
+            &statuses,
+            &crate::workflow::export::Selection::state(FrameState::Verified),
+            &out,
+        )
+        .unwrap();
     }
 
     #[test]

@@ -449,6 +449,27 @@ impl ReviewRecord {
         Ok(())
     }
 
+    /// Records an import of labels from another tool (`note` names the format and file). New labels
+    /// on a frame that was unlabelled, pre-labelled, submitted or verified (an import over those
+    /// needs `--force`) are work in progress again: someone has to submit them and a verifier has
+    /// to look; a relabelled frame needs relabelling again.
+    pub fn record_import(&mut self, user: &str, role: Role, note: &str, label_hash: Option<String>) {
+        let changed = self.last_hash().is_none_or(|h| Some(h) != label_hash.as_deref());
+        if changed {
+            // Import is allowed from every state, so the table never refuses it.
+            self.state = super::state::next_state(self.state, Action::Import, Role::Annotator, 0).unwrap_or(self.state);
+        }
+        self.history.push(HistoryEntry {
+            user: user.to_owned(),
+            role,
+            time: utc_now(),
+            action: Action::Import,
+            state: self.state,
+            note: note.to_owned(),
+            label_hash,
+        });
+    }
+
     /// Records a label save in the history. A save that changes the label of a frame waiting for
     /// verification is an edit like any other: a submitted frame is in progress again, a
     /// relabelled one needs relabelling (and resubmitting) again.

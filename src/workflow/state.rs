@@ -117,6 +117,8 @@ pub enum Action {
     Save,
     /// A verifier chose a per-frame registration correction (history only; no state change).
     Align,
+    /// Labels were imported from another tool's files (`rgbt-label import`); the note names them.
+    Import,
 }
 
 impl Action {
@@ -136,13 +138,16 @@ impl Action {
             Action::Prelabel => "prelabel",
             Action::Save => "save",
             Action::Align => "align",
+            Action::Import => "import",
         }
     }
 
     /// The role allowed to take it.
     pub fn role(self) -> Role {
         match self {
-            Action::Start | Action::Submit | Action::Resubmit | Action::Prelabel | Action::Save => Role::Annotator,
+            Action::Start | Action::Submit | Action::Resubmit | Action::Prelabel | Action::Save | Action::Import => {
+                Role::Annotator
+            }
             Action::Verify | Action::Reject | Action::Reopen | Action::Align => Role::Verifier,
         }
     }
@@ -252,6 +257,9 @@ pub fn next_state(
         (Action::Reopen, S::Verified) => S::NeedsRelabel,
         (Action::Prelabel, S::Unlabeled) => S::Prelabeled,
         (Action::Save | Action::Align, s) => s,
+        (Action::Import, S::Unlabeled | S::Prelabeled | S::Submitted | S::Verified) => S::InProgress,
+        (Action::Import, S::Relabeled) => S::NeedsRelabel,
+        (Action::Import, s) => s,
         _ => return Err(TransitionError::InvalidState { state, action }),
     };
     if matches!(action, Action::Reject | Action::Reopen) && open_issues == 0 {
