@@ -25,6 +25,8 @@ pub const OBJECT_DIR: &str = "SegmentationObject";
 pub const SUBSET_DIR: &str = "ImageSets/Segmentation";
 /// Images.
 pub const IMAGE_DIR: &str = "JPEGImages";
+/// Instance colours a `SegmentationObject` mask can hold apart.
+pub const MAX_OBJECTS: u32 = 254;
 
 /// One line of a label map.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -103,6 +105,25 @@ pub fn parse_labelmap(text: &str, path: &Path) -> Result<Vec<LabelLine>, Interch
     Ok(lines)
 }
 
+/// The `SegmentationObject` index of each instance (index 0 = none). VOC readers (Datumaro's, hence
+/// CVAT's) know 256 instance colours, 255 being "void", and give each instance one class: in a frame
+/// with more than 254 pieces the later pieces share one index per class.
+pub fn object_indices(instances: &Instances) -> Vec<u32> {
+    let n = instances.list.len() as u32;
+    let mut index: Vec<u32> = (0..=n).collect();
+    if n > MAX_OBJECTS {
+        let mut classes: Vec<u8> = instances.list.iter().map(|i| i.class).collect();
+        classes.sort_unstable();
+        classes.dedup();
+        let unique = MAX_OBJECTS - classes.len() as u32;
+        for (k, inst) in instances.list.iter().enumerate().skip(unique as usize) {
+            let rank = classes.binary_search(&inst.class).unwrap_or(0) as u32;
+            index[k + 1] = unique + 1 + rank;
+        }
+    }
+    index
+}
+
 /// Writes one frame's class and instance masks under `out`; returns the files, relative to `out`.
 pub fn write_frame(
     out: &Path,
@@ -114,7 +135,9 @@ pub fn write_frame(
     let table = classes.color_table();
     let (w, h) = labels.size();
     let class_rgb = Plane::from_pixels(w, h, labels.pixels().iter().map(|&v| table[v as usize]).collect());
-    let object_rgb = Plane::from_pixels(w, h, instances.ids.pixels().iter().map(|&k| voc_color(k)).collect());
+    let index = object_indices(instances);
+    let object_rgb =
+        Plane::from_pixels(w, h, instances.ids.pixels().iter().map(|&k| voc_color(index[k as usize])).collect());
     let mut files = Vec::new();
     for (dir, plane) in [(CLASS_DIR, class_rgb), (OBJECT_DIR, object_rgb)] {
         let rel = format!("{dir}/{id}.png");
@@ -311,9 +334,11 @@ mod tests {
         let lines = parse_labelmap(&text, Path::new("l.txt")).unwrap();
         assert_eq!(lines.len(), 5);
         assert_eq!(lines[4], LabelLine { name: "survivor".into(), color: Some([255, 255, 255]) });
-        // CVAT's documentation puts a comment after the fields: that is a fifth field.
-        let err = parse_labelmap("a:1,2,3:: # color index 0\n", Path::new("l.txt")).unwrap_err().to_string();
-        assert!(err.contains("l.txt") && err.contains("line 1"), "{err}");
+        // CVAT's documentation puts a comment after the fields: Datumaro reads it as an action, so
+        // we write none, and read it as Datumaro does.
+        assert_eq!(parse_labelmap("a:1,2,3:: # color index 0\n", Path::new("l.txt")).unwrap()[0].name, "a");
+        let err = parse_labelmap("# x\na:1,2,3:::extra\n", Path::new("l.txt")).unwrap_err().to_string();
+        assert!(err.contains("l.txt") && err.contains("line 2") && err.contains("5 fields"), "{err}");
         assert!(parse_labelmap("a:1,2::\n", Path::new("l.txt")).is_err());
         assert!(
             parse_labelmap("a:1,2,3::\na:4,5,6::\n", Path::new("l.txt")).unwrap_err().to_string().contains("twice")

@@ -179,7 +179,9 @@ pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
                 frame: name.clone(),
                 reason: format!("{}: item {id:?}: {reason}", path.display()),
             };
-            if let Some(p) = item.image.as_ref().and_then(|i| i.path.as_deref())
+            // Datumaro itself writes absolute image paths when it does not copy the images, and
+            // refuses relative ones that climb out of its folder; so do we (the image is never read).
+            if let Some(p) = item.image.as_ref().and_then(|i| i.path.as_deref()).filter(|p| !Path::new(p).is_absolute())
                 && let Err(reason) = super::check_inside(p, &path)
             {
                 out.skipped.push(Skipped { frame: name.clone(), reason });

@@ -185,6 +185,11 @@ fn write_images(
         let path = out.join(rel);
         move |e: raster::RasterError| InterchangeError::Write { path, source: std::io::Error::other(e) }
     };
+    for rel in std::iter::once(rgb_rel).chain(thermal_rel) {
+        if let Some(dir) = out.join(rel).parent() {
+            std::fs::create_dir_all(dir).map_err(|source| InterchangeError::Write { path: dir.to_owned(), source })?;
+        }
+    }
     if let Some(rgb) = &data.rgb {
         raster::save_rgb8(&out.join(rgb_rel), rgb).map_err(save_err(rgb_rel))?;
     }
