@@ -13,6 +13,7 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use rgbt_label::app::WorkbenchApp;
 use rgbt_label::app::settings::{PaneContent, PaneLayout};
+use rgbt_label::base::raster;
 use rgbt_label::workflow::Role;
 
 fn pane_rect(h: &Harness<'_, WorkbenchApp>, pane: &str) -> egui::Rect {
@@ -659,4 +660,114 @@ fn a_flir_frame_shows_in_celsius_with_the_inspector_in_degrees_and_its_mapping_i
     h.key_press_modifiers(egui::Modifiers::COMMAND, Key::S);
     h.run_steps(2);
     assert!(f.root.join("labels").read_dir().unwrap().count() >= 1);
+}
+
+#[test]
+fn labels_go_out_as_labelme_and_come_back_from_another_tool_through_the_file_menus_windows() {
+    use rgbt_label::interchange::InterchangeFormat;
+    let f = fixture();
+    let mut h = harness(&f);
+    // Export: Ctrl+E, labelme, every labelled frame, into a new folder.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::E);
+    h.run_steps(2);
+    assert!(h.query_by_label("Export labels").is_some(), "Ctrl+E opens the Export window");
+    let out = f._dir.path().join("as-labelme");
+    {
+        let w = &mut h.state_mut().interchange;
+        w.export_format = InterchangeFormat::Labelme;
+        w.only = None;
+        w.destination = out.display().to_string();
+    }
+    h.run_steps(1);
+    assert!(h.query_by_label_contains("one mask shape per connected piece").is_some(), "what the format keeps is said");
+    h.get_by_label("Export").click();
+    h.run_steps(1);
+    h.state_mut().wait_for_interchange();
+    h.run_steps(2);
+    assert!(h.query_all_by_label_contains("Exported 3 frames").count() > 0, "{:?}", h.state().interchange.last);
+    let jsons: Vec<_> = ["train", "test"]
+        .iter()
+        .flat_map(|s| std::fs::read_dir(out.join(s)).into_iter().flatten().flatten())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+        .collect();
+    assert_eq!(jsons.len(), 3);
+    // Another tool's labels: every frame's labels with a block of backpack, as labelme files.
+    let other = f._dir.path().join("other");
+    rgbt_label::dataset::synth::generate(
+        &other,
+        &rgbt_label::dataset::synth::SynthOptions { frames: 3, width: 320, height: 180, seed: 11 },
+    )
+    .unwrap();
+    let mut wanted = Vec::new();
+    for i in 0..3 {
+        let path = frame_label_file(&f, &h, i)
+            .to_string_lossy()
+            .replace(&*f.root.to_string_lossy(), &*other.to_string_lossy());
+        let mut l = raster::read_gray8(std::path::Path::new(&path)).unwrap();
+        for y in 10..40 {
+            for x in 10..60 {
+                let k = l.index(x, y);
+                l.pixels_mut()[k] = 2;
+            }
+        }
+        raster::save_labels(std::path::Path::new(&path), &l).unwrap();
+        wanted.push(l);
+    }
+    let theirs = f._dir.path().join("theirs");
+    {
+        let d = rgbt_label::dataset::Dataset::open(&other).unwrap();
+        let statuses = rgbt_label::workflow::ops::all_status(&d);
+        let options = rgbt_label::interchange::export::ExportOptions {
+            format: InterchangeFormat::Labelme,
+            selection: rgbt_label::workflow::export::Selection { only: None, split: None },
+            coco_masks: Default::default(),
+            images: false,
+        };
+        rgbt_label::interchange::export::export(
+            &d,
+            &statuses,
+            &options,
+            &theirs,
+            &Default::default(),
+            &Default::default(),
+        )
+        .unwrap();
+    }
+    // Import: Ctrl+I, read, the mapping is shown before anything is written, then import.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::I);
+    h.run_steps(2);
+    {
+        let w = &mut h.state_mut().interchange;
+        w.import_format = InterchangeFormat::Labelme;
+        w.source = theirs.display().to_string();
+        w.force = true;
+    }
+    h.run_steps(1);
+    h.get_by_label("Read and show the mapping").click();
+    h.run_steps(1);
+    h.state_mut().wait_for_interchange();
+    h.run_steps(2);
+    assert!(h.query_all_by_label("2 backpack").count() > 0, "the mapping row shows the dataset class");
+    assert!(h.query_by_label_contains("3 frame(s) read, 0 left out").is_some());
+    for i in 0..3 {
+        assert_ne!(
+            raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(),
+            wanted[i],
+            "nothing written before Import"
+        );
+    }
+    h.get_by_label("Import 3 frame(s)").click();
+    h.run_steps(1);
+    h.state_mut().wait_for_interchange();
+    h.run_steps(3);
+    for i in 0..3 {
+        assert_eq!(raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(), wanted[i], "frame {i} imported");
+    }
+    assert!(
+        h.state().interchange.last.as_deref().unwrap_or("").starts_with("Imported 3 frame(s)"),
+        "{:?}",
+        h.state().interchange.last
+    );
+    // The open frame shows the imported labels.
+    assert_eq!(label_at(&h, 20, 20), 2);
 }

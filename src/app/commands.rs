@@ -76,6 +76,10 @@ pub enum Command {
     Calibration,
     /// Thermal camera window (object parameters, visible-to-thermal mapping of camera files).
     ThermalCamera,
+    /// Export labels in another tool's format.
+    ExportLabels,
+    /// Import labels from another tool's files.
+    ImportLabels,
     /// Send the frame back for relabel with an issue at the selected error region.
     SendBack,
     /// Training-scribble brush of the pixel classifier.
@@ -102,7 +106,7 @@ pub enum Command {
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 46] = [
+    pub const ALL: [Command; 48] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -138,6 +142,8 @@ impl Command {
         Command::Statistics,
         Command::Calibration,
         Command::ThermalCamera,
+        Command::ExportLabels,
+        Command::ImportLabels,
         Command::SendBack,
         Command::Scribble,
         Command::Wand,
@@ -189,6 +195,8 @@ impl Command {
             Command::Statistics => "Statistics",
             Command::Calibration => "Calibrate rig…",
             Command::ThermalCamera => "Thermal camera…",
+            Command::ExportLabels => "Export…",
+            Command::ImportLabels => "Import…",
             Command::SendBack => "Send back at error region",
             Command::Scribble => "Scribble",
             Command::Wand => "Wand",
@@ -242,6 +250,12 @@ impl Command {
             Command::ModelReview => "Prediction sets, errors, worst-first sorting, confusion matrix, A vs B",
             Command::Statistics => "Class shares, per-class IoU and frames per state as bar charts",
             Command::Calibration => "Calibrate an RGB-thermal rig from captures of the passive board",
+            Command::ExportLabels => {
+                "Write labels (and images) as CVAT masks, COCO, labelme, Datumaro or a clean copy of the dataset"
+            }
+            Command::ImportLabels => {
+                "Read labels from CVAT masks, COCO, labelme or Datumaro into this dataset's frames"
+            }
             Command::ThermalCamera => {
                 "Camera files: emissivity, distance, reflected and air temperature, humidity; move the thermal over the visible image"
             }
@@ -302,6 +316,8 @@ impl Command {
             Command::Statistics => const { &[plain(Key::F4)] },
             Command::Calibration => const { &[plain(Key::F5)] },
             Command::ThermalCamera => const { &[plain(Key::F6)] },
+            Command::ExportLabels => const { &[cmd(Key::E)] },
+            Command::ImportLabels => const { &[cmd(Key::I)] },
             Command::SendBack => const { &[plain(Key::X)] },
             Command::Scribble => const { &[plain(Key::S)] },
             Command::Wand => const { &[plain(Key::W)] },

@@ -32,6 +32,12 @@ pub enum PathPurpose {
     SaveCalibration,
     /// A rig calibration for a camera folder's thermal-to-visible mapping.
     CameraCalibration,
+    /// Another tool's labels to import (a folder, or a COCO / labelme JSON file).
+    ImportSource,
+    /// A class map for an import.
+    ImportMap,
+    /// A new folder to export into.
+    ExportDestination,
 }
 
 /// What kind of path a purpose needs.
@@ -43,6 +49,10 @@ pub enum PathKind {
     ExistingFile(&'static [&'static str]),
     /// A file to write, in an existing folder, with this extension.
     NewFile(&'static str),
+    /// An existing file or folder.
+    Existing,
+    /// A folder to create (or an empty one), in an existing folder.
+    NewFolder,
 }
 
 impl PathPurpose {
@@ -59,6 +69,9 @@ impl PathPurpose {
             PathPurpose::CalibrationFolder => "Folder of capture pairs (rgb/ and thermal/)",
             PathPurpose::SaveCalibration => "Save the calibration as",
             PathPurpose::CameraCalibration => "Rig calibration (its RGB camera is the visible one)",
+            PathPurpose::ImportSource => "Labels to import (a folder, or a COCO / labelme .json)",
+            PathPurpose::ImportMap => "Class map (.json or .txt: source name -> class)",
+            PathPurpose::ExportDestination => "Export into (a new or empty folder)",
         }
     }
 
@@ -74,6 +87,9 @@ impl PathPurpose {
             PathPurpose::LoadModel => PathKind::ExistingFile(&["rgbtrf"]),
             PathPurpose::SaveCalibration => PathKind::NewFile("json"),
             PathPurpose::CameraCalibration => PathKind::ExistingFile(&["json"]),
+            PathPurpose::ImportSource => PathKind::Existing,
+            PathPurpose::ImportMap => PathKind::ExistingFile(&["json", "txt"]),
+            PathPurpose::ExportDestination => PathKind::NewFolder,
         }
     }
 }
@@ -107,6 +123,18 @@ impl PathKind {
                 Some(parent) if !parent.is_dir() => Err(format!("folder {} does not exist", parent.display())),
                 _ => Ok(()),
             },
+            PathKind::Existing if path.exists() => Ok(()),
+            PathKind::Existing => Err(format!("{shown} does not exist")),
+            PathKind::NewFolder if path.is_file() => Err(format!("{shown} is a file")),
+            PathKind::NewFolder
+                if path.is_dir() && std::fs::read_dir(path).map_or(true, |mut d| d.next().is_some()) =>
+            {
+                Err(format!("{shown} is not empty; name a new folder"))
+            }
+            PathKind::NewFolder => match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+                Some(parent) if !parent.is_dir() => Err(format!("folder {} does not exist", parent.display())),
+                _ => Ok(()),
+            },
         }
     }
 
@@ -116,6 +144,8 @@ impl PathKind {
             PathKind::Folder => is_dir,
             PathKind::ExistingFile(extensions) => is_dir || extensions.is_empty() || has_extension(path, extensions),
             PathKind::NewFile(extension) => is_dir || has_extension(path, &[extension]),
+            PathKind::Existing => true,
+            PathKind::NewFolder => is_dir,
         }
     }
 }
@@ -304,6 +334,7 @@ impl PathDialog {
                 ui.horizontal(|ui| {
                     let ok = match kind {
                         PathKind::NewFile(_) => "Save",
+                        PathKind::NewFolder => "Choose",
                         _ => "Open",
                     };
                     if ui.button(ok).clicked() {
@@ -350,7 +381,8 @@ fn native_dialog(purpose: PathPurpose, typed: &str) -> Option<PathBuf> {
         dialog = dialog.set_directory(start);
     }
     match purpose.kind() {
-        PathKind::Folder => dialog.pick_folder(),
+        PathKind::Folder | PathKind::Existing => dialog.pick_folder(),
+        PathKind::NewFolder => dialog.save_file(),
         PathKind::ExistingFile(extensions) => {
             if !extensions.is_empty() {
                 dialog = dialog.add_filter(purpose.title(), extensions);

@@ -215,6 +215,7 @@ impl WorkbenchApp {
         self.stats_window_ui(ctx);
         self.calibration_window_ui(ctx);
         self.camera_window_ui(ctx);
+        self.interchange_ui(ctx);
         if self.show_help {
             self.show_help = dialogs::hotkeys_window(ctx);
         }

@@ -21,6 +21,9 @@ impl WorkbenchApp {
                     item(ui, Command::Open);
                     item(ui, Command::Save);
                     ui.separator();
+                    item(ui, Command::ImportLabels);
+                    item(ui, Command::ExportLabels);
+                    ui.separator();
                     item(ui, Command::Calibration);
                     item(ui, Command::ThermalCamera);
                 });

@@ -13,6 +13,7 @@ pub mod dialogs;
 pub mod file_dialog;
 pub mod frame_list;
 mod frames;
+pub mod interchange;
 pub mod learn;
 mod menus;
 pub mod model_review;
@@ -100,6 +101,8 @@ pub struct WorkbenchApp {
     pub calibration: calibration::CalibrationWindow,
     /// The Thermal camera window.
     pub camera_window: camera_settings::CameraWindow,
+    /// The Export and Import windows.
+    pub interchange: interchange::InterchangeWindow,
     /// The egui context, for background jobs to request a repaint when they finish.
     ctx: Option<egui::Context>,
 }
@@ -144,6 +147,7 @@ impl WorkbenchApp {
             align: align::AlignState::default(),
             calibration: calibration::CalibrationWindow::default(),
             camera_window: camera_settings::CameraWindow::default(),
+            interchange: interchange::InterchangeWindow::default(),
             ctx: None,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
@@ -339,6 +343,8 @@ impl WorkbenchApp {
             Command::Statistics => self.eval.stats.open = !self.eval.stats.open,
             Command::Calibration => self.calibration.open = !self.calibration.open,
             Command::ThermalCamera => self.camera_window.open = !self.camera_window.open,
+            Command::ExportLabels => self.interchange.export_open = !self.interchange.export_open,
+            Command::ImportLabels => self.interchange.import_open = !self.interchange.import_open,
             Command::SendBack => self.send_back_error_region(),
             Command::Scribble => self.tool = Tool::Scribble,
             Command::Wand => self.tool = Tool::Wand,
@@ -418,6 +424,9 @@ impl WorkbenchApp {
             P::CalibrationFolder => self.calibration.folder = path.display().to_string(),
             P::SaveCalibration => self.save_calibration_to(path),
             P::CameraCalibration => self.camera_window.calibration_path = path.display().to_string(),
+            P::ImportSource => self.interchange.source = path.display().to_string(),
+            P::ImportMap => self.interchange.map = path.display().to_string(),
+            P::ExportDestination => self.interchange.destination = path.display().to_string(),
         }
     }
 
