@@ -700,9 +700,8 @@ fn labels_go_out_as_labelme_and_come_back_from_another_tool_through_the_file_men
     .unwrap();
     let mut wanted = Vec::new();
     for i in 0..3 {
-        let path = frame_label_file(&f, &h, i)
-            .to_string_lossy()
-            .replace(&*f.root.to_string_lossy(), &*other.to_string_lossy());
+        let path =
+            frame_label_file(&f, &h, i).to_string_lossy().replace(&*f.root.to_string_lossy(), &other.to_string_lossy());
         let mut l = raster::read_gray8(std::path::Path::new(&path)).unwrap();
         for y in 10..40 {
             for x in 10..60 {
@@ -749,19 +748,15 @@ fn labels_go_out_as_labelme_and_come_back_from_another_tool_through_the_file_men
     h.run_steps(2);
     assert!(h.query_all_by_label("2 backpack").count() > 0, "the mapping row shows the dataset class");
     assert!(h.query_by_label_contains("3 frame(s) read, 0 left out").is_some());
-    for i in 0..3 {
-        assert_ne!(
-            raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(),
-            wanted[i],
-            "nothing written before Import"
-        );
+    for (i, want) in wanted.iter().enumerate() {
+        assert_ne!(&raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(), want, "nothing written before Import");
     }
     h.get_by_label("Import 3 frame(s)").click();
     h.run_steps(1);
     h.state_mut().wait_for_interchange();
     h.run_steps(3);
-    for i in 0..3 {
-        assert_eq!(raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(), wanted[i], "frame {i} imported");
+    for (i, want) in wanted.iter().enumerate() {
+        assert_eq!(&raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(), want, "frame {i} imported");
     }
     assert!(
         h.state().interchange.last.as_deref().unwrap_or("").starts_with("Imported 3 frame(s)"),

@@ -11,11 +11,11 @@ use crate::app::file_dialog::PathPurpose;
 use crate::base::classes::ClassSet;
 use crate::base::jobs::Job;
 use crate::dataset::Dataset;
+use crate::interchange::InterchangeFormat;
 use crate::interchange::coco::CocoMasks;
 use crate::interchange::export::{ExportOptions, ExportSummary};
-use crate::interchange::import::{ImportOptions, ImportReport};
-use crate::interchange::mapping::{self, Mapping, MatchKind};
-use crate::interchange::{InterchangeFormat, SourceLabels};
+use crate::interchange::import::{ImportOptions, ImportReport, Source};
+use crate::interchange::mapping::{self, MatchKind};
 use crate::workflow::FrameState;
 use crate::workflow::export::Selection;
 
@@ -23,10 +23,8 @@ use crate::workflow::export::Selection;
 pub struct Prepared {
     /// Format, source and map path as they were when read.
     pub key: (InterchangeFormat, String, String),
-    /// What was read.
-    pub source: SourceLabels,
-    /// Its classes on the dataset's.
-    pub mapping: Mapping,
+    /// What was read, mapped.
+    pub source: Source,
 }
 
 type ReadResult = Result<Prepared, String>;
@@ -128,20 +126,13 @@ pub enum InterchangeIntent {
     Cancel,
 }
 
-fn read_source(
-    format: InterchangeFormat,
-    source: &Path,
-    map: &str,
-    classes: &ClassSet,
-) -> Result<(SourceLabels, Mapping), String> {
+fn read_source(format: InterchangeFormat, source: &Path, map: &str, classes: &ClassSet) -> Result<Source, String> {
     let map = if map.trim().is_empty() {
         None
     } else {
         Some(mapping::read_map(Path::new(map.trim())).map_err(|e| e.to_string())?)
     };
-    let labels = crate::interchange::import::read_source(format, source).map_err(|e| e.to_string())?;
-    let mapped = mapping::resolve(&labels, classes, map.as_ref()).map_err(|e| e.to_string())?;
-    Ok((labels, mapped))
+    crate::interchange::import::prepare(format, source, classes, map.as_ref()).map_err(|e| e.to_string())
 }
 
 impl WorkbenchApp {
@@ -193,8 +184,7 @@ impl WorkbenchApp {
                 let (format, source, map) = key.clone();
                 w.prepared = None;
                 match Job::spawn("interchange-read", waker, move |_, _| -> ReadResult {
-                    let (source_labels, mapping) = read_source(format, Path::new(&source), &map, &classes)?;
-                    Ok(Prepared { key, source: source_labels, mapping })
+                    Ok(Prepared { key, source: read_source(format, Path::new(&source), &map, &classes)? })
                 }) {
                     Ok(job) => w.read_job = Some(job),
                     Err(e) => self.status = e.to_string(),
@@ -208,21 +198,11 @@ impl WorkbenchApp {
                 let role = self.settings.role;
                 let w = &mut self.interchange;
                 let Some(Ok(prepared)) = w.prepared.take() else { return };
-                let (format, source, _) = prepared.key.clone();
                 let options = ImportOptions { force: w.force, dry_run: false, user, role };
                 match Job::spawn("interchange-import", waker, move |cancel, progress| {
                     let mut dataset = Dataset::open(&root).map_err(|e| e.to_string())?;
-                    crate::interchange::import::import(
-                        &mut dataset,
-                        format,
-                        Path::new(&source),
-                        prepared.source,
-                        prepared.mapping,
-                        &options,
-                        progress,
-                        cancel,
-                    )
-                    .map_err(|e| e.to_string())
+                    crate::interchange::import::import(&mut dataset, prepared.source, &options, progress, cancel)
+                        .map_err(|e| e.to_string())
                 }) {
                     Ok(job) => w.import_job = Some(job),
                     Err(e) => self.status = e.to_string(),
@@ -462,7 +442,7 @@ impl WorkbenchApp {
                             ui.strong("pixels");
                             ui.strong("matched by");
                             ui.end_row();
-                            for row in &p.mapping.rows {
+                            for row in &p.source.mapping.rows {
                                 ui.label(&row.source);
                                 ui.label(match (row.id, &row.class) {
                                     (Some(id), Some(c)) => format!("{id} {c}"),
@@ -478,11 +458,11 @@ impl WorkbenchApp {
                                 ui.end_row();
                             }
                         });
-                        ui.label(format!("{} frame(s) read, {} left out", p.source.frames.len(), p.source.skipped.len()));
-                        for s in p.source.skipped.iter().take(5) {
+                        ui.label(format!("{} frame(s) read, {} left out", p.source.labels.frames.len(), p.source.labels.skipped.len()));
+                        for s in p.source.labels.skipped.iter().take(5) {
                             ui.colored_label(egui::Color32::LIGHT_RED, format!("{}: {}", s.frame, s.reason));
                         }
-                        for n in p.source.notes.iter().take(3) {
+                        for n in p.source.labels.notes.iter().take(3) {
                             ui.weak(n);
                         }
                     }
@@ -492,7 +472,7 @@ impl WorkbenchApp {
                     _ => {}
                 }
                 ui.horizontal(|ui| {
-                    let n = w.ready().map_or(0, |p| p.source.frames.len());
+                    let n = w.ready().map_or(0, |p| p.source.labels.frames.len());
                     if ui.add_enabled(ready && !w.busy() && n > 0, egui::Button::new(format!("Import {n} frame(s)"))).clicked() {
                         intents.push(InterchangeIntent::Import);
                     }

@@ -266,7 +266,7 @@ pub(crate) fn check_polygon(coords: &[f64], w: u32, h: u32) -> Result<(), String
     if coords.len() < 6 {
         return Err(format!("{} numbers: a polygon needs at least 3 points (6 numbers)", coords.len()));
     }
-    if coords.len() % 2 != 0 {
+    if !coords.len().is_multiple_of(2) {
         return Err(format!("{} numbers: an odd count is not a list of x, y points", coords.len()));
     }
     let limit = 4.0 * w.max(h) as f64 + 16.0;

@@ -72,16 +72,29 @@ pub struct ImportReport {
     pub overlap_pixels: u64,
 }
 
-/// Reads the source and maps its classes: the step that can be shown before anything is written.
+/// Another tool's labels, read and mapped: what is shown before anything is written.
+#[derive(Clone, Debug)]
+pub struct Source {
+    /// Its format.
+    pub format: InterchangeFormat,
+    /// Where it was read.
+    pub path: PathBuf,
+    /// What was read.
+    pub labels: SourceLabels,
+    /// Its classes on the dataset's.
+    pub mapping: Mapping,
+}
+
+/// Reads the source and maps its classes onto `classes`.
 pub fn prepare(
     format: InterchangeFormat,
     src: &Path,
-    dataset: &Dataset,
+    classes: &crate::base::classes::ClassSet,
     map: Option<&ClassMap>,
-) -> Result<(SourceLabels, Mapping), InterchangeError> {
-    let source = read_source(format, src)?;
-    let mapping = resolve(&source, dataset.classes(), map)?;
-    Ok((source, mapping))
+) -> Result<Source, InterchangeError> {
+    let labels = read_source(format, src)?;
+    let mapping = resolve(&labels, classes, map)?;
+    Ok(Source { format, path: src.to_owned(), labels, mapping })
 }
 
 fn frame_size(dataset: &Dataset, index: usize) -> Result<(u32, u32), String> {
@@ -101,14 +114,13 @@ fn frame_size(dataset: &Dataset, index: usize) -> Result<(u32, u32), String> {
 /// Writes the mapped frames into `dataset` (see the module doc for the rules).
 pub fn import(
     dataset: &mut Dataset,
-    format: InterchangeFormat,
-    src: &Path,
-    source: SourceLabels,
-    mapping: Mapping,
+    source: Source,
     options: &ImportOptions,
     progress: &Progress,
     cancel: &Cancel,
 ) -> Result<ImportReport, InterchangeError> {
+    let Source { format, path: src, labels: source, mapping } = source;
+    let src = src.as_path();
     let lut = mapping.lookup();
     let mut report = ImportReport {
         format,
