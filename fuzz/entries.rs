@@ -8,8 +8,20 @@
 use std::path::{Path, PathBuf};
 
 /// The fuzz targets, by the name of their corpus folder (`fuzz/corpus/<name>/`).
-pub const TARGETS: &[&str] =
-    &["png", "sidecar", "lease", "config", "checkpoint", "forest", "onnx", "issue_spec", "calibration", "thermal"];
+pub const TARGETS: &[&str] = &[
+    "png",
+    "sidecar",
+    "lease",
+    "config",
+    "checkpoint",
+    "forest",
+    "onnx",
+    "issue_spec",
+    "calibration",
+    "thermal",
+    "coco",
+    "labelme",
+];
 
 /// Runs target `name` on one input. Panics on a finding; an unknown name panics too.
 pub fn run(name: &str, data: &[u8]) {
@@ -24,6 +36,8 @@ pub fn run(name: &str, data: &[u8]) {
         "issue_spec" => issue_spec(data),
         "calibration" => calibration(data),
         "thermal" => thermal(data),
+        "coco" => coco(data),
+        "labelme" => labelme(data),
         other => panic!("no fuzz target called {other}"),
     }
 }
@@ -116,4 +130,30 @@ pub fn thermal(data: &[u8]) {
         }
         Ok::<(), rgbt_label::thermal::ThermalError>(())
     });
+}
+
+/// Another tool's labels file read by an importer: an error, or frames skipped with a reason, must
+/// name the file.
+fn interchange_read(
+    name: &str,
+    data: &[u8],
+    read: fn(&Path) -> Result<rgbt_label::interchange::SourceLabels, rgbt_label::interchange::InterchangeError>,
+) {
+    on_file(name, data, |p| {
+        let read = read(p)?;
+        for s in &read.skipped {
+            assert!(s.reason.contains(&p.display().to_string()), "skipped without naming the file: {}", s.reason);
+        }
+        Ok::<(), rgbt_label::interchange::InterchangeError>(())
+    });
+}
+
+/// A COCO instances file (polygons, both RLE forms).
+pub fn coco(data: &[u8]) {
+    interchange_read("instances_fuzz.json", data, rgbt_label::interchange::coco::read);
+}
+
+/// A labelme file (every shape type, base64 masks).
+pub fn labelme(data: &[u8]) {
+    interchange_read("frame.json", data, rgbt_label::interchange::labelme::read);
 }

@@ -262,7 +262,57 @@ fn fuzz_seeds() -> Vec<(&'static str, &'static str, Vec<u8>)> {
         ("calibration", "rig", rgbt_label::align::scene::rig((96, 64)).to_json().into_bytes()),
         ("thermal", "rjpeg", thermal_seed(true)),
         ("thermal", "seq", thermal_seed(false)),
+        ("coco", "polygons-and-rle", interchange_seed(false)),
+        ("labelme", "every-shape", interchange_seed(true)),
     ]
+}
+
+/// A COCO file with a polygon, a compressed and an uncompressed RLE object; or a labelme file with
+/// every shape type, a mask shape included (as our export writes them).
+fn interchange_seed(labelme: bool) -> Vec<u8> {
+    use rgbt_label::interchange::{coco, instances, labelme as lm};
+    let mut labels = raster::Plane::filled(24, 16, 0u8);
+    for (x, y, v) in [(3, 3, 1u8), (4, 3, 1), (4, 4, 1), (10, 8, 2), (11, 9, 2), (20, 2, 3)] {
+        let i = labels.index(x, y);
+        labels.pixels_mut()[i] = v;
+    }
+    let inst = instances::components(&labels, Some(0));
+    let classes = rgbt_label::base::classes::ClassSet::pst900();
+    if labelme {
+        let mut json = lm::frame_json(&labels, &inst, &classes, "f.png", None, "f", "train");
+        let shapes = json["shapes"].as_array_mut().unwrap();
+        for (kind, points) in [
+            ("polygon", serde_json::json!([[1.5, 1.0], [9.2, 2.0], [5.0, 9.9]])),
+            ("rectangle", serde_json::json!([[2, 2], [7.5, 6]])),
+            ("circle", serde_json::json!([[12, 8], [15, 9]])),
+            ("line", serde_json::json!([[0, 0], [23, 15]])),
+            ("linestrip", serde_json::json!([[0, 15], [8, 3], [20, 14]])),
+            ("point", serde_json::json!([[18, 4]])),
+            ("oriented_rectangle", serde_json::json!([[2, 12], [6, 10], [8, 14], [4, 15]])),
+        ] {
+            shapes.push(serde_json::json!({"label": "backpack", "points": points, "shape_type": kind, "group_id": null, "flags": {}, "mask": null}));
+        }
+        serde_json::to_vec(&json).unwrap()
+    } else {
+        let mut anns = coco::frame_annotations(&labels, &inst, coco::CocoMasks::Polygons);
+        let mut rle = coco::frame_annotations(&labels, &inst, coco::CocoMasks::Rle);
+        anns.append(&mut rle);
+        anns.push(coco::CocoAnnotation {
+            id: 0,
+            image_id: 1,
+            category_id: 4,
+            segmentation: serde_json::json!({"size": [16, 24], "counts": [40, 3, 13, 3, 325]}),
+            area: 6,
+            bbox: [2.0, 8.0, 2.0, 3.0],
+            iscrowd: 1,
+        });
+        for (n, a) in anns.iter_mut().enumerate() {
+            a.id = n as u64 + 1;
+            a.image_id = 1;
+        }
+        let image = coco::CocoImage { id: 1, file_name: "f.png".into(), width: 24, height: 16, rgbt_thermal: None };
+        serde_json::to_vec(&coco::file_json(vec![image], anns, &classes, "fuzz seed")).unwrap()
+    }
 }
 
 /// Every seed is a file its reader accepts (so the fuzzer starts from inputs that reach deep), and
@@ -299,6 +349,23 @@ fn fuzz_seeds_are_valid_files_for_their_readers() {
                 .map(|_| ())
                 .map_err(|e| e.to_string()),
             "issue_spec" => rgbt_label::workflow::parse_issue_spec(std::str::from_utf8(&bytes).unwrap()).map(|_| ()),
+            "coco" | "labelme" => {
+                let read = if target == "coco" {
+                    rgbt_label::interchange::coco::read(&path)
+                } else {
+                    rgbt_label::interchange::labelme::read(&path)
+                };
+                match read {
+                    Ok(r)
+                        if r.frames.len() == 1
+                            && r.skipped.is_empty()
+                            && r.frames[0].labels.pixels().iter().any(|&v| v != 0) =>
+                    {
+                        Ok(())
+                    }
+                    other => Err(format!("{other:?}")),
+                }
+            }
             other => panic!("no seed check for {other}"),
         };
         assert!(accepted.is_ok(), "seed {target}/{name} is refused: {accepted:?}");

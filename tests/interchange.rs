@@ -521,3 +521,75 @@ fn bad_input_is_refused_with_the_file_named_and_nothing_half_imported() {
     let err = fails(&["import", s(&dir.path().join("nothing")), s(&ds), "--format", "datumaro"]);
     assert!(err.contains("nothing"), "{err}");
 }
+
+/// Cut and overwritten copies of each format's files: every reader returns (an error naming the
+/// file, or frames skipped with a reason naming it), never panics or hangs.
+#[test]
+fn mutated_files_of_every_format_never_panic_and_name_the_file() {
+    use rgbt_label::interchange::InterchangeFormat;
+    use rgbt_label::interchange::import::read_source;
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    ok(&["synth", s(&ds), "--frames", "2", "--width", "48", "--height", "32", "--seed", "4"]);
+    let cases: [(&str, InterchangeFormat, &str); 4] = [
+        ("coco", InterchangeFormat::Coco, "annotations/instances_train.json"),
+        ("labelme", InterchangeFormat::Labelme, ""),
+        ("datumaro", InterchangeFormat::Datumaro, "annotations/train.json"),
+        ("cvat-mask", InterchangeFormat::CvatMask, "labelmap.txt"),
+    ];
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut rand = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for (name, format, file) in cases {
+        let out = dir.path().join(format!("x-{name}"));
+        ok(&["export", s(&ds), s(&out), "--format", name, "--only", "all", "--no-images"]);
+        let target = if file.is_empty() {
+            // The first labelme file.
+            let mut files: Vec<PathBuf> =
+                fs::read_dir(out.join("train")).unwrap().flatten().map(|e| e.path()).collect();
+            files.sort();
+            files[0].clone()
+        } else {
+            out.join(file)
+        };
+        let original = fs::read(&target).unwrap();
+        for case in 0..24 {
+            let mut bytes = original.clone();
+            match case % 3 {
+                0 => bytes.truncate(rand() as usize % bytes.len()),
+                1 => {
+                    for _ in 0..1 + rand() % 6 {
+                        let i = rand() as usize % bytes.len();
+                        bytes[i] = b"0{}[],:\"9-eE.\n\x00\xff"[rand() as usize % 16];
+                    }
+                }
+                _ => {
+                    let i = rand() as usize % bytes.len();
+                    let insert: Vec<u8> = format!("{}", rand() % 100_000_000).into_bytes();
+                    bytes.splice(i..i, insert);
+                }
+            }
+            fs::write(&target, &bytes).unwrap();
+            match read_source(format, &out) {
+                Ok(read) => {
+                    for skipped in &read.skipped {
+                        assert!(
+                            skipped.reason.contains(&out.display().to_string()),
+                            "{name} case {case}: {}",
+                            skipped.reason
+                        );
+                    }
+                }
+                Err(e) => {
+                    let text = e.to_string();
+                    assert!(text.contains(&out.display().to_string()), "{name} case {case}: {text}");
+                }
+            }
+        }
+        fs::write(&target, &original).unwrap();
+    }
+}
