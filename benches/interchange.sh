@@ -25,10 +25,10 @@ for spec in cvat-mask coco coco:--coco-rle labelme datumaro; do
   f=${spec%%:*}; extra=""; tag=$f
   if [ "$spec" != "$f" ]; then extra=${spec#*:}; tag=$f-rle; fi
   out="$W/out-$tag"
-  hyperfine -N --runs "$RUNS" --prepare "rm -rf $out" --export-json "$W/export-$tag.json" \
+  hyperfine -N --warmup 1 --runs "$RUNS" --prepare "rm -rf $out" --export-json "$W/export-$tag.json" \
     "$B export $W/ds $out --format $f --only all --no-images $extra" >/dev/null
   rm -rf "$out"; $B export "$W/ds" "$out" --format "$f" --only all --no-images $extra >/dev/null
-  hyperfine -N --runs "$RUNS" --prepare "$clean" --export-json "$W/import-$tag.json" \
+  hyperfine -N --warmup 1 --runs "$RUNS" --prepare "$clean" --export-json "$W/import-$tag.json" \
     "$B import $out $W/target --format $f --user bench" >/dev/null
   python3 - "$W/export-$tag.json" "$W/import-$tag.json" "$tag" <<'PYEOF'
 import json, sys
@@ -38,8 +38,8 @@ print(f"{sys.argv[3]:<10} export {e:7.2f} s   import {i:7.2f} s")
 PYEOF
 done
 # With the images (PST900 PNGs copied beside the labels).
-hyperfine -N --runs "$RUNS" --prepare "rm -rf $W/out-img" --export-json "$W/export-img.json" \
+hyperfine -N --warmup 1 --runs "$RUNS" --prepare "rm -rf $W/out-img" --export-json "$W/export-img.json" \
   "$B export $W/ds $W/out-img --format coco --only all" >/dev/null
 python3 -c "import json; print('coco+images export %.2f s' % json.load(open('$W/export-img.json'))['results'][0]['median'])"
 # pycocotools on the very objects our COCO RLE export holds.
-"$PY" benches/interchange_pycocotools.py "$W/out-coco-rle" --runs "$RUNS"
+"$PY" benches/interchange_pycocotools.py "$W/out-coco-rle" "$W/ds" --runs "$RUNS"

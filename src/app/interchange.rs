@@ -313,6 +313,7 @@ impl WorkbenchApp {
         let mut intents = Vec::new();
         let splits: Vec<String> = self.workbench.as_ref().map(|w| w.dataset().splits().to_vec()).unwrap_or_default();
         let has_dataset = self.workbench.is_some();
+        let map = &self.widget_map;
         if self.interchange.export_open {
             let mut open = true;
             let w = &mut self.interchange;
@@ -349,11 +350,12 @@ impl WorkbenchApp {
                     ui.end_row();
                     ui.label("Into");
                     ui.horizontal(|ui| {
-                        ui.add(
+                        let field = ui.add(
                             egui::TextEdit::singleline(&mut w.destination)
                                 .hint_text("a new folder")
                                 .desired_width(250.0),
                         );
+                        map.note("export-destination", field.rect);
                         if ui.button("Browse…").clicked() {
                             intents.push(InterchangeIntent::ChooseDestination);
                         }
@@ -372,7 +374,9 @@ impl WorkbenchApp {
                 }
                 ui.horizontal(|ui| {
                     let can = has_dataset && !w.busy() && !w.destination.trim().is_empty();
-                    if ui.add_enabled(can, egui::Button::new("Export")).clicked() {
+                    let button = ui.add_enabled(can, egui::Button::new("Export"));
+                    map.note("export-go", button.rect);
+                    if button.clicked() {
                         intents.push(InterchangeIntent::Export);
                     }
                     if let Some(job) = &w.export_job {
@@ -407,7 +411,10 @@ impl WorkbenchApp {
                     ui.end_row();
                     ui.label("From");
                     ui.horizontal(|ui| {
-                        ui.add(egui::TextEdit::singleline(&mut w.source).hint_text("folder or .json").desired_width(300.0));
+                        let field = ui.add(
+                            egui::TextEdit::singleline(&mut w.source).hint_text("folder or .json").desired_width(300.0),
+                        );
+                        map.note("import-source", field.rect);
                         if ui.button("Browse…").clicked() {
                             intents.push(InterchangeIntent::ChooseSource);
                         }
@@ -425,7 +432,9 @@ impl WorkbenchApp {
                 ui.checkbox(&mut w.force, "Also overwrite submitted and verified frames");
                 ui.horizontal(|ui| {
                     let can = has_dataset && !w.busy() && !w.source.trim().is_empty();
-                    if ui.add_enabled(can, egui::Button::new("Read and show the mapping")).clicked() {
+                    let button = ui.add_enabled(can, egui::Button::new("Read and show the mapping"));
+                    map.note("import-read", button.rect);
+                    if button.clicked() {
                         intents.push(InterchangeIntent::Read);
                     }
                     if w.read_job.is_some() {
@@ -473,7 +482,10 @@ impl WorkbenchApp {
                 }
                 ui.horizontal(|ui| {
                     let n = w.ready().map_or(0, |p| p.source.labels.frames.len());
-                    if ui.add_enabled(ready && !w.busy() && n > 0, egui::Button::new(format!("Import {n} frame(s)"))).clicked() {
+                    let button =
+                        ui.add_enabled(ready && !w.busy() && n > 0, egui::Button::new(format!("Import {n} frame(s)")));
+                    map.note("import-go", button.rect);
+                    if button.clicked() {
                         intents.push(InterchangeIntent::Import);
                     }
                     if let Some(job) = &w.import_job {

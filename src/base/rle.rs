@@ -139,8 +139,15 @@ pub fn for_each_set(counts: &[u32], width: u32, height: u32, mut paint: impl FnM
     let mut at = 0u64;
     for (i, &c) in counts.iter().enumerate() {
         if i % 2 == 1 {
-            for k in at..at + c as u64 {
-                paint((k / h) as u32, (k % h) as u32);
+            // A run, split at column ends: one division per column, not per pixel.
+            let (mut start, end) = (at, at + c as u64);
+            while start < end {
+                let x = start / h;
+                let column_end = end.min((x + 1) * h);
+                for y in (start - x * h)..(column_end - x * h) {
+                    paint(x as u32, y as u32);
+                }
+                start = column_end;
             }
         }
         at += c as u64;
