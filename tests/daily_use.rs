@@ -747,7 +747,9 @@ fn labels_go_out_as_labelme_and_come_back_from_another_tool_through_the_file_men
     h.state_mut().wait_for_interchange();
     h.run_steps(2);
     assert!(h.query_all_by_label("2 backpack").count() > 0, "the mapping row shows the dataset class");
-    assert!(h.query_by_label_contains("3 frame(s) read, 0 left out").is_some());
+    assert!(h.query_by_label_contains("3 frame(s) read; 3 would be written, 0 unchanged, 0 left out").is_some());
+    // The fixture's labelled frames count as submitted: the window says so before anything is written.
+    assert!(h.query_by_label_contains("3 of them are submitted, verified or relabelled: written only").is_some());
     for (i, want) in wanted.iter().enumerate() {
         assert_ne!(&raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(), want, "nothing written before Import");
     }

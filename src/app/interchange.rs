@@ -25,6 +25,8 @@ pub struct Prepared {
     pub key: (InterchangeFormat, String, String),
     /// What was read, mapped.
     pub source: Source,
+    /// What an import with "overwrite" ticked would do (a dry run on the files as they are).
+    pub plan: ImportReport,
 }
 
 type ReadResult = Result<Prepared, String>;
@@ -179,12 +181,20 @@ impl WorkbenchApp {
             InterchangeIntent::Read => {
                 let classes =
                     self.workbench.as_ref().map(|w| w.dataset().classes().clone()).unwrap_or_else(ClassSet::pst900);
+                let user = self.user().unwrap_or("annotator").to_owned();
+                let role = self.settings.role;
                 let w = &mut self.interchange;
                 let key = w.key();
                 let (format, source, map) = key.clone();
                 w.prepared = None;
-                match Job::spawn("interchange-read", waker, move |_, _| -> ReadResult {
-                    Ok(Prepared { key, source: read_source(format, Path::new(&source), &map, &classes)? })
+                match Job::spawn("interchange-read", waker, move |cancel, progress| -> ReadResult {
+                    let source = read_source(format, Path::new(&source), &map, &classes)?;
+                    let mut dataset = Dataset::open(&root).map_err(|e| e.to_string())?;
+                    let options = ImportOptions { force: true, dry_run: true, user, role };
+                    let plan =
+                        crate::interchange::import::import(&mut dataset, source.clone(), &options, progress, cancel)
+                            .map_err(|e| e.to_string())?;
+                    Ok(Prepared { key, source, plan })
                 }) {
                     Ok(job) => w.read_job = Some(job),
                     Err(e) => self.status = e.to_string(),
@@ -467,11 +477,26 @@ impl WorkbenchApp {
                                 ui.end_row();
                             }
                         });
-                        ui.label(format!("{} frame(s) read, {} left out", p.source.labels.frames.len(), p.source.labels.skipped.len()));
-                        for s in p.source.labels.skipped.iter().take(5) {
+                        let plan = &p.plan;
+                        ui.label(format!(
+                            "{} frame(s) read; {} would be written, {} unchanged, {} left out",
+                            p.source.labels.frames.len(),
+                            plan.written.len(),
+                            plan.unchanged.len(),
+                            plan.skipped.len()
+                        ));
+                        if !plan.forced.is_empty() {
+                            let text = format!(
+                                "{} of them are submitted, verified or relabelled: {} only with the box ticked",
+                                plan.forced.len(),
+                                if w.force { "written" } else { "kept" }
+                            );
+                            ui.colored_label(egui::Color32::from_rgb(230, 180, 80), text);
+                        }
+                        for s in plan.skipped.iter().take(5) {
                             ui.colored_label(egui::Color32::LIGHT_RED, format!("{}: {}", s.frame, s.reason));
                         }
-                        for n in p.source.labels.notes.iter().take(3) {
+                        for n in plan.notes.iter().take(3) {
                             ui.weak(n);
                         }
                     }
@@ -481,7 +506,7 @@ impl WorkbenchApp {
                     _ => {}
                 }
                 ui.horizontal(|ui| {
-                    let n = w.ready().map_or(0, |p| p.source.labels.frames.len());
+                    let n = w.ready().map_or(0, |p| p.plan.written.len() - if w.force { 0 } else { p.plan.forced.len() });
                     let button =
                         ui.add_enabled(ready && !w.busy() && n > 0, egui::Button::new(format!("Import {n} frame(s)")));
                     map.note("import-go", button.rect);

@@ -180,6 +180,9 @@ pub(super) fn run_import(args: &ImportArgs, user: Option<String>) -> Result<()> 
                 String::new()
             }
         );
+        if !report.forced.is_empty() {
+            println!("  {} of them were submitted, verified or relabelled (--force)", report.forced.len());
+        }
         for s in &report.skipped {
             println!("  skipped {}: {}", s.frame, s.reason);
         }

@@ -62,6 +62,8 @@ pub struct ImportReport {
     pub mapping: Mapping,
     /// Frames written (or that would be).
     pub written: Vec<String>,
+    /// Those of `written` that were submitted, verified or relabelled (written because of `force`).
+    pub forced: Vec<String>,
     /// Frames whose labels were already exactly these.
     pub unchanged: Vec<String>,
     /// Frames left as they were, with the reason.
@@ -128,6 +130,7 @@ pub fn import(
         dry_run: options.dry_run,
         mapping,
         written: Vec::new(),
+        forced: Vec::new(),
         unchanged: Vec::new(),
         skipped: source.skipped.clone(),
         notes: source.notes.clone(),
@@ -185,7 +188,8 @@ pub fn import(
             continue;
         }
         let state = status.state.state;
-        if !options.force && matches!(state, FrameState::Submitted | FrameState::Verified | FrameState::Relabeled) {
+        let protected = matches!(state, FrameState::Submitted | FrameState::Verified | FrameState::Relabeled);
+        if !options.force && protected {
             skip(format!("the frame is {state}; importing over it needs --force"));
             continue;
         }
@@ -234,6 +238,9 @@ pub fn import(
                 // The label is written (and the old one kept); say that the history is missing.
                 report.notes.push(format!("{label}: labels written, but the review history could not be: {e}"));
             }
+        }
+        if protected {
+            report.forced.push(label.clone());
         }
         report.written.push(label);
     }
