@@ -11,6 +11,7 @@ pub mod features;
 pub mod recipe;
 mod samples;
 mod sources;
+pub mod strokes;
 pub mod trees;
 
 use std::path::PathBuf;

@@ -182,7 +182,7 @@ pub fn protocol_scribbles(labels: &Labels, classes: usize, fraction: f64, seed: 
 }
 
 /// Chessboard distance of each pixel to the nearest pixel of another class or the border.
-fn distance_inside(labels: &Labels) -> Vec<u16> {
+pub(crate) fn distance_inside(labels: &Labels) -> Vec<u16> {
     let (w, h) = (labels.width() as usize, labels.height() as usize);
     let px = labels.pixels();
     let mut d = vec![u16::MAX; w * h];
