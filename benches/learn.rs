@@ -98,6 +98,59 @@ fn learn(c: &mut Criterion) {
             black_box(m.predict_stack(&stack, 4, &cancel).unwrap())
         })
     });
+    // What the Learn panel runs after each stroke: the feature choice over whole held-out strokes,
+    // training on the chosen set, the preview, and the next-stroke suggestion.
+    g.bench_function("live update with feature choice: select + train + preview (step 4)", |b| {
+        b.iter(|| {
+            let mut s = Samples::new(stack.features());
+            s.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+            let m =
+                Classifier::train_selected(config.clone(), quantizer.clone(), &s, names(), 1, &params, None, &cancel)
+                    .unwrap();
+            let preview = m.predict_stack(&stack, 4, &cancel).unwrap();
+            black_box(forest::suggest::next_stroke(&preview, &scribbles))
+        })
+    });
+    // Most live retrains reuse the choice made a few strokes before (it is re-made when the strokes
+    // grow by half).
+    let previous = model.info.selection.clone().or_else(|| {
+        let mut s = Samples::new(stack.features());
+        s.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).ok()?;
+        forest::select::choose(&config, &s, 5, &params, &cancel).ok()
+    });
+    g.bench_function("live update reusing the feature choice: train + preview (step 4)", |b| {
+        b.iter(|| {
+            let mut s = Samples::new(stack.features());
+            s.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+            let m = Classifier::train_selected(
+                config.clone(),
+                quantizer.clone(),
+                &s,
+                names(),
+                1,
+                &params,
+                previous.as_ref(),
+                &cancel,
+            )
+            .unwrap();
+            let preview = m.predict_stack(&stack, 4, &cancel).unwrap();
+            black_box(forest::suggest::next_stroke(&preview, &scribbles))
+        })
+    });
+    g.bench_function("feature choice alone (5 sets x 3 folds)", |b| {
+        let mut s = Samples::new(stack.features());
+        s.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+        b.iter(|| black_box(forest::select::choose(&config, &s, 5, &params, &cancel).unwrap()))
+    });
+    g.bench_function("pipeline with feature choice: features + select + train + predict", |b| {
+        b.iter(|| {
+            let (stack, q) = features::compute(&data, &config, None, &cancel).unwrap();
+            let mut s = Samples::new(stack.features());
+            s.add_map(&stack, &scribbles, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+            let m = Classifier::train_selected(config.clone(), q, &s, names(), 1, &params, None, &cancel).unwrap();
+            black_box(m.predict_stack(&stack, 1, &cancel).unwrap())
+        })
+    });
     g.bench_function("wand costs (RGB+T)", |b| {
         b.iter(|| {
             black_box(

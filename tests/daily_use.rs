@@ -768,3 +768,36 @@ fn labels_go_out_as_labelme_and_come_back_from_another_tool_through_the_file_men
     // The open frame shows the imported labels.
     assert_eq!(label_at(&h, 20, 20), 2);
 }
+
+#[test]
+fn the_learn_panel_shows_the_chosen_features_and_rings_the_next_stroke() {
+    let f = fixture();
+    // Tall enough that the whole Learn panel is on screen.
+    let mut h = harness_sized(&f, "tester", Role::Annotator, egui::Vec2::new(1500.0, 1600.0));
+    clear_labels(&mut h);
+    scribble_two_classes(&mut h);
+    h.state_mut().wait_for_learning();
+    h.run_steps(3);
+    let model = h.state().learn().model.clone().expect("a trained classifier");
+    let choice = model.info.selection.clone().expect("the features were chosen from the strokes");
+    // Two strokes (one per class) leave nothing to hold out: the panel says so, and every feature is used.
+    assert!(!choice.validated());
+    assert_eq!(choice.columns.len(), model.forest.features);
+    h.get_by_label_contains("too few strokes to compare feature sets");
+    // The generated frames' thermal is registered: nothing is moved.
+    assert_eq!(h.state().learn_thermal_shift(), None);
+    assert!(h.query_by_label_contains("onto RGB for learning").is_none());
+    // The ring and its line; Go there centres the panes on it.
+    let s = h.state().current_suggestion().expect("a suggestion after two strokes");
+    let scribbles = h.state().workbench().unwrap().current().unwrap().scribbles().clone();
+    assert_eq!(scribbles.get(s.x as i64, s.y as i64), Some(rgbt_label::predict::forest::NOT_ANNOTATED));
+    h.get_by_label_contains(&format!("Next stroke: the ring at ({}, {})", s.x, s.y));
+    h.get_by_label("Go there").click();
+    h.run_steps(2);
+    assert_eq!(h.state().view().center_in_image, egui::vec2(s.x as f32 + 0.5, s.y as f32 + 0.5));
+    // Turning suggestions off removes ring and line.
+    h.get_by_label("Suggest where to scribble next").click();
+    h.run_steps(2);
+    assert_eq!(h.state().current_suggestion(), None);
+    assert!(h.query_by_label_contains("Next stroke").is_none());
+}

@@ -7,6 +7,7 @@ use rgbt_label::base::jobs::Cancel;
 use rgbt_label::base::raster::{self, Labels};
 use rgbt_label::dataset::FrameData;
 use rgbt_label::eval::metrics::{Confusion, Convention};
+use rgbt_label::predict::forest::strokes::{self, StrokeStyle};
 use rgbt_label::predict::forest::{self, Classifier, FeatureConfig, ForestParams, Modalities, Samples, features};
 
 mod common;
@@ -33,6 +34,49 @@ fn train_and_predict(frame: &FrameData, scribbles: &Labels, modalities: Modaliti
     let names = (0..5).map(|i| i.to_string()).collect();
     let model = Classifier::train(config, q, &samples, names, 1, &ForestParams::default(), &cancel).unwrap();
     model.predict_stack(&stack, 1, &cancel).unwrap().labels
+}
+
+fn real_frame_140() -> Option<FrameData> {
+    let dir = realdata()?;
+    let rgb = raster::read_rgb8(&dir.join("test140_rgb.png")).unwrap();
+    let thermal = raster::read_gray8(&dir.join("test140_thermal8_filled.png")).unwrap();
+    let labels = raster::read_labels(&dir.join("test140_label_index.png"), 4).unwrap();
+    let (width, height) = labels.size();
+    Some(FrameData {
+        celsius: None,
+        rgb: Some(rgb),
+        thermal: Some(thermal),
+        thermal_raw: None,
+        depth: None,
+        labels,
+        width,
+        height,
+    })
+}
+
+/// The scribble-style bench's goals on the real frame, one seed per style (the full bench, with
+/// scikit-learn beside it, is benches/scribble_styles.rs): thermal never costs more than 0.01
+/// against RGB alone, thermal is moved onto RGB by the frame's registration error, and the mean
+/// over the styles reaches 0.70.
+#[test]
+fn real_pst900_frame_holds_up_to_every_scribble_style() {
+    let Some(frame) = real_frame_140() else { return };
+    let config = FeatureConfig::default();
+    let (_, shift) = features::input_channels_aligned(&frame, &config).unwrap();
+    let (dx, dy) = shift.expect("frame 140's thermal is off by about (+6, +13) px");
+    assert!((-8..=-4).contains(&dx) && (-15..=-10).contains(&dy), "moved by ({dx}, {dy})");
+    let mut both_sum = 0.0;
+    for style in StrokeStyle::ALL {
+        let s = strokes::draw(&frame.labels, 5, style, 0.015, 1);
+        let both = miou(&frame.labels, &train_and_predict(&frame, &s.map, Modalities::Both), 5).0;
+        let rgb = miou(&frame.labels, &train_and_predict(&frame, &s.map, Modalities::Rgb), 5).0;
+        println!("{}: RGB+T {both:.4}, RGB {rgb:.4}", style.name());
+        assert!(both >= rgb - 0.01, "{}: thermal costs {:.4}", style.name(), rgb - both);
+        both_sum += both;
+    }
+    let mean = both_sum / StrokeStyle::ALL.len() as f64;
+    println!("mean over styles: {mean:.4}");
+    assert!(mean >= 0.70, "mean over styles {mean:.4} below 0.70");
 }
 
 #[test]

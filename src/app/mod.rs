@@ -361,6 +361,7 @@ impl WorkbenchApp {
                     self.workbench.as_ref().and_then(Workbench::current).is_some_and(|s| s.has_scribbles());
                 if has_scribbles || self.settings.learn.include_reviewed {
                     self.request_training();
+                    self.learn.choose_features_afresh();
                 } else {
                     self.status = "Paint scribbles first (S): background and each object class".into();
                 }

@@ -254,6 +254,12 @@ pub struct LearnSettings {
     pub include_reviewed: bool,
     /// Trees in the forest.
     pub trees: usize,
+    /// Move thermal onto RGB by the frame's registration error before computing features.
+    pub align_thermal: bool,
+    /// Choose the feature set by holding out whole strokes (else train on every feature).
+    pub choose_features: bool,
+    /// Mark where to scribble next (the most uncertain region).
+    pub suggest_strokes: bool,
     /// Draw the prediction over the label panes.
     pub prediction_over_labels: bool,
     /// Opacity of that prediction layer.
@@ -280,6 +286,9 @@ impl Default for LearnSettings {
             thermal: crate::predict::forest::ThermalInput::Agc8,
             include_reviewed: false,
             trees: crate::predict::forest::ForestParams::default().trees,
+            align_thermal: true,
+            choose_features: true,
+            suggest_strokes: true,
             prediction_over_labels: false,
             prediction_opacity: 0.6,
             low_confidence: 0.6,

@@ -149,6 +149,14 @@ pub struct LearnArgs {
     /// Add structure-tensor eigenvalue features.
     #[arg(long)]
     pub structure_tensor: bool,
+    /// Use the thermal image as the dataset has it, without moving it onto RGB by the frame's
+    /// registration error (the edge-correlation peak).
+    #[arg(long)]
+    pub no_align_thermal: bool,
+    /// Train on every feature, without choosing among the feature sets by holding out whole
+    /// strokes.
+    #[arg(long)]
+    pub all_features: bool,
     /// Number of trees.
     #[arg(long, default_value_t = ForestParams::default().trees)]
     pub trees: usize,
@@ -339,6 +347,7 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
         thermal: args.thermal,
         hessian: args.hessian,
         structure_tensor: args.structure_tensor,
+        align_thermal: !args.no_align_thermal,
         ..FeatureConfig::default()
     };
     config.validate()?;
@@ -351,8 +360,9 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
     };
     let cancel = cancel_on_ctrl_c();
     let started = Instant::now();
-    let mut set = TrainingSet::new(config, classes, None);
+    let mut set = TrainingSet::new(config.clone(), classes, None).with_selection(!args.all_features);
     let mut skipped = Vec::new();
+    let mut moved = Vec::new();
     for &i in &frames {
         if cancel.is_cancelled() {
             bail!("cancelled; no model written");
@@ -371,8 +381,13 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
             let path = dir.join(format!("{}.png", entry.name));
             forest::save_scribbles(&path, &map).with_context(|| format!("cannot write {}", path.display()))?;
         }
-        set.add_frame(&data, &map, args.per_class, args.seed ^ i as u64, &cancel)
-            .with_context(|| format!("frame {}", entry.name))?;
+        let shift = set
+            .add_frame(&data, &map, args.per_class, args.seed ^ i as u64, &cancel)
+            .with_context(|| format!("frame {}", entry.name))?
+            .1;
+        if let Some((dx, dy)) = shift {
+            moved.push(format!("{} ({dx:+}, {dy:+})", entry.name));
+        }
     }
     if set.frames() == 0 {
         bail!("no frame has annotations from {:?} ({} frames looked at)", args.scribbles, frames.len());
@@ -391,6 +406,23 @@ pub(super) fn run_learn(args: &LearnArgs) -> Result<()> {
         started.elapsed().as_secs_f32(),
         args.out.display()
     );
+    if let Some(choice) = &model.info.selection {
+        eprintln!("features: {}", choice.describe());
+        let scores: Vec<String> = choice
+            .candidates
+            .iter()
+            .filter(|c| c.held_out.is_finite())
+            .map(|c| format!("{} {:.3}", c.name, c.held_out))
+            .collect();
+        if !scores.is_empty() {
+            eprintln!("held-out mIoU per feature set: {}", scores.join(", "));
+        }
+    }
+    if !moved.is_empty() {
+        let shown = moved.iter().take(10).cloned().collect::<Vec<_>>().join(", ");
+        let more = if moved.len() > 10 { format!(" and {} more", moved.len() - 10) } else { String::new() };
+        eprintln!("thermal moved onto RGB by its registration error (dx, dy px) in {shown}{more}");
+    }
     if !skipped.is_empty() && skipped.len() <= 10 {
         eprintln!("frames without annotations: {}", skipped.join(", "));
     } else if !skipped.is_empty() {

@@ -102,6 +102,18 @@ impl WorkbenchApp {
         if let Some((_, tex)) = self.learn.wand.as_ref().and_then(|w| w.texture.as_ref()) {
             painter.image(tex.id(), image_rect, uv, Color32::WHITE);
         }
+        if let Some(s) = self.current_suggestion()
+            && let Some((w, h)) = self.workbench.as_ref().and_then(|wb| wb.current()).map(|s| s.labels().size())
+        {
+            // A ring around the suggested region, dark under light so it shows on any image.
+            let scale = image_rect.width() / w.max(1) as f32;
+            let centre = image_rect.min
+                + egui::vec2((s.x as f32 + 0.5) * scale, (s.y as f32 + 0.5) * image_rect.height() / h.max(1) as f32);
+            let radius = (s.radius as f32 * scale).max(10.0);
+            painter.circle_stroke(centre, radius, egui::Stroke::new(3.5, Color32::from_black_alpha(170)));
+            painter.circle_stroke(centre, radius, egui::Stroke::new(2.0, Color32::from_rgb(0, 230, 255)));
+            painter.circle_filled(centre, 2.5, Color32::from_rgb(0, 230, 255));
+        }
         drew_content
     }
 }

@@ -32,7 +32,7 @@ pub const BACKGROUND_SCRIBBLE: [u8; 4] = [255, 220, 0, 255];
 pub const FOREST_SET: &str = "forest";
 
 type PredictResult = Result<Prediction, LearnError>;
-type FeaturesResult = Result<(FeatureStack, Quantizer), LearnError>;
+type FeaturesResult = Result<(FeatureStack, Quantizer, Option<(i32, i32)>), LearnError>;
 type TrainResult = Result<(Classifier, Prediction, f32), LearnError>;
 /// Frame, prediction generation, low-confidence threshold bits and resolution of the textures.
 type TextureKey = (usize, u64, u32, bool);
@@ -50,12 +50,31 @@ pub struct LivePrediction {
     generation: u64,
 }
 
+/// The current frame's features, with how they were quantised.
+struct CachedFeatures {
+    frame: usize,
+    config: FeatureConfig,
+    stack: Arc<FeatureStack>,
+    quantizer: Quantizer,
+    /// The quantizer was fitted on this frame (what training wants: ranges of the frame the user
+    /// scribbles, not of whichever frame was trained first); else it is the model's.
+    fitted: bool,
+    /// The shift that moved thermal onto RGB, if one did.
+    thermal_shift: Option<(i32, i32)>,
+}
+
 /// Learn-panel state.
 #[derive(Default)]
 pub struct LearnState {
-    quantizer: Option<(FeatureConfig, Quantizer)>,
-    features: Option<(usize, FeatureConfig, Arc<FeatureStack>)>,
-    features_job: Option<(usize, FeatureConfig, Job<FeaturesResult>)>,
+    features: Option<CachedFeatures>,
+    /// Frame, configuration, fit (true) or model quantisation, the job.
+    features_job: Option<(usize, FeatureConfig, bool, Job<FeaturesResult>)>,
+    /// Frame the current classifier was trained on (`None`: loaded from a file).
+    model_frame: Option<usize>,
+    /// The next training chooses the features afresh (Train now).
+    fresh_choice: bool,
+    /// Where to scribble next on a frame, after its latest full prediction.
+    pub suggestion: Option<(usize, forest::suggest::Suggestion)>,
     train_job: Option<(usize, u64, Job<TrainResult>)>,
     predict_job: Option<(usize, u64, Job<PredictResult>)>,
     apply_job: Option<Job<BatchReport>>,
@@ -89,6 +108,13 @@ pub struct LearnState {
     /// The running prediction job was started for live prediction of a frame the user moved to;
     /// its result sets the status line (after training, the training's line says it all).
     announce_prediction: bool,
+}
+
+impl LearnState {
+    /// The next training chooses the feature set afresh instead of reusing the last choice.
+    pub fn choose_features_afresh(&mut self) {
+        self.fresh_choice = true;
+    }
 }
 
 impl WorkbenchApp {
@@ -144,8 +170,15 @@ impl WorkbenchApp {
         FeatureConfig {
             modalities: self.settings.learn.modalities,
             thermal: self.settings.learn.thermal,
+            align_thermal: self.settings.learn.align_thermal,
             ..FeatureConfig::default()
         }
+    }
+
+    /// The shift that moved the current frame's thermal onto RGB for the features, if one did.
+    pub fn learn_thermal_shift(&self) -> Option<(i32, i32)> {
+        let frame = self.workbench.as_ref()?.current()?.index();
+        self.learn.features.as_ref().filter(|c| c.frame == frame).and_then(|c| c.thermal_shift)
     }
 
     /// Asks for a retrain on the current scribbles (after features are ready).
@@ -160,19 +193,27 @@ impl WorkbenchApp {
         let Some(session) = wb.current() else { return };
         let frame = session.index();
         let config = self.feature_config();
-        // Features of the current frame: needed when training or predicting is wanted.
-        let features_ready = self.learn.features.as_ref().is_some_and(|(f, c, _)| *f == frame && *c == config);
-        if let Some((f, c, job)) = &mut self.learn.features_job
+        // Features of the current frame: training wants them quantised by ranges fitted on this
+        // frame, prediction by the model's ranges (the same stack once the model was trained here).
+        let model_quantizer = self.learn.model.as_ref().map(|m| m.quantizer.clone());
+        let cached = self.learn.features.as_ref().filter(|c| c.frame == frame && c.config == config);
+        let ready_to_train = cached.is_some_and(|c| c.fitted);
+        let ready_to_predict = cached.is_some_and(|c| model_quantizer.as_ref() == Some(&c.quantizer));
+        if let Some((f, c, fit, job)) = &mut self.learn.features_job
             && let Some(result) = job.poll()
         {
-            let (f, c) = (*f, c.clone());
+            let (f, c, fit) = (*f, c.clone(), *fit);
             self.learn.features_job = None;
             match result {
-                Ok((stack, q)) => {
-                    if self.learn.quantizer.as_ref().is_none_or(|(qc, _)| *qc != c) {
-                        self.learn.quantizer = Some((c.clone(), q));
-                    }
-                    self.learn.features = Some((f, c, Arc::new(stack)));
+                Ok((stack, quantizer, thermal_shift)) => {
+                    self.learn.features = Some(CachedFeatures {
+                        frame: f,
+                        config: c,
+                        stack: Arc::new(stack),
+                        quantizer,
+                        fitted: fit,
+                        thermal_shift,
+                    });
                 }
                 Err(e) if e.is_cancelled() => {}
                 Err(e) => {
@@ -188,27 +229,32 @@ impl WorkbenchApp {
         if live_predict && !prediction_current && self.learn.predict_job.is_none() && self.learn.train_job.is_none() {
             self.learn.want_predict = true;
         }
-        let wanted = self.learn.want_train || self.learn.want_predict;
-        if wanted && !features_ready {
-            let running = self.learn.features_job.as_ref().is_some_and(|(f, c, _)| *f == frame && *c == config);
+        let need_fit = self.learn.want_train && !ready_to_train;
+        let need_model =
+            !self.learn.want_train && self.learn.want_predict && model_quantizer.is_some() && !ready_to_predict;
+        if need_fit || need_model {
+            let running = self
+                .learn
+                .features_job
+                .as_ref()
+                .is_some_and(|(f, c, fit, _)| *f == frame && *c == config && *fit == need_fit);
             if !running {
                 let data = session.data().clone();
-                let quantizer = self.learn.quantizer.as_ref().filter(|(c, _)| *c == config).map(|(_, q)| q.clone());
+                let quantizer = if need_fit { None } else { model_quantizer };
                 let c = config.clone();
                 self.learn.status = "Computing features...".into();
                 self.learn.status_is_frame = true;
                 match Job::spawn("learn-features", self.waker(), move |cancel, _| {
-                    forest::features::compute(&data, &c, quantizer.as_ref(), cancel).map_err(LearnError::from)
+                    forest::features::compute_aligned(&data, &c, quantizer.as_ref(), cancel).map_err(LearnError::from)
                 }) {
-                    Ok(job) => self.learn.features_job = Some((frame, config, job)),
+                    Ok(job) => self.learn.features_job = Some((frame, config, need_fit, job)),
                     Err(e) => self.learn.status = e.to_string(),
                 }
             }
-        } else if self.learn.want_train && features_ready {
+        } else if self.learn.want_train {
             self.learn.want_train = false;
             self.start_training();
-        } else if self.learn.want_predict && features_ready {
-            self.learn.want_predict = false;
+        } else if std::mem::take(&mut self.learn.want_predict) && self.learn.model.is_some() {
             self.learn.status = "Predicting this frame...".into();
             self.learn.status_is_frame = true;
             self.start_prediction(1);
@@ -218,10 +264,18 @@ impl WorkbenchApp {
     }
 
     fn start_training(&mut self) {
-        let (Some(wb), Some((frame, config, stack))) = (&self.workbench, &self.learn.features) else { return };
+        let (Some(wb), Some(cached)) = (&self.workbench, &self.learn.features) else { return };
         let Some(session) = wb.current() else { return };
-        let Some((_, quantizer)) = self.learn.quantizer.clone() else { return };
-        let (frame, config, stack) = (*frame, config.clone(), stack.clone());
+        let (frame, config, stack, quantizer) =
+            (cached.frame, cached.config.clone(), cached.stack.clone(), cached.quantizer.clone());
+        let choose_features = self.settings.learn.choose_features;
+        // The live retrain reuses the last choice on this frame while the strokes grow little; Train
+        // now (U) always chooses afresh.
+        let previous_choice = match (&self.learn.model, self.learn.model_frame, self.learn.fresh_choice) {
+            (Some(m), Some(f), false) if f == frame && m.features == config => m.info.selection.clone(),
+            _ => None,
+        };
+        self.learn.fresh_choice = false;
         let scribbles = session.scribbles().clone();
         let names: Vec<String> = wb.dataset().classes().classes.iter().map(|c| c.name.clone()).collect();
         let reviewed = if self.settings.learn.include_reviewed {
@@ -238,7 +292,9 @@ impl WorkbenchApp {
         self.learn.announce_prediction = false;
         let job = Job::spawn("learn-train", self.waker(), move |cancel, _| {
             let started = std::time::Instant::now();
-            let mut set = TrainingSet::new(config, names.len(), Some(quantizer));
+            let mut set = TrainingSet::new(config, names.len(), Some(quantizer))
+                .with_selection(choose_features)
+                .with_previous_choice(previous_choice);
             set.add_stack(&stack, &scribbles, forest::DEFAULT_MAX_PER_CLASS, generation)?;
             if let Some(dataset) = dataset {
                 for i in reviewed {
@@ -262,8 +318,8 @@ impl WorkbenchApp {
 
     fn start_prediction(&mut self, step: u32) {
         self.learn.predict_source = FOREST_SET.into();
-        let (Some(model), Some((frame, _, stack))) = (self.learn.model.clone(), &self.learn.features) else { return };
-        let (frame, stack) = (*frame, stack.clone());
+        let (Some(model), Some(cached)) = (self.learn.model.clone(), &self.learn.features) else { return };
+        let (frame, stack) = (cached.frame, cached.stack.clone());
         let generation = self.learn.generation;
         match Job::spawn("learn-predict", self.waker(), move |cancel, _| model.predict_stack(&stack, step, cancel)) {
             Ok(job) => self.learn.predict_job = Some((frame, generation, job)),
@@ -290,6 +346,7 @@ impl WorkbenchApp {
                         self.show_prediction()
                     );
                     self.learn.model = Some(Arc::new(model));
+                    self.learn.model_frame = Some(frame);
                     self.learn.prediction = Some(LivePrediction {
                         frame,
                         prediction: preview,
@@ -311,6 +368,14 @@ impl WorkbenchApp {
             match result {
                 Ok(prediction) => {
                     let source = self.learn.predict_source.clone();
+                    self.learn.suggestion = None;
+                    if source == FOREST_SET
+                        && let Some(session) = self.workbench.as_ref().and_then(Workbench::current)
+                        && session.index() == frame
+                    {
+                        self.learn.suggestion =
+                            forest::suggest::next_stroke(&prediction, session.scribbles()).map(|s| (frame, s));
+                    }
                     self.learn.prediction = Some(LivePrediction { frame, prediction, full: true, source, generation });
                     if source_is_network(&self.learn.prediction) {
                         let place = self.show_prediction();
@@ -526,11 +591,11 @@ impl WorkbenchApp {
             Ok(m) => {
                 self.settings.learn.modalities = m.features.modalities;
                 self.settings.learn.thermal = m.features.thermal;
+                self.settings.learn.align_thermal = m.features.align_thermal;
                 // The loaded model's feature set and quantisation replace the session's.
-                let config = m.features.clone();
-                self.learn.quantizer = Some((config, m.quantizer.clone()));
                 self.learn.features = None;
                 self.learn.model = Some(Arc::new(m));
+                self.learn.model_frame = None;
                 self.learn.prediction = None;
                 self.learn.want_predict = true;
                 self.status = format!("Loaded model {}", path.display());
@@ -546,6 +611,7 @@ impl WorkbenchApp {
         self.learn.train_job = None;
         self.learn.predict_job = None;
         self.learn.features_job = None;
+        self.learn.suggestion = None;
         self.learn.want_train = false;
         self.learn.announce_prediction = false;
         if std::mem::take(&mut self.learn.status_is_frame) {
@@ -569,6 +635,12 @@ impl WorkbenchApp {
             applying: self.learn.apply_job.as_ref().map(Job::progress),
             network_loading: self.learn.network_job.is_some(),
             network: self.learn.network.as_deref(),
+            selection: self.learn.model.as_ref().and_then(|m| m.info.selection.as_ref()),
+            thermal_shift: self.learn_thermal_shift(),
+            suggestion: self.current_suggestion().map(|s| {
+                let name = class_names.get(s.predicted as usize).cloned().unwrap_or_else(|| s.predicted.to_string());
+                (s, name)
+            }),
         };
         let intents = self.learn.panel.ui(ui, &view, &mut self.settings.learn);
         for intent in intents {
@@ -594,6 +666,19 @@ impl WorkbenchApp {
             LearnIntent::ChoosePath(purpose) => self.ask_path(purpose),
             LearnIntent::PredictWithNetwork => self.predict_with_network(),
             LearnIntent::ApplyNetwork(scope) => self.apply_network_to_frames(scope),
+            LearnIntent::GoToSuggestion => {
+                if let Some(s) = self.current_suggestion() {
+                    self.view.center_in_image = egui::vec2(s.x as f32 + 0.5, s.y as f32 + 0.5);
+                    self.view.zoom = self.view.zoom.max(2.0);
+                }
+            }
         }
+    }
+
+    /// The next-stroke suggestion for the frame on screen, when suggestions are on.
+    pub fn current_suggestion(&self) -> Option<forest::suggest::Suggestion> {
+        let frame = self.workbench.as_ref()?.current()?.index();
+        let (f, s) = self.learn.suggestion.as_ref()?;
+        (*f == frame && self.settings.learn.suggest_strokes).then_some(*s)
     }
 }

@@ -33,6 +33,8 @@ pub enum LearnIntent {
     PredictWithNetwork,
     /// Predict frames in this scope with the loaded network.
     ApplyNetwork(ApplyScope),
+    /// Centre the views on the suggested next stroke.
+    GoToSuggestion,
 }
 
 /// What the panel shows.
@@ -53,6 +55,12 @@ pub struct LearnView<'a> {
     pub network_loading: bool,
     /// The loaded network.
     pub network: Option<&'a Network>,
+    /// The features the classifier chose from the scribbles, with the held-out scores.
+    pub selection: Option<&'a forest::select::Choice>,
+    /// The shift that moved this frame's thermal onto RGB, if one did.
+    pub thermal_shift: Option<(i32, i32)>,
+    /// Where to scribble next, and the class predicted there.
+    pub suggestion: Option<(forest::suggest::Suggestion, String)>,
 }
 
 /// The panel's own state: which predicted classes "accept" copies.
@@ -103,6 +111,16 @@ impl LearnPanel {
             ui.checkbox(&mut settings.include_reviewed, "Also learn from submitted / verified labels").on_hover_text(
                 format!("Adds up to {} reviewed frames, sampled per class", recipe::MAX_REVIEWED_FRAMES),
             );
+            ui.horizontal_wrapped(|ui| {
+                ui.checkbox(&mut settings.align_thermal, "Move thermal onto RGB").on_hover_text(
+                    "Labels and scribbles are drawn on RGB. Where the frame's thermal is a few pixels off (its edges \
+                     line up best with RGB's elsewhere), move it there before learning from it.",
+                );
+                ui.checkbox(&mut settings.choose_features, "Choose features from strokes").on_hover_text(
+                    "Hold out whole strokes, train on the others and keep the feature set (RGB + thermal, RGB, \
+                     thermal, fewer scales) that predicts the held-out strokes best.",
+                );
+            });
             ui.add(egui::Slider::new(&mut settings.trees, 4..=200).logarithmic(true).text("trees"));
             ui.horizontal_wrapped(|ui| {
                 let text = format!("{} ({})", Command::Train.text(), Command::Train.shortcut_text());
@@ -123,6 +141,31 @@ impl LearnPanel {
             }
             if let Some(full) = view.prediction_full {
                 ui.weak(if full { "prediction: full resolution" } else { "prediction: preview (1/4 resolution)" });
+            }
+            if let Some((dx, dy)) = view.thermal_shift {
+                ui.weak(format!("thermal moved ({dx:+}, {dy:+}) px onto RGB for learning")).on_hover_text(
+                    "This frame's thermal edges line up best with RGB's at that shift (registration error)",
+                );
+            }
+            if let Some(choice) = view.selection {
+                features_used(ui, choice);
+            }
+            ui.checkbox(&mut settings.suggest_strokes, "Suggest where to scribble next");
+            if settings.suggest_strokes
+                && let Some((s, class)) = &view.suggestion
+            {
+                ui.horizontal_wrapped(|ui| {
+                    ui.label(format!("Next stroke: the ring at ({}, {}), predicted {class}", s.x, s.y)).on_hover_text(
+                        format!(
+                            "The least certain region not yet scribbled (mean uncertainty {:.0} %): a stroke there in \
+                             its true class teaches the forest most",
+                            s.uncertainty * 100.0
+                        ),
+                    );
+                    if ui.button("Go there").clicked() {
+                        out.push(LearnIntent::GoToSuggestion);
+                    }
+                });
             }
             ui.separator();
             ui.checkbox(&mut settings.prediction_over_labels, "Prediction over label panes");
@@ -248,4 +291,32 @@ impl LearnPanel {
         });
         out
     }
+}
+
+/// What the feature selection chose, its held-out score, and the other candidates' scores.
+fn features_used(ui: &mut egui::Ui, choice: &forest::select::Choice) {
+    let explain = "Held-out mIoU: whole strokes are held out in turn (3 folds), a small forest trained on the \
+                   others predicts them, and the mean IoU over classes is taken (each class weighted equally). \
+                   It says how well the strokes predict each other with a feature set; it is not the mIoU of \
+                   the frame, which also depends on the regions nobody scribbled.";
+    if !choice.validated() {
+        ui.weak(format!("features: {} (too few strokes to compare feature sets)", choice.name)).on_hover_text(explain);
+        return;
+    }
+    ui.label(format!("features: {} — held-out mIoU {:.2} on {} strokes", choice.name, choice.held_out, choice.strokes))
+        .on_hover_text(explain);
+    egui::CollapsingHeader::new("held-out mIoU per feature set").id_salt("learn-held-out").show(ui, |ui| {
+        egui::Grid::new("learn-held-out-grid").striped(true).show(ui, |ui| {
+            for c in &choice.candidates {
+                if c.name == choice.name {
+                    ui.strong(&c.name);
+                    ui.strong(format!("{:.3}", c.held_out));
+                } else {
+                    ui.label(&c.name);
+                    ui.label(format!("{:.3}", c.held_out));
+                }
+                ui.end_row();
+            }
+        });
+    });
 }

@@ -22,6 +22,9 @@ pub struct TrainingInfo {
     pub frames: usize,
     /// Forest settings.
     pub params: ForestParams,
+    /// The features chosen from the scribbles (`None`: every feature of the configuration).
+    #[serde(default)]
+    pub selection: Option<super::select::Choice>,
 }
 
 /// A trained pixel classifier: what features it reads, how they are quantised, and the forest.
@@ -42,6 +45,26 @@ pub struct Classifier {
 /// Default cap of scribble samples per class and frame (a 2 % scribble of 1280x720 is ~18,000 px).
 pub const DEFAULT_MAX_PER_CLASS: usize = 12_000;
 
+/// A forest trained on `columns` of the samples only, whose splits name columns of the full rows
+/// (so it reads the full feature stack).
+fn forest_on_columns(
+    samples: &Samples,
+    columns: &[u16],
+    classes: usize,
+    params: &ForestParams,
+    cancel: &Cancel,
+) -> Result<Forest, LearnError> {
+    let x = super::select::project(samples, 0..samples.len(), columns);
+    let mut forest = Forest::train(&x, &samples.y, columns.len(), classes, params, cancel)?;
+    for tree in &mut forest.trees {
+        for node in tree.nodes.iter_mut().filter(|n| !n.leaf) {
+            node.feature = columns[node.feature as usize];
+        }
+    }
+    forest.features = samples.features;
+    Ok(forest)
+}
+
 impl Classifier {
     /// Trains on `samples`.
     pub fn train(
@@ -60,7 +83,49 @@ impl Classifier {
             ));
         }
         let forest = Forest::train(&samples.x, &samples.y, samples.features, classes, params, cancel)?;
-        let info = TrainingInfo { samples_per_class: samples.per_class(classes), frames, params: params.clone() };
+        let info = TrainingInfo {
+            samples_per_class: samples.per_class(classes),
+            frames,
+            params: params.clone(),
+            selection: None,
+        };
+        Ok(Self { features, quantizer, forest, class_names, info })
+    }
+
+    /// Chooses the features from the scribbles ([`super::select::choose_or_reuse`]: whole strokes
+    /// held out; `previous` is reused while the strokes have not grown by half) and trains on the
+    /// chosen ones only. The model still reads the full feature stack (its splits name columns of
+    /// it), so features, files and prediction are the same as [`Classifier::train`]'s.
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_selected(
+        features: FeatureConfig,
+        quantizer: Quantizer,
+        samples: &Samples,
+        class_names: Vec<String>,
+        frames: usize,
+        params: &ForestParams,
+        previous: Option<&super::select::Choice>,
+        cancel: &Cancel,
+    ) -> Result<Self, LearnError> {
+        let classes = class_names.len();
+        let choice = super::select::choose_or_reuse(&features, samples, classes, params, previous, cancel)?;
+        if choice.columns.len() == samples.features {
+            let mut model = Self::train(features, quantizer, samples, class_names, frames, params, cancel)?;
+            model.info.selection = Some(choice);
+            return Ok(model);
+        }
+        if samples.per_class(classes).iter().filter(|&&n| n > 0).count() < 2 {
+            return Err(LearnError::Mismatch(
+                "scribbles of at least two classes are needed (for example background and one object)".into(),
+            ));
+        }
+        let forest = forest_on_columns(samples, &choice.columns, classes, params, cancel)?;
+        let info = TrainingInfo {
+            samples_per_class: samples.per_class(classes),
+            frames,
+            params: params.clone(),
+            selection: Some(choice),
+        };
         Ok(Self { features, quantizer, forest, class_names, info })
     }
 
@@ -286,6 +351,31 @@ mod tests {
         s.add_map(&stack, scribbles, 2, 1000, 1).unwrap();
         let params = ForestParams { trees: 8, ..ForestParams::default() };
         Classifier::train(config, q, &s, vec!["bg".into(), "thing".into()], 1, &params, &cancel).unwrap()
+    }
+
+    #[test]
+    fn a_forest_on_some_columns_reads_the_full_rows_as_one_trained_on_those_columns() {
+        let mut samples = Samples::new(4);
+        for i in 0..200u32 {
+            let class = (i % 2) as u8;
+            let v = (i * 37 % 97) as u8;
+            samples.x.extend_from_slice(&[v, 100 * class + v % 50, 255 - v, (i % 13) as u8]);
+            samples.y.push(class);
+            samples.groups.push(i / 10);
+        }
+        let params = ForestParams { trees: 6, ..ForestParams::default() };
+        let cancel = Cancel::new();
+        let columns = [1u16, 3];
+        let wide = forest_on_columns(&samples, &columns, 2, &params, &cancel).unwrap();
+        assert_eq!(wide.features, 4);
+        wide.validate().unwrap();
+        let x = super::super::select::project(&samples, 0..samples.len(), &columns);
+        let narrow = Forest::train(&x, &samples.y, 2, 2, &params, &cancel).unwrap();
+        for row in 0..samples.len() {
+            let full = &samples.x[row * 4..row * 4 + 4];
+            assert_eq!(wide.predict_proba(full), narrow.predict_proba(&[full[1], full[3]]));
+        }
+        assert!(wide.trees.iter().flat_map(|t| &t.nodes).filter(|n| !n.leaf).all(|n| n.feature == 1 || n.feature == 3));
     }
 
     #[test]

@@ -77,6 +77,12 @@ pub struct FeatureConfig {
     /// Add the two structure-tensor eigenvalues per scale (integration scale = 2 sigma).
     #[serde(default)]
     pub structure_tensor: bool,
+    /// With RGB and thermal, move the thermal image onto the RGB one by the frame's registration
+    /// error before the features are computed ([`thermal_shift`]). Labels and scribbles are drawn on
+    /// RGB; a thermal image a few pixels off teaches the forest the thermal of the wrong place
+    /// along every object's edge. Model files written before it existed read `false`.
+    #[serde(default)]
+    pub align_thermal: bool,
 }
 
 /// ilastik's default scale set.
@@ -90,6 +96,7 @@ impl Default for FeatureConfig {
             scales: DEFAULT_SCALES.to_vec(),
             hessian: false,
             structure_tensor: false,
+            align_thermal: true,
         }
     }
 }
@@ -238,9 +245,51 @@ impl FeatureStack {
     }
 }
 
+/// A whole-pixel move `(dx, dy)` of an image.
+pub type PixelShift = (i32, i32);
+
+/// A registration error is corrected only when moving the thermal raises the edge correlation
+/// with RGB by this much (below it the peak is within the noise of the estimate).
+const ALIGN_GAIN: f32 = 0.02;
+
+/// The whole-pixel shift that moves `thermal` (a thermal channel in `[0, 1]`, the frame's size)
+/// onto `rgb`: the peak of the edge correlation ([`crate::align::score::alignment_score`], up to
+/// 20 px each way), `None` when there is no clear peak or it is not worth moving.
+pub fn thermal_shift(rgb: &crate::base::raster::Rgb8, thermal: &Plane<f32>) -> Option<(i32, i32)> {
+    // 1..=255: the score reads 0 as a hole, and holes were filled before.
+    let px = thermal.pixels().iter().map(|&v| (v * 255.0).round().clamp(1.0, 255.0) as u8).collect();
+    let gray = Plane::from_pixels(thermal.width(), thermal.height(), px)?;
+    let score = crate::align::score::alignment_score(rgb, &gray).ok()?;
+    let shift = score.shift_rounded();
+    (score.clear_peak && score.best >= score.at_zero + ALIGN_GAIN && shift != (0, 0)).then_some(shift)
+}
+
+/// `plane` moved by `(dx, dy)` pixels, repeating its border where it moved away from it.
+pub fn shifted(plane: &Plane<f32>, (dx, dy): (i32, i32)) -> Plane<f32> {
+    let (w, h) = (plane.width() as i32, plane.height() as i32);
+    let src = plane.pixels();
+    let mut out = vec![0f32; src.len()];
+    out.par_chunks_mut(w.max(1) as usize).enumerate().for_each(|(y, row)| {
+        let sy = (y as i32 - dy).clamp(0, h - 1) as usize;
+        for (x, v) in row.iter_mut().enumerate() {
+            let sx = (x as i32 - dx).clamp(0, w - 1) as usize;
+            *v = src[sy * w as usize + sx];
+        }
+    });
+    Plane::from_pixels(plane.width(), plane.height(), out).unwrap_or_else(|| plane.clone())
+}
+
 /// The input channels in `[0, 1]`, in [`FeatureConfig::channel_names`] order. Thermal holes (0) are
 /// filled from their neighbours first so that a hole does not read as the coldest object.
 pub fn input_channels(frame: &FrameData, config: &FeatureConfig) -> Result<Vec<Plane<f32>>, FeatureError> {
+    Ok(input_channels_aligned(frame, config)?.0)
+}
+
+/// [`input_channels`] and the shift applied to thermal ([`FeatureConfig::align_thermal`]), if any.
+pub fn input_channels_aligned(
+    frame: &FrameData,
+    config: &FeatureConfig,
+) -> Result<(Vec<Plane<f32>>, Option<PixelShift>), FeatureError> {
     let (w, h) = (frame.width, frame.height);
     let mut out = Vec::new();
     if config.modalities != Modalities::Thermal {
@@ -282,9 +331,18 @@ pub fn input_channels(frame: &FrameData, config: &FeatureConfig) -> Result<Vec<P
                     .collect()
             }
         };
-        out.push(Plane::from_pixels(w, h, thermal).ok_or(FeatureError::Invalid("thermal size".into()))?);
+        let thermal = Plane::from_pixels(w, h, thermal).ok_or(FeatureError::Invalid("thermal size".into()))?;
+        let shift = match (&frame.rgb, config.modalities, config.align_thermal) {
+            (Some(rgb), Modalities::Both, true) => thermal_shift(rgb, &thermal),
+            _ => None,
+        };
+        out.push(match shift {
+            Some(s) => shifted(&thermal, s),
+            None => thermal,
+        });
+        return Ok((out, shift));
     }
-    Ok(out)
+    Ok((out, None))
 }
 
 /// Derivatives of a smoothed image at one pixel by central differences (clamped at the borders).
@@ -406,9 +464,22 @@ pub fn compute(
     quantizer: Option<&Quantizer>,
     cancel: &crate::base::jobs::Cancel,
 ) -> Result<(FeatureStack, Quantizer), FeatureError> {
+    let (stack, quantizer, _) = compute_aligned(frame, config, quantizer, cancel)?;
+    Ok((stack, quantizer))
+}
+
+/// [`compute`], also returning the shift that moved thermal onto RGB
+/// ([`FeatureConfig::align_thermal`]), if one did.
+pub fn compute_aligned(
+    frame: &FrameData,
+    config: &FeatureConfig,
+    quantizer: Option<&Quantizer>,
+    cancel: &crate::base::jobs::Cancel,
+) -> Result<(FeatureStack, Quantizer, Option<PixelShift>), FeatureError> {
     config.validate()?;
-    let channels = input_channels(frame, config)?;
-    compute_from_channels(&channels, config, quantizer, cancel)
+    let (channels, shift) = input_channels_aligned(frame, config)?;
+    let (stack, quantizer) = compute_from_channels(&channels, config, quantizer, cancel)?;
+    Ok((stack, quantizer, shift))
 }
 
 /// [`compute`] on channels already in `[0, 1]`.
@@ -470,6 +541,47 @@ mod tests {
 
     fn plane(w: u32, h: u32, v: &[f32]) -> Plane<f32> {
         Plane::from_pixels(w, h, v.to_vec()).unwrap()
+    }
+
+    #[test]
+    fn misregistered_thermal_is_moved_onto_rgb() {
+        // Rectangles in RGB; the thermal shows them 6 px right and 4 px down.
+        let (w, h) = (320u32, 240u32);
+        let inside = |x: i64, y: i64| {
+            ((40..100).contains(&x) && (50..130).contains(&y))
+                || ((180..260).contains(&x) && (100..200).contains(&y))
+                || ((130..150).contains(&x) && (20..60).contains(&y))
+        };
+        let rgb: Vec<[u8; 3]> = (0..w * h)
+            .map(|i| if inside((i % w) as i64, (i / w) as i64) { [220, 200, 180] } else { [30, 40, 50] })
+            .collect();
+        let rgb = Plane::from_pixels(w, h, rgb).unwrap();
+        let thermal: Vec<f32> =
+            (0..w * h).map(|i| if inside((i % w) as i64 - 6, (i / w) as i64 - 4) { 0.8 } else { 0.2 }).collect();
+        let thermal = Plane::from_pixels(w, h, thermal).unwrap();
+        let shift = thermal_shift(&rgb, &thermal).expect("a clear registration error");
+        assert_eq!(shift, (-6, -4));
+        let moved = shifted(&thermal, shift);
+        assert_eq!(moved.pixels()[(60 * w + 45) as usize], 0.8, "inside the first rectangle after the move");
+        assert_eq!(moved.pixels()[(50 * w + 100) as usize], 0.2, "just right of it");
+        // Aligned thermal stays where it is.
+        assert_eq!(thermal_shift(&rgb, &moved), None);
+        // The frame-level switch: off, and with RGB only, nothing moves.
+        let frame = FrameData {
+            celsius: None,
+            rgb: Some(rgb),
+            thermal: Some(
+                Plane::from_pixels(w, h, thermal.pixels().iter().map(|&v| (v * 255.0) as u8).collect()).unwrap(),
+            ),
+            thermal_raw: None,
+            depth: None,
+            labels: Plane::filled(w, h, 0),
+            width: w,
+            height: h,
+        };
+        assert_eq!(input_channels_aligned(&frame, &FeatureConfig::default()).unwrap().1, Some((-6, -4)));
+        let off = FeatureConfig { align_thermal: false, ..FeatureConfig::default() };
+        assert_eq!(input_channels_aligned(&frame, &off).unwrap().1, None);
     }
 
     #[test]

@@ -10,8 +10,10 @@ mod classifier;
 pub mod features;
 pub mod recipe;
 mod samples;
+pub mod select;
 mod sources;
 pub mod strokes;
+pub mod suggest;
 pub mod trees;
 
 use std::path::PathBuf;

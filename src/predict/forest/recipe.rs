@@ -23,6 +23,8 @@ pub struct TrainingSet {
     quantizer: Option<Quantizer>,
     samples: Samples,
     frames: usize,
+    select: bool,
+    previous_choice: Option<super::select::Choice>,
 }
 
 impl TrainingSet {
@@ -30,7 +32,21 @@ impl TrainingSet {
     /// first frame added fits it.
     pub fn new(config: FeatureConfig, classes: usize, quantizer: Option<Quantizer>) -> Self {
         let samples = Samples::new(config.feature_count());
-        Self { config, classes, quantizer, samples, frames: 0 }
+        Self { config, classes, quantizer, samples, frames: 0, select: true, previous_choice: None }
+    }
+
+    /// Whether training chooses the features from the scribbles ([`super::select`], the default)
+    /// or uses every feature of the configuration.
+    pub fn with_selection(mut self, select: bool) -> Self {
+        self.select = select;
+        self
+    }
+
+    /// A feature choice made on these scribbles before (the live retrain's previous model), to be
+    /// reused while the strokes have not grown by half ([`super::select::choose_or_reuse`]).
+    pub fn with_previous_choice(mut self, previous: Option<super::select::Choice>) -> Self {
+        self.previous_choice = previous;
+        self
     }
 
     /// Adds a frame whose features are already computed (the GUI's cached stack).
@@ -50,7 +66,8 @@ impl TrainingSet {
     }
 
     /// Computes a frame's features (fitting the quantizer on the first frame) and adds the pixels
-    /// `map` annotates. Returns how many samples it added.
+    /// `map` annotates. Returns how many samples it added, and the shift that moved the frame's
+    /// thermal onto RGB, if one did.
     pub fn add_frame(
         &mut self,
         data: &FrameData,
@@ -58,10 +75,10 @@ impl TrainingSet {
         max_per_class: usize,
         seed: u64,
         cancel: &Cancel,
-    ) -> Result<usize, LearnError> {
-        let (stack, fitted) = features::compute(data, &self.config, self.quantizer.as_ref(), cancel)?;
+    ) -> Result<(usize, Option<(i32, i32)>), LearnError> {
+        let (stack, fitted, shift) = features::compute_aligned(data, &self.config, self.quantizer.as_ref(), cancel)?;
         self.quantizer.get_or_insert(fitted);
-        self.add_stack(&stack, map, max_per_class, seed)
+        Ok((self.add_stack(&stack, map, max_per_class, seed)?, shift))
     }
 
     /// Frames that contributed.
@@ -85,7 +102,20 @@ impl TrainingSet {
         let Some(quantizer) = self.quantizer else {
             return Err(LearnError::Mismatch("no frame with annotations was added".into()));
         };
-        Classifier::train(self.config, quantizer, &self.samples, class_names, self.frames, params, cancel)
+        if self.select {
+            Classifier::train_selected(
+                self.config,
+                quantizer,
+                &self.samples,
+                class_names,
+                self.frames,
+                params,
+                self.previous_choice.as_ref(),
+                cancel,
+            )
+        } else {
+            Classifier::train(self.config, quantizer, &self.samples, class_names, self.frames, params, cancel)
+        }
     }
 }
 
@@ -129,7 +159,7 @@ mod tests {
         assert!(set.clone().train(vec!["a".into(); 5], &ForestParams::default(), &cancel).is_err(), "no frame");
         for i in 0..2 {
             let data = dataset.load_frame(i).unwrap();
-            let added = set.add_frame(&data, &data.labels, 50, i as u64, &cancel).unwrap();
+            let (added, _) = set.add_frame(&data, &data.labels, 50, i as u64, &cancel).unwrap();
             assert!(added > 0);
         }
         assert_eq!(set.frames(), 2);

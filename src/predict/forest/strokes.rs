@@ -296,18 +296,37 @@ pub fn draw(labels: &Labels, classes: usize, style: StrokeStyle, fraction: f64, 
 }
 
 /// Stroke ids for scribbles drawn without them: each 8-connected piece of one class is a stroke.
+/// One pass over the frame plus a flood fill over the annotated pixels only (it runs before every
+/// live retrain).
 pub fn with_ids(map: Labels) -> Strokes {
     let (w, h) = map.size();
+    let (wi, hi) = (w as i64, h as i64);
     let mut ids = Plane::filled(w, h, 0u16);
     let mut count = 0u16;
-    for class in 0..NOT_ANNOTATED {
-        if !map.pixels().contains(&class) {
+    let mut queue: Vec<u32> = Vec::new();
+    let px = map.pixels();
+    for start in 0..px.len() {
+        let class = px[start];
+        if class == NOT_ANNOTATED || ids.pixels()[start] != 0 {
             continue;
         }
-        for piece in pieces(&map, class, 1) {
-            count = count.saturating_add(1);
-            for i in piece {
-                ids.pixels_mut()[i as usize] = count;
+        // Past 65,535 pieces the last id is shared (validation then sees fewer strokes).
+        count = count.saturating_add(1).max(1);
+        ids.pixels_mut()[start] = count;
+        queue.clear();
+        queue.push(start as u32);
+        while let Some(i) = queue.pop() {
+            let (x, y) = (i as i64 % wi, i as i64 / wi);
+            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= wi || ny >= hi {
+                    continue;
+                }
+                let j = (ny * wi + nx) as usize;
+                if px[j] == class && ids.pixels()[j] == 0 {
+                    ids.pixels_mut()[j] = count;
+                    queue.push(j as u32);
+                }
             }
         }
     }
@@ -330,6 +349,33 @@ fn renumber(mut s: Strokes) -> Strokes {
     }
     s.count = next;
     s
+}
+
+/// Adds one stroke as an annotator answers a "scribble here" suggestion: a 5 px pen along a 20 px
+/// line through `at` in a direction drawn from `seed`, painting only pixels of the class under
+/// `at` in `labels` (the annotator draws the true class, and does not paint across its edge).
+/// Returns the pixels painted (0 when `at` lies outside the frame or is already scribbled).
+pub fn add_stroke(strokes: &mut Strokes, labels: &Labels, at: (u32, u32), seed: u64) -> usize {
+    let (w, h) = labels.size();
+    if at.0 >= w || at.1 >= h || strokes.map.size() != (w, h) {
+        return 0;
+    }
+    let class = labels.pixels()[(at.1 * w + at.0) as usize];
+    let placeholder = Strokes { map: Plane::filled(1, 1, NOT_ANNOTATED), ids: Plane::filled(1, 1, 0), count: 0 };
+    let mut pen = Pen { labels, out: std::mem::replace(strokes, placeholder), painted: 0 };
+    let mut rng = SmallRng::seed_from_u64(mix(seed));
+    let angle = rng.random_range(0.0..std::f32::consts::PI);
+    let (dx, dy) = (angle.cos() * 10.0, angle.sin() * 10.0);
+    let (x, y) = (at.0 as f32, at.1 as f32);
+    let painted = match pen.next_id() {
+        Some(id) => pen.line((x - dx, y - dy), (x + dx, y + dy), 2, class, id),
+        None => 0,
+    };
+    if painted == 0 {
+        pen.out.count = pen.out.count.saturating_sub(1);
+    }
+    *strokes = pen.out;
+    painted
 }
 
 #[cfg(test)]

@@ -166,11 +166,24 @@ impl Builder<'_> {
             tried += 1;
             let mut left = vec![0f64; c];
             let mut left_n = 0usize;
-            for (b, &count) in counts.iter().enumerate().take(hi).skip(lo) {
-                left_n += count as usize;
+            // The bin where this feature's split became the best so far, until the next occupied
+            // bin is known: the threshold then goes halfway between them, as scikit-learn puts it
+            // halfway between two values. Scribbles are tight clusters with wide empty gaps, and a
+            // threshold at the edge of one cluster sends pixels just outside it to the other side.
+            let mut pending: Option<usize> = None;
+            for (b, &count) in counts.iter().enumerate().take(hi + 1).skip(lo) {
                 if count == 0 {
                     continue;
                 }
+                if let Some(p) = pending.take()
+                    && let Some(best) = best.as_mut().filter(|best| best.1 as usize == f && best.2 as usize == p)
+                {
+                    best.2 = ((p + b) / 2) as u8;
+                }
+                if b == hi {
+                    break;
+                }
+                left_n += count as usize;
                 for (l, h) in left.iter_mut().zip(&self.histogram[b * c..(b + 1) * c]) {
                     *l += h;
                 }
@@ -192,6 +205,7 @@ impl Builder<'_> {
                 let score = sl / wl + sr / wr;
                 if best.is_none_or(|(s, _, _)| score > s) {
                     best = Some((score, f as u16, b as u8));
+                    pending = Some(b);
                 }
             }
         }
@@ -415,6 +429,22 @@ mod tests {
         assert_eq!(a, b);
         let c = Forest::train(&x, &noisy, 2, 4, &ForestParams { seed: 2, ..p }, &Cancel::new()).unwrap();
         assert_ne!(a, c);
+    }
+
+    #[test]
+    fn thresholds_fall_halfway_between_the_clusters() {
+        // One feature, two tight clusters at 10-12 and 200-202: every tree splits once, halfway,
+        // so values just outside a cluster go with the nearer one (a threshold at 12 would send
+        // 13 to the far cluster).
+        let x: Vec<u8> = (0..60).map(|i| if i < 30 { 10 + (i % 3) as u8 } else { 200 + (i % 3) as u8 }).collect();
+        let y: Vec<u8> = (0..60).map(|i| (i >= 30) as u8).collect();
+        let forest =
+            Forest::train(&x, &y, 1, 2, &ForestParams { trees: 5, ..ForestParams::default() }, &Cancel::new()).unwrap();
+        for tree in &forest.trees {
+            assert_eq!(tree.nodes[0].threshold, 106, "{:?}", tree.nodes[0]);
+        }
+        assert_eq!(Forest::decide(&forest.predict_proba(&[100])).0, 0);
+        assert_eq!(Forest::decide(&forest.predict_proba(&[110])).0, 1);
     }
 
     #[test]
