@@ -774,7 +774,6 @@ fn the_learn_panel_shows_the_chosen_features_and_rings_the_next_stroke() {
     let f = fixture();
     // Tall enough that the whole Learn panel is on screen.
     let mut h = harness_sized(&f, "tester", Role::Annotator, egui::Vec2::new(1500.0, 1600.0));
-    clear_labels(&mut h);
     scribble_two_classes(&mut h);
     h.state_mut().wait_for_learning();
     h.run_steps(3);

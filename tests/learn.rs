@@ -54,22 +54,41 @@ fn real_frame_140() -> Option<FrameData> {
     })
 }
 
-/// The scribble-style bench's goals on the real frame, one seed per style (the full bench, with
-/// scikit-learn beside it, is benches/scribble_styles.rs): thermal never costs more than 0.01
-/// against RGB alone, thermal is moved onto RGB by the frame's registration error, and the mean
-/// over the styles reaches 0.70.
+/// The scribble-style bench's goals on the real frame, two seeds per style at 1.5 % (the full bench,
+/// with scikit-learn beside it, is benches/scribble_styles.rs): thermal never costs more than 0.01
+/// against RGB alone, thermal is moved onto RGB by the frame's registration error, and the mean over
+/// the styles reaches 0.70.
 #[test]
 fn real_pst900_frame_holds_up_to_every_scribble_style() {
     let Some(frame) = real_frame_140() else { return };
-    let config = FeatureConfig::default();
-    let (_, shift) = features::input_channels_aligned(&frame, &config).unwrap();
+    let cancel = Cancel::new();
+    let (_, shift) = features::input_channels_aligned(&frame, &FeatureConfig::default()).unwrap();
     let (dx, dy) = shift.expect("frame 140's thermal is off by about (+6, +13) px");
     assert!((-8..=-4).contains(&dx) && (-15..=-10).contains(&dy), "moved by ({dx}, {dy})");
+    let stacks: Vec<_> = [Modalities::Both, Modalities::Rgb]
+        .into_iter()
+        .map(|modalities| {
+            let config = FeatureConfig { modalities, ..FeatureConfig::default() };
+            let (stack, q) = features::compute(&frame, &config, None, &cancel).unwrap();
+            (config, stack, q)
+        })
+        .collect();
+    let score = |(config, stack, q): &(FeatureConfig, forest::FeatureStack, forest::Quantizer), s: &Labels| {
+        let mut samples = Samples::new(stack.features());
+        samples.add_map(stack, s, 5, forest::DEFAULT_MAX_PER_CLASS, 1).unwrap();
+        let names = (0..5).map(|i| i.to_string()).collect();
+        let model = Classifier::train(config.clone(), q.clone(), &samples, names, 1, &ForestParams::default(), &cancel)
+            .unwrap();
+        miou(&frame.labels, &model.predict_stack(stack, 1, &cancel).unwrap().labels, 5).0
+    };
     let mut both_sum = 0.0;
     for style in StrokeStyle::ALL {
-        let s = strokes::draw(&frame.labels, 5, style, 0.015, 1);
-        let both = miou(&frame.labels, &train_and_predict(&frame, &s.map, Modalities::Both), 5).0;
-        let rgb = miou(&frame.labels, &train_and_predict(&frame, &s.map, Modalities::Rgb), 5).0;
+        let (mut both, mut rgb) = (0.0, 0.0);
+        for seed in 1..=2 {
+            let s = strokes::draw(&frame.labels, 5, style, 0.015, seed);
+            both += score(&stacks[0], &s.map) / 2.0;
+            rgb += score(&stacks[1], &s.map) / 2.0;
+        }
         println!("{}: RGB+T {both:.4}, RGB {rgb:.4}", style.name());
         assert!(both >= rgb - 0.01, "{}: thermal costs {:.4}", style.name(), rgb - both);
         both_sum += both;

@@ -254,14 +254,17 @@ const ALIGN_GAIN: f32 = 0.02;
 
 /// The whole-pixel shift that moves `thermal` (a thermal channel in `[0, 1]`, the frame's size)
 /// onto `rgb`: the peak of the edge correlation ([`crate::align::score::alignment_score`], up to
-/// 20 px each way), `None` when there is no clear peak or it is not worth moving.
+/// 20 px each way), `None` when there is no clear peak or it is not worth moving (less than 2 px,
+/// or less than [`ALIGN_GAIN`] better than as registered).
 pub fn thermal_shift(rgb: &crate::base::raster::Rgb8, thermal: &Plane<f32>) -> Option<(i32, i32)> {
     // 1..=255: the score reads 0 as a hole, and holes were filled before.
     let px = thermal.pixels().iter().map(|&v| (v * 255.0).round().clamp(1.0, 255.0) as u8).collect();
     let gray = Plane::from_pixels(thermal.width(), thermal.height(), px)?;
     let score = crate::align::score::alignment_score(rgb, &gray).ok()?;
     let shift = score.shift_rounded();
-    (score.clear_peak && score.best >= score.at_zero + ALIGN_GAIN && shift != (0, 0)).then_some(shift)
+    // A pixel either way is within the estimate's noise and below what the feature scales notice.
+    let worth_moving = shift.0.abs().max(shift.1.abs()) >= 2;
+    (score.clear_peak && score.best >= score.at_zero + ALIGN_GAIN && worth_moving).then_some(shift)
 }
 
 /// `plane` moved by `(dx, dy)` pixels, repeating its border where it moved away from it.

@@ -31,30 +31,67 @@ const SCORED_PER_CLASS: usize = 800;
 /// that only encodes position.
 pub const MARGIN: f64 = 0.15;
 
+/// JSON has no NaN: "not validated" is written as `null` and read back as NaN (model files).
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() { s.serialize_some(v) } else { s.serialize_none() }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
+/// Scores are equal when both are the same number or both NaN ("not validated"), so that a model
+/// read back from its file equals the one written.
+fn same_score(a: f64, b: f64) -> bool {
+    a == b || (a.is_nan() && b.is_nan())
+}
+
 /// A feature subset that the selection tries.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Candidate {
     /// What it holds, for people ("RGB + thermal", "RGB", "RGB + thermal up to 3.5 px").
     pub name: String,
     /// Its columns in the full feature stack.
     pub columns: Vec<u16>,
     /// Held-out mIoU (on whole held-out strokes); NaN before validation.
+    #[serde(with = "nan_as_null")]
     pub held_out: f64,
 }
 
+impl PartialEq for Candidate {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name && self.columns == other.columns && same_score(self.held_out, other.held_out)
+    }
+}
+
 /// What the selection chose and why.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Choice {
     /// The chosen candidate's name.
     pub name: String,
     /// Its columns in the full feature stack.
     pub columns: Vec<u16>,
     /// Its held-out mIoU; NaN when there were too few strokes to validate.
+    #[serde(with = "nan_as_null")]
     pub held_out: f64,
     /// Every candidate with its score, in the order tried (the full set first).
     pub candidates: Vec<Candidate>,
     /// Strokes the validation held out.
     pub strokes: usize,
+}
+
+impl PartialEq for Choice {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name
+            && self.columns == other.columns
+            && same_score(self.held_out, other.held_out)
+            && self.candidates == other.candidates
+            && self.strokes == other.strokes
+    }
 }
 
 impl Choice {
@@ -403,5 +440,9 @@ mod tests {
         assert!(!choice.validated());
         assert_eq!(choice.columns.len(), config.feature_count());
         assert!(choice.describe().contains("too few strokes"));
+        // Model files keep it (JSON has no NaN).
+        let back: Choice = serde_json::from_str(&serde_json::to_string(&choice).unwrap()).unwrap();
+        assert!(!back.validated() && back.candidates.iter().all(|c| c.held_out.is_nan()));
+        assert_eq!(back, choice);
     }
 }
