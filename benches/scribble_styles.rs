@@ -37,20 +37,6 @@ struct BenchFrame {
     classes: usize,
 }
 
-fn frame_data(rgb: raster::Rgb8, thermal: raster::Gray8, labels: Labels) -> FrameData {
-    let (width, height) = labels.size();
-    FrameData {
-        celsius: None,
-        rgb: Some(rgb),
-        thermal: Some(thermal),
-        thermal_raw: None,
-        depth: None,
-        labels,
-        width,
-        height,
-    }
-}
-
 fn frames(wanted: &[String]) -> Vec<BenchFrame> {
     let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata");
     let mut out = Vec::new();
@@ -62,7 +48,7 @@ fn frames(wanted: &[String]) -> Vec<BenchFrame> {
             raster::read_labels(&dir.join("test140_label_index.png"), 4),
         ) {
             (Ok(rgb), Ok(t), Ok(l)) => {
-                out.push(BenchFrame { name: "pst900-140".into(), data: frame_data(rgb, t, l), classes: 5 })
+                out.push(BenchFrame { name: "pst900-140".into(), data: FrameData::from_rgbt(rgb, t, l), classes: 5 })
             }
             _ => eprintln!("skipping PST900: {} not readable", dir.display()),
         }
@@ -74,9 +60,11 @@ fn frames(wanted: &[String]) -> Vec<BenchFrame> {
                 raster::read_rgbt(&dir.join(format!("images/{name}.png"))),
                 raster::read_labels(&dir.join(format!("labels/{name}.png")), 8),
             ) {
-                (Ok((rgb, t)), Ok(l)) => {
-                    out.push(BenchFrame { name: format!("mfnet-{name}"), data: frame_data(rgb, t, l), classes: 9 })
-                }
+                (Ok((rgb, t)), Ok(l)) => out.push(BenchFrame {
+                    name: format!("mfnet-{name}"),
+                    data: FrameData::from_rgbt(rgb, t, l),
+                    classes: 9,
+                }),
                 _ => eprintln!("skipping MFNet {name}: not readable under {}", dir.display()),
             }
         }
@@ -86,7 +74,7 @@ fn frames(wanted: &[String]) -> Vec<BenchFrame> {
             let f = synth_frame(1280, 720, 7, index);
             out.push(BenchFrame {
                 name: format!("synth-{index}"),
-                data: frame_data(f.rgb, f.thermal, f.labels),
+                data: FrameData::from_rgbt(f.rgb, f.thermal, f.labels),
                 classes: 5,
             });
         }
@@ -98,7 +86,11 @@ fn frames(wanted: &[String]) -> Vec<BenchFrame> {
         let (w, h) = f.labels.size();
         let ramp = (0..w * h).map(|i| (((i % w) * 200 / w) + ((i / w) * 55 / h)) as u8).collect();
         let thermal = raster::Plane::from_pixels(w, h, ramp).expect("ramp size");
-        out.push(BenchFrame { name: "synth-0-ramp".into(), data: frame_data(f.rgb, thermal, f.labels), classes: 5 });
+        out.push(BenchFrame {
+            name: "synth-0-ramp".into(),
+            data: FrameData::from_rgbt(f.rgb, thermal, f.labels),
+            classes: 5,
+        });
     }
     out
 }

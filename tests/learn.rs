@@ -38,20 +38,11 @@ fn train_and_predict(frame: &FrameData, scribbles: &Labels, modalities: Modaliti
 
 fn real_frame_140() -> Option<FrameData> {
     let dir = realdata()?;
-    let rgb = raster::read_rgb8(&dir.join("test140_rgb.png")).unwrap();
-    let thermal = raster::read_gray8(&dir.join("test140_thermal8_filled.png")).unwrap();
-    let labels = raster::read_labels(&dir.join("test140_label_index.png"), 4).unwrap();
-    let (width, height) = labels.size();
-    Some(FrameData {
-        celsius: None,
-        rgb: Some(rgb),
-        thermal: Some(thermal),
-        thermal_raw: None,
-        depth: None,
-        labels,
-        width,
-        height,
-    })
+    Some(FrameData::from_rgbt(
+        raster::read_rgb8(&dir.join("test140_rgb.png")).unwrap(),
+        raster::read_gray8(&dir.join("test140_thermal8_filled.png")).unwrap(),
+        raster::read_labels(&dir.join("test140_label_index.png"), 4).unwrap(),
+    ))
 }
 
 /// The scribble-style bench's goals on the real frame, two seeds per style at 1.5 % (the full bench,

@@ -29,6 +29,24 @@ pub struct FrameData {
     pub celsius: Option<std::sync::Arc<crate::thermal::CelsiusTable>>,
 }
 
+impl FrameData {
+    /// A frame of RGB, 8-bit thermal and labels only (benches, tests, images handed over in memory);
+    /// the size is the labels'.
+    pub fn from_rgbt(rgb: Rgb8, thermal: Gray8, labels: Labels) -> Self {
+        let (width, height) = labels.size();
+        Self {
+            rgb: Some(rgb),
+            thermal: Some(thermal),
+            thermal_raw: None,
+            depth: None,
+            labels,
+            width,
+            height,
+            celsius: None,
+        }
+    }
+}
+
 /// Decodes the files of one frame entry and checks that their sizes agree.
 pub fn load_entry(
     entry: &FrameEntry,

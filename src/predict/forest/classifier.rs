@@ -76,20 +76,7 @@ impl Classifier {
         params: &ForestParams,
         cancel: &Cancel,
     ) -> Result<Self, LearnError> {
-        let classes = class_names.len();
-        if samples.per_class(classes).iter().filter(|&&n| n > 0).count() < 2 {
-            return Err(LearnError::Mismatch(
-                "scribbles of at least two classes are needed (for example background and one object)".into(),
-            ));
-        }
-        let forest = Forest::train(&samples.x, &samples.y, samples.features, classes, params, cancel)?;
-        let info = TrainingInfo {
-            samples_per_class: samples.per_class(classes),
-            frames,
-            params: params.clone(),
-            selection: None,
-        };
-        Ok(Self { features, quantizer, forest, class_names, info })
+        Self::fit(features, quantizer, samples, class_names, frames, params, None, cancel)
     }
 
     /// Chooses the features from the scribbles ([`super::select::choose_or_reuse`]: whole strokes
@@ -109,23 +96,33 @@ impl Classifier {
     ) -> Result<Self, LearnError> {
         let classes = class_names.len();
         let choice = super::select::choose_or_reuse(&features, samples, classes, params, previous, cancel)?;
-        if choice.columns.len() == samples.features {
-            let mut model = Self::train(features, quantizer, samples, class_names, frames, params, cancel)?;
-            model.info.selection = Some(choice);
-            return Ok(model);
-        }
+        Self::fit(features, quantizer, samples, class_names, frames, params, Some(choice), cancel)
+    }
+
+    /// Trains on every feature, or on the columns `selection` chose, and records how.
+    #[allow(clippy::too_many_arguments)]
+    fn fit(
+        features: FeatureConfig,
+        quantizer: Quantizer,
+        samples: &Samples,
+        class_names: Vec<String>,
+        frames: usize,
+        params: &ForestParams,
+        selection: Option<super::select::Choice>,
+        cancel: &Cancel,
+    ) -> Result<Self, LearnError> {
+        let classes = class_names.len();
         if samples.per_class(classes).iter().filter(|&&n| n > 0).count() < 2 {
             return Err(LearnError::Mismatch(
                 "scribbles of at least two classes are needed (for example background and one object)".into(),
             ));
         }
-        let forest = forest_on_columns(samples, &choice.columns, classes, params, cancel)?;
-        let info = TrainingInfo {
-            samples_per_class: samples.per_class(classes),
-            frames,
-            params: params.clone(),
-            selection: Some(choice),
+        let forest = match selection.as_ref().filter(|c| c.columns.len() != samples.features) {
+            Some(choice) => forest_on_columns(samples, &choice.columns, classes, params, cancel)?,
+            None => Forest::train(&samples.x, &samples.y, samples.features, classes, params, cancel)?,
         };
+        let info =
+            TrainingInfo { samples_per_class: samples.per_class(classes), frames, params: params.clone(), selection };
         Ok(Self { features, quantizer, forest, class_names, info })
     }
 
