@@ -71,7 +71,7 @@ pub struct NetworkArgs {
 }
 
 impl NetworkArgs {
-    fn options(&self) -> LoadOptions {
+    pub(super) fn options(&self) -> LoadOptions {
         let backend = match self.backend {
             BackendArg::Auto => BackendChoice::Auto,
             BackendArg::Tract => BackendChoice::Tract,

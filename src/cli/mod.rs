@@ -9,9 +9,11 @@ mod align;
 mod calibrate;
 mod interchange;
 mod learn;
+mod segment;
 mod thermal;
 
 pub use learn::{Arch, ExportOnnxArgs, InferArgs, LearnArgs, PrelabelArgs};
+pub use segment::SegmentArgs;
 
 use crate::dataset::synth::{self, SynthOptions};
 use crate::dataset::{Dataset, DatasetInfo};
@@ -238,6 +240,9 @@ pub enum Command {
     Learn(LearnArgs),
     /// Predict frames of a dataset with a model and store the predictions (resumable).
     Prelabel(PrelabelArgs),
+    /// Click to segment: one prompt (points, a box, a previous mask) through a Segment-Anything-style
+    /// encoder + decoder pair (ONNX files you supply) on RGB, thermal or both; writes the mask PNG.
+    Segment(SegmentArgs),
     /// Predict one frame given as image files.
     Infer(InferArgs),
     /// Write a network built from a checkpoint as an ONNX file (for ONNX Runtime, a Jetson, ...).
@@ -354,6 +359,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         }
         Some(Command::Learn(args)) => learn::run_learn(&args).map(|_| Outcome::Done),
         Some(Command::Prelabel(args)) => learn::run_prelabel(&args).map(|_| Outcome::Done),
+        Some(Command::Segment(args)) => segment::run_segment(&args).map(|_| Outcome::Done),
         Some(Command::Infer(args)) => learn::run_infer(&args).map(|_| Outcome::Done),
         Some(Command::ExportOnnx(args)) => learn::run_export_onnx(&args).map(|_| Outcome::Done),
         Some(Command::Eval {

@@ -1,11 +1,12 @@
 //! What every pre-labeller shares, whatever the model: a per-pixel [`Prediction`] with confidence
 //! and margin, the [`FramePredictor`] trait, storage inside the dataset ([`store`]) and the batch
 //! runner ([`batch`]). The models themselves: the pixel forest ([`forest`]) and the networks
-//! ([`network`]). Copying a prediction into the labels is an edit: see [`crate::edit::accept`].
+//! ([`network`]); promptable segmentation with SAM-family ONNX models ([`segment`]). Copying a prediction into the labels is an edit: see [`crate::edit::accept`].
 
 pub mod batch;
 pub mod forest;
 pub mod network;
+pub mod segment;
 pub mod store;
 
 pub use batch::{ApplyScope, BatchOptions, BatchReport, run_batch};
