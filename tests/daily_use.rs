@@ -2,7 +2,8 @@
 //! move under the pen, layouts and hidden side panels that are remembered, the live prediction
 //! shown where one looks, filters shown as removable chips, stale leases, a Verify button that is
 //! disabled exactly when it would be refused, the app's own path dialog, and model review agreeing
-//! with `rgbt-label eval`; and the alignment check of the registration issue (#13).
+//! with `rgbt-label eval`; the alignment check of the registration issue (#13); and the Segment tool
+//! (#18: click, Shift-click, box, preview, Enter through the paint rule, Esc).
 #![cfg(feature = "gui")]
 
 mod common;
@@ -799,4 +800,125 @@ fn the_learn_panel_shows_the_chosen_features_and_rings_the_next_stroke() {
     h.run_steps(2);
     assert_eq!(h.state().current_suggestion(), None);
     assert!(h.query_by_label_contains("Next stroke").is_none());
+}
+
+fn segment_harness(f: &Fixture) -> Harness<'static, WorkbenchApp> {
+    let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sam");
+    let mut h = harness(f);
+    let s = &mut h.state_mut().settings_mut().segment;
+    s.encoder = Some(fixtures.join("sam_encoder.onnx"));
+    s.decoder = Some(fixtures.join("sam_decoder.onnx"));
+    s.prefetch_next = false;
+    // tract: the same answers with or without ONNX Runtime on the machine.
+    h.state_mut().settings_mut().learn.network_backend = rgbt_label::predict::network::runtime::BackendChoice::Tract;
+    h
+}
+
+#[test]
+fn segment_click_previews_enter_commits_one_undo_step_and_esc_drops() {
+    let f = fixture();
+    let mut h = segment_harness(&f);
+    clear_labels(&mut h);
+    h.key_press_modifiers(Modifiers::SHIFT, egui::Key::W);
+    h.run_steps(2);
+    assert_eq!(h.state().tool(), rgbt_label::app::Tool::Segment);
+    h.state_mut().wait_for_segment();
+    h.run_steps(2);
+    assert!(h.state().segment_state().model.is_some(), "{:?}", h.state().error());
+    assert_eq!(h.state().segment_state().cached_embeddings(), 1, "the frame's embedding is computed on opening");
+    assert!(h.query_by_label_contains("Encoder").is_some() && h.query_by_label("sam_decoder.onnx").is_some());
+
+    // A click previews a mask (nothing painted yet), drawn on the panes.
+    click_image(&mut h, "RGB pane", 160.0, 90.0);
+    h.state_mut().wait_for_segment();
+    h.run_steps(2);
+    let preview = h.state().segment_state().preview.clone().unwrap_or_else(|| {
+        panic!(
+            "no preview: status {:?}, prompt {:?}, tool {:?}",
+            h.state().status(),
+            h.state().segment_state().prompt.points,
+            h.state().tool()
+        )
+    });
+    assert_eq!(preview.frame, (180, 320));
+    let area = preview.area();
+    assert!(area > 0 && area < 320 * 180, "area {area}");
+    let labels = |h: &Harness<'_, WorkbenchApp>| h.state().workbench().unwrap().current().unwrap().labels().clone();
+    assert!(labels(&h).pixels().iter().all(|&v| v == 0), "a preview paints nothing");
+    assert!(h.state().status().contains("Enter commits"), "{}", h.state().status());
+
+    // Shift-click adds a negative point, refining from the previous mask.
+    let shift_click = screen_of(&h, "RGB pane", 20.0, 20.0);
+    h.input_mut().events.push(egui::Event::ModifiersChanged(Modifiers::SHIFT));
+    h.input_mut().events.push(egui::Event::PointerMoved(shift_click));
+    h.run_steps(1);
+    for pressed in [true, false] {
+        h.input_mut().events.push(egui::Event::PointerButton {
+            pos: shift_click,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: Modifiers::SHIFT,
+        });
+        h.run_steps(1);
+    }
+    h.input_mut().events.push(egui::Event::ModifiersChanged(Modifiers::NONE));
+    h.state_mut().wait_for_segment();
+    h.run_steps(2);
+    let prompt = &h.state().segment_state().prompt;
+    assert_eq!(prompt.points.len(), 2);
+    assert!(prompt.points[0].2 && !prompt.points[1].2, "{:?}", prompt.points);
+    assert!(prompt.previous.is_some(), "the first answer is fed back");
+    let preview = h.state().segment_state().preview.clone().unwrap();
+
+    // Enter paints exactly the mask as the selected class; one undo step takes it back.
+    let class = h.state().class();
+    h.key_press(egui::Key::Enter);
+    h.run_steps(2);
+    let painted = labels(&h);
+    let mask = preview.mask();
+    assert!(painted.pixels().iter().zip(&mask).all(|(&l, &m)| if m { l == class } else { l == 0 }));
+    assert!(h.state().segment_state().preview.is_none() && !h.state().segment_state().has_prompt());
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert!(labels(&h).pixels().iter().all(|&v| v == 0), "one undo step");
+
+    // A dragged box is a prompt too; Esc drops it and paints nothing.
+    drag_image(&mut h, "Thermal pane", &[(100.0, 40.0), (150.0, 80.0), (220.0, 140.0)]);
+    h.state_mut().wait_for_segment();
+    h.run_steps(2);
+    let rect = h.state().segment_state().prompt.rect.expect("a box");
+    assert!((rect[0] - 100.0).abs() < 2.0 && (rect[3] - 140.0).abs() < 2.0, "{rect:?}");
+    assert!(h.state().segment_state().preview.is_some());
+    h.key_press(egui::Key::Escape);
+    h.run_steps(2);
+    assert!(!h.state().segment_state().has_prompt() && h.state().segment_state().preview.is_none());
+    assert!(labels(&h).pixels().iter().all(|&v| v == 0));
+}
+
+#[test]
+fn segment_commits_through_the_paint_rule_and_reads_thermal_or_both() {
+    let f = fixture();
+    let mut h = segment_harness(&f);
+    h.state_mut().settings_mut().segment.on = rgbt_label::predict::segment::SegmentOn::Both;
+    h.state_mut().select_segment_tool();
+    h.state_mut().wait_for_segment();
+    h.run_steps(2);
+    assert_eq!(h.state().segment_state().cached_embeddings(), 2, "both: an RGB and a thermal embedding");
+    // Protect every class but background: Segment may paint only background pixels.
+    let before = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    h.state_mut().select_class(4);
+    for c in 1..=4u8 {
+        h.state_mut().set_protected(c, true);
+    }
+    h.state_mut().segment_click((160.0, 90.0), true);
+    h.state_mut().wait_for_segment();
+    h.run_steps(2);
+    let preview = h.state().segment_state().preview.clone().unwrap();
+    h.key_press(egui::Key::Enter);
+    h.run_steps(2);
+    let after = h.state().workbench().unwrap().current().unwrap().labels().clone();
+    for ((&b, &a), &m) in before.pixels().iter().zip(after.pixels()).zip(&preview.mask()) {
+        let expected = if m && b == 0 { 4 } else { b };
+        assert_eq!(a, expected);
+    }
 }

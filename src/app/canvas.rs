@@ -216,6 +216,7 @@ impl WorkbenchApp {
         self.refresh_eval_overlay(&ctx);
         self.refresh_learn_textures(&ctx);
         self.refresh_wand_texture(&ctx);
+        self.refresh_segment_texture(&ctx);
         self.refresh_align_textures(&ctx);
         for &(rect, content) in &pane_rects {
             self.paint_pane(ui, rect, content);
@@ -335,6 +336,14 @@ impl WorkbenchApp {
             Tool::Wand => {
                 let view = self.view;
                 self.wand_input(response, move |p| {
+                    let v = view.image_from_screen(rect, p);
+                    (v.x, v.y)
+                });
+            }
+            Tool::Segment => {
+                let view = self.view;
+                let shift = ui.input(|i| i.modifiers.shift);
+                self.segment_input(response, shift, move |p| {
                     let v = view.image_from_screen(rect, p);
                     (v.x, v.y)
                 });
@@ -486,6 +495,7 @@ impl WorkbenchApp {
             egui::StrokeKind::Outside,
         );
         self.paint_issue_markers(&painter, rect);
+        self.paint_segment_layer(&painter, Rect::from_min_max(min, max));
         // Polygon in progress, in every pane.
         if !self.polygon.is_empty() {
             let pts: Vec<Pos2> =

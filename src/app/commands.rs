@@ -86,6 +86,8 @@ pub enum Command {
     Scribble,
     /// Magic wand (region grow on the chosen modality).
     Wand,
+    /// Segment tool (click / box prompts through a SAM-family model).
+    Segment,
     /// Only paint where thermal is inside the chosen range.
     ToggleThermalRange,
     /// Train the pixel classifier now and predict the frame.
@@ -106,7 +108,7 @@ pub enum Command {
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 48] = [
+    pub const ALL: [Command; 49] = [
         Command::Open,
         Command::Save,
         Command::Undo,
@@ -147,6 +149,7 @@ impl Command {
         Command::SendBack,
         Command::Scribble,
         Command::Wand,
+        Command::Segment,
         Command::ToggleThermalRange,
         Command::Train,
         Command::ToggleLive,
@@ -180,8 +183,8 @@ impl Command {
             Command::ActualSize => "1:1",
             Command::ToggleOutline => "Outline only",
             Command::ToggleThermalSource => "Thermal 8-bit / raw / °C",
-            Command::FinishPolygon => "Fill polygon / commit wand",
-            Command::CancelPolygon => "Cancel polygon / wand",
+            Command::FinishPolygon => "Fill polygon / commit wand or segment",
+            Command::CancelPolygon => "Cancel polygon / wand / segment",
             Command::RemoveVertex => "Remove last vertex",
             Command::Help => "Hotkeys",
             Command::Submit => "Submit",
@@ -200,6 +203,7 @@ impl Command {
             Command::SendBack => "Send back at error region",
             Command::Scribble => "Scribble",
             Command::Wand => "Wand",
+            Command::Segment => "Segment",
             Command::ToggleThermalRange => "Thermal range only",
             Command::Train => "Train now",
             Command::ToggleLive => "Live training",
@@ -236,8 +240,8 @@ impl Command {
             Command::ToggleThermalSource => {
                 "Show the camera's 8-bit AGC image, the raw 16-bit counts, or °C (radiometric files)"
             }
-            Command::FinishPolygon => "Fill the polygon being drawn, or commit the wand region",
-            Command::CancelPolygon => "Drop the polygon being drawn, or the wand region",
+            Command::FinishPolygon => "Fill the polygon being drawn, or commit the wand region or the segment mask",
+            Command::CancelPolygon => "Drop the polygon being drawn, the wand region or the segment prompt",
             Command::RemoveVertex => "Remove the polygon's last vertex",
             Command::Help => "Show this table",
             Command::Submit => "Annotator: say the frame is done (resubmit after a rejection)",
@@ -264,7 +268,12 @@ impl Command {
             Command::Wand => {
                 "Click to grow a region in the chosen modality, drag to change the tolerance, Enter commits"
             }
-            Command::ToggleThermalRange => "Brush, fill, polygon and wand change only pixels whose thermal is in range",
+            Command::Segment => {
+                "Click an object (Shift-click: not this), or drag a box: a Segment-Anything model outlines it; Enter commits"
+            }
+            Command::ToggleThermalRange => {
+                "Brush, fill, polygon, wand and segment change only pixels whose thermal is in range"
+            }
             Command::Train => "Train the pixel classifier on the scribbles and predict this frame",
             Command::ToggleLive => "Retrain and predict in the background after every scribble stroke",
             Command::AcceptPrediction => {
@@ -321,6 +330,7 @@ impl Command {
             Command::SendBack => const { &[plain(Key::X)] },
             Command::Scribble => const { &[plain(Key::S)] },
             Command::Wand => const { &[plain(Key::W)] },
+            Command::Segment => const { &[shift(Key::W)] },
             Command::ToggleThermalRange => const { &[plain(Key::K)] },
             Command::Train => const { &[plain(Key::U)] },
             Command::ToggleLive => const { &[plain(Key::J)] },
@@ -361,6 +371,10 @@ const fn plain(key: Key) -> KeyboardShortcut {
     KeyboardShortcut::new(Modifiers::NONE, key)
 }
 
+const fn shift(key: Key) -> KeyboardShortcut {
+    KeyboardShortcut::new(Modifiers::SHIFT, key)
+}
+
 const fn cmd(key: Key) -> KeyboardShortcut {
     KeyboardShortcut::new(Modifiers::COMMAND, key)
 }
@@ -374,6 +388,8 @@ fn shortcut_text(s: KeyboardShortcut) -> String {
         parts.push("Ctrl+Shift".to_owned());
     } else if s.modifiers.command {
         parts.push("Ctrl".to_owned());
+    } else if s.modifiers.shift {
+        parts.push("Shift".to_owned());
     }
     parts.push(match s.logical_key {
         Key::Escape => "Esc".to_owned(),

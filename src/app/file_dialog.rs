@@ -38,6 +38,10 @@ pub enum PathPurpose {
     ImportMap,
     /// A new folder to export into.
     ExportDestination,
+    /// The Segment tool's image encoder.
+    SegmentEncoder,
+    /// The Segment tool's prompt decoder.
+    SegmentDecoder,
 }
 
 /// What kind of path a purpose needs.
@@ -72,6 +76,8 @@ impl PathPurpose {
             PathPurpose::ImportSource => "Labels to import (a folder, or a COCO / labelme .json)",
             PathPurpose::ImportMap => "Class map (.json or .txt: source name -> class)",
             PathPurpose::ExportDestination => "Export into (a new or empty folder)",
+            PathPurpose::SegmentEncoder => "Segment Anything image encoder (.onnx)",
+            PathPurpose::SegmentDecoder => "Segment Anything prompt decoder (.onnx)",
         }
     }
 
@@ -90,6 +96,7 @@ impl PathPurpose {
             PathPurpose::ImportSource => PathKind::Existing,
             PathPurpose::ImportMap => PathKind::ExistingFile(&["json", "txt"]),
             PathPurpose::ExportDestination => PathKind::NewFolder,
+            PathPurpose::SegmentEncoder | PathPurpose::SegmentDecoder => PathKind::ExistingFile(&["onnx"]),
         }
     }
 }

@@ -18,6 +18,7 @@ pub mod learn;
 mod menus;
 pub mod model_review;
 pub mod review;
+pub mod segment;
 pub mod settings;
 mod tools_panel;
 pub mod view;
@@ -57,6 +58,8 @@ pub enum Tool {
     Scribble,
     /// Magic wand: region grow on the chosen modality.
     Wand,
+    /// Promptable segmentation: clicks and boxes through a SAM-family model.
+    Segment,
 }
 
 /// The application state.
@@ -96,6 +99,7 @@ pub struct WorkbenchApp {
     widget_map: widget_map::WidgetMap,
     eval: model_review::ModelReviewState,
     learn: learn::LearnState,
+    segment: segment::SegmentState,
     align: align::AlignState,
     /// The Calibration window.
     pub calibration: calibration::CalibrationWindow,
@@ -144,6 +148,7 @@ impl WorkbenchApp {
             widget_map: widget_map::WidgetMap::from_env(),
             eval: model_review::ModelReviewState::default(),
             learn: learn::LearnState::default(),
+            segment: segment::SegmentState::default(),
             align: align::AlignState::default(),
             calibration: calibration::CalibrationWindow::default(),
             camera_window: camera_settings::CameraWindow::default(),
@@ -195,6 +200,16 @@ impl WorkbenchApp {
     /// The selected class.
     pub fn class(&self) -> u8 {
         self.class
+    }
+
+    /// Selects a class (as its digit key does).
+    pub fn select_class(&mut self, class: u8) {
+        self.class = class;
+    }
+
+    /// Protects or unprotects a class (as the panel's toggle does).
+    pub fn set_protected(&mut self, class: u8, protected: bool) {
+        self.protected[class as usize] = protected;
     }
 
     /// Status bar text.
@@ -310,8 +325,10 @@ impl WorkbenchApp {
                 }
             }
             Command::FinishPolygon if self.learn.wand.is_some() => self.commit_wand(),
+            Command::FinishPolygon if self.segment.has_prompt() => self.commit_segment(),
             Command::FinishPolygon => self.finish_polygon(),
             Command::CancelPolygon if self.learn.wand.is_some() => self.learn.wand = None,
+            Command::CancelPolygon if self.segment.has_prompt() => self.drop_segment_prompt(),
             Command::CancelPolygon => self.polygon.clear(),
             Command::RemoveVertex => {
                 self.polygon.pop();
@@ -348,6 +365,7 @@ impl WorkbenchApp {
             Command::SendBack => self.send_back_error_region(),
             Command::Scribble => self.tool = Tool::Scribble,
             Command::Wand => self.tool = Tool::Wand,
+            Command::Segment => self.select_segment_tool(),
             Command::ToggleThermalRange => {
                 self.learn.range.enabled = !self.learn.range.enabled;
                 self.status = if self.learn.range.enabled {
@@ -428,6 +446,8 @@ impl WorkbenchApp {
             P::ImportSource => self.interchange.source = path.display().to_string(),
             P::ImportMap => self.interchange.map = path.display().to_string(),
             P::ExportDestination => self.interchange.destination = path.display().to_string(),
+            P::SegmentEncoder => self.segment_file_chosen(true, path),
+            P::SegmentDecoder => self.segment_file_chosen(false, path),
         }
     }
 
@@ -470,7 +490,7 @@ impl WorkbenchApp {
                     matches!(command, Command::FinishPolygon | Command::CancelPolygon | Command::RemoveVertex);
                 if polygon_key
                     && self.polygon.is_empty()
-                    && (self.learn.wand.is_none() || command == Command::RemoveVertex)
+                    && ((self.learn.wand.is_none() && !self.segment.has_prompt()) || command == Command::RemoveVertex)
                 {
                     continue;
                 }
@@ -508,6 +528,7 @@ impl WorkbenchApp {
         self.review_logic();
         self.eval_logic();
         self.learn_logic();
+        self.segment_logic();
         self.align_logic();
         self.calibration_logic();
         let dropped: Option<PathBuf> =

@@ -207,6 +207,36 @@ pub struct Settings {
     pub wand_tolerance: u16,
     /// The Calibration window's last inputs.
     pub calibration: CalibrationSettings,
+    /// The Segment tool's model files and choices.
+    pub segment: SegmentSettings,
+}
+
+/// What the Segment tool remembers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SegmentSettings {
+    /// Image encoder (.onnx).
+    pub encoder: Option<std::path::PathBuf>,
+    /// Prompt decoder (.onnx).
+    pub decoder: Option<std::path::PathBuf>,
+    /// Which image the model reads.
+    pub on: crate::predict::segment::SegmentOn,
+    /// Feed the previous answer back as the decoder's mask input when a prompt changes.
+    pub refine: bool,
+    /// Compute the next frame's embedding in the background.
+    pub prefetch_next: bool,
+}
+
+impl Default for SegmentSettings {
+    fn default() -> Self {
+        Self {
+            encoder: None,
+            decoder: None,
+            on: crate::predict::segment::SegmentOn::Rgb,
+            refine: true,
+            prefetch_next: true,
+        }
+    }
 }
 
 /// What the Calibration window remembers: the captures folder, the board and the models.
@@ -328,6 +358,7 @@ impl Default for Settings {
             wand_source: crate::edit::assist::WandSource::Rgb,
             wand_tolerance: 12,
             calibration: CalibrationSettings::default(),
+            segment: SegmentSettings::default(),
         }
     }
 }

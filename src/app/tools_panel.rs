@@ -24,6 +24,7 @@ impl WorkbenchApp {
                 (Tool::Fill, Command::Fill),
                 (Tool::Polygon, Command::Polygon),
                 (Tool::Wand, Command::Wand),
+                (Tool::Segment, Command::Segment),
                 (Tool::Scribble, Command::Scribble),
             ] {
                 let text = format!("{} ({})", command.text(), command.shortcut_text());
@@ -53,6 +54,7 @@ impl WorkbenchApp {
             });
         }
         self.assist_tools_ui(ui);
+        self.segment_tools_ui(ui);
         ui.separator();
         ui.heading("Class");
         if let Some(wb) = &self.workbench {

@@ -174,6 +174,21 @@ impl FrameSession {
         self.commit(Layer::Labels, g)
     }
 
+    /// Paints `class` where `mask` is true (a promptable-segmentation answer), honouring `rule`;
+    /// one undo step. A mask of another size changes nothing.
+    pub fn paint_mask(&mut self, mask: &[bool], class: u8, rule: &PaintRule) -> bool {
+        self.end_stroke();
+        let (w, h) = self.labels.size();
+        if mask.len() != w as usize * h as usize {
+            return false;
+        }
+        let mut g = Gesture::new(&self.labels);
+        let rect =
+            paint::paint_pixels(&mut self.labels, &mut g, PixelRect::full(w, h), rule, |i| mask[i].then_some(class));
+        self.note(rect);
+        self.commit(Layer::Labels, g)
+    }
+
     /// Removes every scribble; one undo step.
     pub fn clear_scribbles(&mut self) -> bool {
         self.end_stroke();

@@ -85,6 +85,15 @@ impl Workbench {
         &self.dataset
     }
 
+    /// Another frame's decoded images when the cache already holds them (never decodes: for
+    /// background work on the next frames, such as segmentation embeddings).
+    pub fn cached_frame(&self, index: usize) -> Option<std::sync::Arc<crate::dataset::FrameData>> {
+        if !self.cache.contains(index) {
+            return None;
+        }
+        self.cache.get(&self.dataset, index).ok()
+    }
+
     /// The frame being edited, if it loaded.
     pub fn current(&self) -> Option<&FrameSession> {
         self.current.as_ref()
