@@ -1734,3 +1734,113 @@ fn a_generated_camera_folder_opens_is_adjusted_and_imports_as_pst900() {
     let other = run(&["import-thermal", pst.to_str().unwrap(), dir.path().join("x").to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&other.stderr).contains("not a folder of thermal camera files"));
 }
+
+#[test]
+fn segment_writes_the_reference_mask_logits_and_low_res_and_refines_from_them() {
+    let Some(dir) = common::realdata("pst900") else { return };
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sam");
+    let reference: Value = serde_json::from_slice(&fs::read(fixtures.join("sam_parity.json")).unwrap()).unwrap();
+    let blob: Vec<f32> = fs::read(fixtures.join("sam_parity.f32"))
+        .unwrap()
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mask, logits, low) = (tmp.path().join("m.png"), tmp.path().join("l.npy"), tmp.path().join("low.npy"));
+    let (enc, dec) = (fixtures.join("sam_encoder.onnx"), fixtures.join("sam_decoder.onnx"));
+    let rgb = dir.join("test140_rgb.png");
+    let thermal = dir.join("test140_thermal8_holes.png");
+    let mut args: Vec<String> = ["segment", "--encoder", enc.to_str().unwrap(), "--decoder", dec.to_str().unwrap()]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    args.extend(
+        ["--rgb", rgb.to_str().unwrap(), "--thermal", thermal.to_str().unwrap(), "--on", "thermal"].map(String::from),
+    );
+    args.extend(
+        ["--point", "383,189", "--out", mask.to_str().unwrap(), "--logits", logits.to_str().unwrap()].map(String::from),
+    );
+    args.extend(["--low-res", low.to_str().unwrap(), "--backend", "tract"].map(String::from));
+    let out = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let entry = &reference["models"]["sam"]["thermal"]["prompts"]["click_backpack"];
+    assert!(stdout.contains(&format!("predicted IoU {:.3}", entry["score"].as_f64().unwrap())), "{stdout}");
+    // The logits file is float32 720 x 1280 and agrees with the reference predictor.
+    let (header, values) = common::read_npy(&logits);
+    assert!(header.contains("'shape': (720, 1280)"), "{header}");
+    let sample = &entry["logits_every_16th"];
+    let offset = sample["offset"].as_u64().unwrap() as usize;
+    let expected = &blob[offset..offset + sample["len"].as_u64().unwrap() as usize];
+    let got: Vec<f32> = (3..720)
+        .step_by(16)
+        .flat_map(|y| (5..1280).step_by(16).map(move |x| (y, x)))
+        .map(|(y, x)| values[y * 1280 + x])
+        .collect();
+    let worst = got.iter().zip(expected).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    assert!(worst < 1e-3, "logits differ by {worst}");
+    // The mask PNG is logits > 0.
+    let png = rgbt_label::base::raster::read_gray8(&mask).unwrap();
+    assert!(png.pixels().iter().zip(&values).all(|(&m, &l)| (m == 255) == (l > 0.0) && (m == 0 || m == 255)));
+    // The low-res logits refine the next prompt, as the GUI does.
+    let refined = tmp.path().join("r.png");
+    let mut again = args.clone();
+    let at = again.iter().position(|a| a == "--out").unwrap();
+    again[at + 1] = refined.to_str().unwrap().into();
+    again.extend(["--point", "400,240", "--mask-input", low.to_str().unwrap()].map(String::from));
+    let out = run(&again.iter().map(String::as_str).collect::<Vec<_>>());
+    let entry = &reference["models"]["sam"]["thermal"]["prompts"]["refine_backpack"];
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains(&format!("predicted IoU {:.3}", entry["score"].as_f64().unwrap())), "{stdout}");
+
+    // Errors name what is missing.
+    let out = run(&[
+        "segment",
+        "--decoder",
+        dec.to_str().unwrap(),
+        "--rgb",
+        rgb.to_str().unwrap(),
+        "--point",
+        "1,1",
+        "--out",
+        mask.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("needs its image encoder"), "{stderr}");
+    let out = run(&[
+        "segment",
+        "--encoder",
+        enc.to_str().unwrap(),
+        "--decoder",
+        dec.to_str().unwrap(),
+        "--on",
+        "both",
+        "--rgb",
+        rgb.to_str().unwrap(),
+        "--point",
+        "1,1",
+        "--out",
+        mask.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--on RGB + thermal needs --thermal"));
+    let out = run(&[
+        "segment",
+        "--encoder",
+        enc.to_str().unwrap(),
+        "--decoder",
+        dec.to_str().unwrap(),
+        "--rgb",
+        rgb.to_str().unwrap(),
+        "--point",
+        "2000,10",
+        "--out",
+        mask.to_str().unwrap(),
+        "--backend",
+        "tract",
+    ]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("outside the 1280 x 720 frame"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

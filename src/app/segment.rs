@@ -190,9 +190,14 @@ impl WorkbenchApp {
         }
     }
 
-    /// The thermal image as the thermal pane shows it (8-bit, or raw through the current window).
+    /// The thermal image as the model gets it: the plane the thermal pane shows (8-bit, or raw
+    /// through the current window), in grey unless the user asked for the display palette.
     fn segment_thermal_rendering(&self) -> ThermalRendering {
-        let palette = self.settings.palette;
+        let palette = if self.settings.segment.grey_thermal {
+            crate::render::thermal::Palette::WhiteHot
+        } else {
+            self.settings.palette
+        };
         match self.settings.thermal_source {
             ThermalSource::Agc8 => ThermalRendering::Agc8 { palette },
             ThermalSource::Raw16 | ThermalSource::Celsius => {
@@ -595,6 +600,10 @@ impl WorkbenchApp {
         ui.checkbox(&mut self.settings.segment.refine, "Refine from the previous mask")
             .on_hover_text("Each new click or box feeds the last answer back as the decoder's mask input");
         ui.checkbox(&mut self.settings.segment.prefetch_next, "Embed the next frame ahead");
+        ui.checkbox(&mut self.settings.segment.grey_thermal, "Thermal as grey for the model").on_hover_text(
+            "White-hot grey whatever the display palette (recommended: a false-colour palette adds hue edges \
+             at arbitrary temperatures); off: the palette shown",
+        );
         if self.segment.load_job.is_some() {
             ui.horizontal(|ui| {
                 ui.spinner();

@@ -225,6 +225,9 @@ pub struct SegmentSettings {
     pub refine: bool,
     /// Compute the next frame's embedding in the background.
     pub prefetch_next: bool,
+    /// Give the model thermal as grey (white-hot) whatever the display palette: SAM was trained on
+    /// natural images, and a false-colour palette adds hue edges at arbitrary temperatures.
+    pub grey_thermal: bool,
 }
 
 impl Default for SegmentSettings {
@@ -235,6 +238,7 @@ impl Default for SegmentSettings {
             on: crate::predict::segment::SegmentOn::Rgb,
             refine: true,
             prefetch_next: true,
+            grey_thermal: true,
         }
     }
 }

@@ -14,10 +14,13 @@ use crate::predict::network::{LoadOptions, use_threads};
 /// One input: name, shape, values.
 pub type Feed<'a> = (&'a str, Vec<usize>, &'a [f32]);
 
+/// One output: shape, values.
+pub type Output = (Vec<usize>, Vec<f32>);
+
 type Plans = HashMap<Vec<Vec<usize>>, Arc<TypedRunnableModel>>;
 
 enum Inner {
-    Tract { proto: tract_onnx::pb::ModelProto, inputs: Vec<String>, plans: Mutex<Plans> },
+    Tract { proto: Box<tract_onnx::pb::ModelProto>, inputs: Vec<String>, plans: Mutex<Plans> },
     Ort(Mutex<ort::session::Session>),
 }
 
@@ -65,7 +68,7 @@ impl Engine {
         let inner = match backend {
             Backend::Tract => {
                 use_threads(threads);
-                Inner::Tract { proto, inputs, plans: Mutex::new(HashMap::new()) }
+                Inner::Tract { proto: Box::new(proto), inputs, plans: Mutex::new(HashMap::new()) }
             }
             Backend::Ort => {
                 let env = runtime::ort_environment(options.ort_library.as_deref())?;
@@ -77,7 +80,7 @@ impl Engine {
     }
 
     /// Runs the graph; returns the asked-for outputs in order, each as (shape, values).
-    pub fn run(&self, feeds: &[Feed<'_>]) -> Result<Vec<(Vec<usize>, Vec<f32>)>, String> {
+    pub fn run(&self, feeds: &[Feed<'_>]) -> Result<Vec<Output>, String> {
         for (name, shape, data) in feeds {
             if shape.iter().product::<usize>() != data.len() {
                 return Err(format!("{name}: {} values for shape {shape:?}", data.len()));

@@ -183,10 +183,11 @@ pub fn decoder_flavour(sig: &Signature) -> Result<DecoderFlavour, String> {
     }
     let embeddings = sig.input("image_embeddings").map(|p| p.dims.clone()).unwrap_or_default();
     let embedding = match embeddings.as_slice() {
-        [Some(1), Some(c), Some(h), Some(w)] if *c <= 4096 && *h <= 1024 && *w <= 1024 => (*c, *h, *w),
+        // Bounded so that a hostile header cannot make the zero mask input huge (SAM: 256 x 64 x 64).
+        [Some(1), Some(c), Some(h), Some(w)] if *c <= 2048 && *h <= 256 && *w <= 256 => (*c, *h, *w),
         _ => {
             return Err(format!(
-                "image_embeddings must be a fixed 1 x C x h x w tensor, not {}",
+                "image_embeddings must be a fixed 1 x C x h x w tensor (C <= 2048, h and w <= 256), not {}",
                 sig.input("image_embeddings").map(Port::describe).unwrap_or_default()
             ));
         }
@@ -263,8 +264,8 @@ pub fn encoder_ports(sig: &Signature, decoder: &DecoderFlavour) -> Result<Encode
             ));
         }
     };
-    if flavour.size() > 4096 {
-        return Err(format!("the encoder input side {} is larger than 4096", flavour.size()));
+    if flavour.size() > 2048 {
+        return Err(format!("the encoder input side {} is larger than 2048", flavour.size()));
     }
     // A fixed output dimension that differs from the decoder's embedding is a mismatched pair.
     let expected = [Some(1), Some(c), Some(h), Some(w)];

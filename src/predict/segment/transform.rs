@@ -33,10 +33,7 @@ pub fn resize_image(image: &Rgb8, side: usize) -> (Vec<u8>, (usize, usize)) {
             resize_bilinear_u8(&plane, w, h, nw, nh)
         })
         .collect();
-    let mut out = Vec::with_capacity(nw * nh * 3);
-    for i in 0..nw * nh {
-        out.extend([planes[0][i], planes[1][i], planes[2][i]]);
-    }
+    let out = planes[0].iter().zip(&planes[1]).zip(&planes[2]).flat_map(|((&r, &g), &b)| [r, g, b]).collect();
     (out, (nh, nw))
 }
 
