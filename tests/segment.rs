@@ -348,3 +348,153 @@ fn the_thermal_source_renders_as_displayed() {
     assert_eq!(iron.pixels()[0], [0, 0, 0], "holes stay black");
     assert_ne!(iron.pixels()[1], [200, 200, 200]);
 }
+
+fn attribute_ints(name: &str, v: &[i64]) -> tract_onnx::pb::AttributeProto {
+    tract_onnx::pb::AttributeProto {
+        name: name.into(),
+        ints: v.to_vec(),
+        r#type: tract_onnx::pb::attribute_proto::AttributeType::Ints as i32,
+        ..Default::default()
+    }
+}
+
+/// A value info like `like`'s, renamed, with these dimensions (negative: symbolic).
+fn port(like: &tract_onnx::pb::ValueInfoProto, name: &str, dims: &[i64]) -> tract_onnx::pb::ValueInfoProto {
+    use tract_onnx::pb::tensor_shape_proto::{Dimension, dimension::Value};
+    let mut v = like.clone();
+    v.name = name.into();
+    if let Some(tract_onnx::pb::type_proto::Value::TensorType(t)) = v.r#type.as_mut().and_then(|t| t.value.as_mut()) {
+        t.shape.as_mut().unwrap().dim = dims
+            .iter()
+            .map(|&d| Dimension {
+                value: Some(if d > 0 { Value::DimValue(d) } else { Value::DimParam(format!("d{}", -d)) }),
+                ..Default::default()
+            })
+            .collect();
+    }
+    v
+}
+
+/// A tiny pair built here with the standard decoder's exact inputs and outputs: the encoder
+/// averages 16 x 16 blocks of a 32 x 32 input into 4 x 2 x 2 embeddings; the decoder passes
+/// `mask_input` through as `low_res_masks` (8 x 8) and returns the mean of `point_coords` as its
+/// score, so what the pipeline feeds the decoder can be read back.
+fn tiny_pair(dir: &Path) -> (PathBuf, PathBuf) {
+    use rgbt_label::predict::network::graph::GraphBuilder;
+    let mut g = GraphBuilder::default();
+    let pooled = g.node(
+        "AveragePool",
+        &["input_image"],
+        vec![attribute_ints("kernel_shape", &[16, 16]), attribute_ints("strides", &[16, 16])],
+    );
+    let w = g.constant("w", &[4, 3, 1, 1], vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.5, 0.5, 0.0]);
+    g.node("Conv", &[&pooled, &w], Vec::new());
+    g.rename_last_output("image_embeddings");
+    let encoder = g.finish(("input_image", &[1, 3, 32, 32]), ("image_embeddings", &[1, 4, 2, 2]), "tiny encoder");
+
+    let mut g = GraphBuilder::default();
+    g.node("Identity", &["mask_input"], Vec::new());
+    g.rename_last_output("low_res_masks");
+    let mean = g.node("ReduceMean", &["point_coords"], vec![attribute_ints("axes", &[1, 2])]);
+    g.node("Flatten", &[&mean], Vec::new());
+    g.rename_last_output("iou_predictions");
+    let mut decoder = g.finish(("image_embeddings", &[1, 4, 2, 2]), ("low_res_masks", &[1, 1, 8, 8]), "tiny decoder");
+    let graph = decoder.graph.as_mut().unwrap();
+    let like = graph.input[0].clone();
+    graph.input = vec![
+        port(&like, "image_embeddings", &[1, 4, 2, 2]),
+        port(&like, "point_coords", &[1, -1, 2]),
+        port(&like, "point_labels", &[1, -1]),
+        port(&like, "mask_input", &[1, 1, 8, 8]),
+        port(&like, "has_mask_input", &[1]),
+        port(&like, "orig_im_size", &[2]),
+    ];
+    graph.output = vec![
+        port(&like, "low_res_masks", &[1, 1, 8, 8]),
+        port(&like, "iou_predictions", &[1, 1]),
+        port(&like, "masks", &[-1, -2, -3, -4]),
+    ];
+    // The `masks` output the pipeline never reads.
+    graph.node.push(tract_onnx::pb::NodeProto {
+        op_type: "Identity".into(),
+        input: vec!["mask_input".into()],
+        output: vec!["masks".into()],
+        name: "masks".into(),
+        ..Default::default()
+    });
+    (write_proto(dir, "tiny_encoder.onnx", &encoder), write_proto(dir, "tiny_decoder.onnx", &decoder))
+}
+
+#[test]
+fn a_tiny_standard_signature_pair_shows_what_the_decoder_is_fed() {
+    let dir = tempfile::tempdir().unwrap();
+    let (enc, dec) = tiny_pair(dir.path());
+    // A 48 x 32 image: resized to 32 x 21 (longest side 32), so x scales by 2/3 and y by 21/32.
+    let image = raster::Rgb8::from_pixels(48, 32, vec![[120, 60, 30]; 48 * 32]).unwrap();
+    let previous: Vec<f32> = (0..64).map(|i| (i % 8) as f32 - 3.5 + (i / 8) as f32 * 0.25).collect();
+    for options in backends() {
+        let model = SamModel::load(&enc, &dec, &options).unwrap();
+        assert_eq!(model.encoder_flavour, rgbt_label::predict::segment::flavour::EncoderFlavour::Padded { size: 32 });
+        assert_eq!(model.decoder_flavour.mask_input, (8, 8));
+        let e = model.embed(&image).unwrap();
+        assert_eq!((e.frame, e.resized), ((32, 48), (21, 32)));
+        // A click plus SAM's padding point (0, 0): mean of (30 * 2/3, 16 * 21/32, 0, 0).
+        let click = Prompt { points: vec![(30.0, 16.0, true)], rect: None, previous: Some(previous.clone()) };
+        let a = model.segment(&[&e], &click).unwrap();
+        let expected = (30.0 * 32.0 / 48.0 + 16.0 * 21.0 / 32.0) / 4.0;
+        assert!((a.score - expected).abs() < 1e-5, "{} vs {expected}", a.score);
+        // The box replaces the padding point: mean of both corners.
+        let boxed = Prompt { points: vec![], rect: Some([6.0, 8.0, 42.0, 24.0]), previous: Some(previous.clone()) };
+        let b = model.segment(&[&e], &boxed).unwrap();
+        let expected = (6.0 * 32.0 / 48.0 + 8.0 * 21.0 / 32.0 + 42.0 * 32.0 / 48.0 + 24.0 * 21.0 / 32.0) / 4.0;
+        assert!((b.score - expected).abs() < 1e-5, "{} vs {expected}", b.score);
+        // mask_input comes back as low_res_masks, and the frame logits are its upscaling.
+        assert_eq!(a.low_res, previous);
+        let up = rgbt_label::predict::segment::transform::upscale_logits(&previous, (8, 8), 32, (21, 32), (32, 48));
+        assert_eq!(a.logits, up);
+        assert_eq!(a.logits.len(), 48 * 32);
+        // Columns left of the ramp's middle are negative, right of it positive.
+        assert!(a.logits[16 * 48] < 0.0 && a.logits[16 * 48 + 47] > 0.0);
+    }
+}
+
+#[test]
+fn mutated_decoder_files_are_errors_naming_the_file_never_panics() {
+    let options = LoadOptions { backend: BackendChoice::Tract, threads: 1, ort_library: None };
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(fixture("sam_decoder.onnx")).unwrap();
+    let path = dir.path().join("mutant_decoder.onnx");
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut refused = 0;
+    for round in 0..48 {
+        let mut m = bytes.clone();
+        if round % 4 == 3 {
+            m.truncate((next() as usize) % bytes.len());
+        } else {
+            for _ in 0..1 + round % 5 {
+                // The graph's structure (names, shapes) is near the start and the end of the file.
+                let at =
+                    if next() % 2 == 0 { next() as usize % 4096 } else { bytes.len() - 1 - next() as usize % 4096 };
+                m[at] = next() as u8;
+            }
+        }
+        std::fs::write(&path, &m).unwrap();
+        let outcome =
+            std::panic::catch_unwind(|| SamModel::load(&fixture("sam_encoder.onnx"), &path, &options).map(|_| ()));
+        match outcome {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                assert!(e.to_string().contains("mutant_decoder.onnx"), "{e}");
+                refused += 1;
+            }
+            Err(_) => panic!("round {round}: loading a mutated decoder panicked"),
+        }
+    }
+    assert!(refused > 0, "no mutation was refused: the test mutates nothing that matters");
+}

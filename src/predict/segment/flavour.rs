@@ -344,5 +344,14 @@ mod tests {
         assert!(encoder_ports(&standard_decoder(1), &d).unwrap_err().contains("is a SAM decoder"));
         let e = decoder_flavour(&small).unwrap_err();
         assert!(e.contains("lacks input(s) image_embeddings"), "{e}");
+        // Hostile declared sizes are refused before anything is allocated for them.
+        let mut huge = standard_decoder(1);
+        huge.inputs[0] = port("image_embeddings", &[1, 256, 100_000, 100_000]);
+        assert!(decoder_flavour(&huge).unwrap_err().contains("h and w <= 256"));
+        let huge_encoder = Signature {
+            inputs: vec![port("input_image", &[1, 3, 65_536, 65_536])],
+            outputs: vec![port("image_embeddings", &[1, 256, 64, 64])],
+        };
+        assert!(encoder_ports(&huge_encoder, &d).unwrap_err().contains("larger than 2048"));
     }
 }
