@@ -49,6 +49,10 @@ pub struct SegmentState {
     load_job: Option<Job<Result<SamModel, String>>>,
     cache: EmbeddingCache<EmbedKey>,
     embed_job: Option<(EmbedKey, EmbedJob)>,
+    /// Embeddings nobody waits for any more, still running (an encoder run cannot be stopped
+    /// midway): no new one starts until they end, so moving through frames never runs several
+    /// encoders at once; what they compute still goes into the cache.
+    abandoned: Vec<(EmbedKey, EmbedJob)>,
     decode_job: Option<DecodeJob>,
     /// Prompt generation: a decoder answer for an older prompt is dropped.
     generation: u64,
@@ -80,6 +84,7 @@ impl Default for SegmentState {
             load_job: None,
             cache: EmbeddingCache::new(DEFAULT_BYTES),
             embed_job: None,
+            abandoned: Vec::new(),
             decode_job: None,
             generation: 0,
             prompt: Prompt::default(),
@@ -105,7 +110,7 @@ impl SegmentState {
 
     /// True while the encoder or decoder is running.
     pub fn is_busy(&self) -> bool {
-        self.embed_job.is_some() || self.decode_job.is_some() || self.load_job.is_some()
+        self.embed_job.is_some() || self.decode_job.is_some() || self.load_job.is_some() || !self.abandoned.is_empty()
     }
 
     /// Embeddings held in the cache.
@@ -179,6 +184,7 @@ impl WorkbenchApp {
         self.segment.model = None;
         self.segment.cache.clear();
         self.segment.embed_job = None;
+        self.segment.abandoned.clear();
         self.segment.clear_prompt();
         self.segment.status = "Loading the model…".into();
         match Job::spawn("sam-load", self.waker(), move |_, _| {
@@ -291,6 +297,19 @@ impl WorkbenchApp {
                 }
             }
         }
+        let mut finished = Vec::new();
+        self.segment.abandoned.retain_mut(|(key, job)| match job.poll() {
+            Some(result) => {
+                finished.push((*key, result));
+                false
+            }
+            None => !job.is_finished(),
+        });
+        for (key, result) in finished {
+            if let Ok(e) = result {
+                self.segment.cache.insert(key, Arc::new(e));
+            }
+        }
         if let Some((generation, job)) = &mut self.segment.decode_job
             && let Some(result) = job.poll()
         {
@@ -316,13 +335,16 @@ impl WorkbenchApp {
             return;
         }
         let wanted = self.wanted_embeddings();
-        // Moving on cancels work nobody waits for any more (its result would be dropped).
+        // Moving on abandons work nobody waits for any more: it is cancelled if it has not started.
         if let Some((key, _)) = &self.segment.embed_job
             && !wanted.contains(key)
+            && let Some((key, job)) = self.segment.embed_job.take()
         {
-            self.segment.embed_job = None;
+            job.cancel();
+            self.segment.abandoned.push((key, job));
         }
         if self.segment.embed_job.is_none()
+            && self.segment.abandoned.is_empty()
             && let Some(key) = wanted.into_iter().find(|k| !self.segment.cache.contains(k))
             && let Some(data) = self.frame_images(key.frame)
         {
