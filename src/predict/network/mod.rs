@@ -116,8 +116,24 @@ pub struct LoadOptions {
 }
 
 impl LoadOptions {
-    fn thread_count(&self) -> usize {
+    /// Threads to run with: the number asked for, or all cores.
+    pub fn thread_count(&self) -> usize {
         if self.threads > 0 { self.threads } else { std::thread::available_parallelism().map_or(1, |n| n.get()) }
+    }
+
+    /// The backend this choice means here: Auto is ONNX Runtime when its library loads, else tract.
+    pub fn resolve_backend(&self) -> Backend {
+        match self.backend {
+            BackendChoice::Tract => Backend::Tract,
+            BackendChoice::Ort => Backend::Ort,
+            BackendChoice::Auto => {
+                if runtime::ort_environment(self.ort_library.as_deref()).is_ok() {
+                    Backend::Ort
+                } else {
+                    Backend::Tract
+                }
+            }
+        }
     }
 }
 
@@ -252,6 +268,13 @@ fn build_from_checkpoint(
     })
 }
 
+/// Reads an ONNX file (bounded by `MAX_MODEL_FILE`); the error says why, the caller names the file.
+pub fn read_onnx(path: &Path) -> Result<tract_onnx::pb::ModelProto, String> {
+    let bytes = crate::base::files::read_bounded(path, crate::base::files::MAX_MODEL_FILE)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    prost::Message::decode(bytes.as_slice()).map_err(|e| format!("not an ONNX model: {e}"))
+}
+
 /// The ONNX graph of a checkpoint (built for its architecture) or of an ONNX file, and the input
 /// it takes.
 pub fn build_graph(
@@ -261,10 +284,7 @@ pub fn build_graph(
     let path = weights.display().to_string();
     let arch_error = |reason: String| NetworkError::Architecture { path: path.clone(), reason };
     if architecture == Architecture::Onnx {
-        let bytes = crate::base::files::read_bounded(weights, crate::base::files::MAX_MODEL_FILE)
-            .map_err(|e| arch_error(format!("cannot read: {e}")))?;
-        let proto: tract_onnx::pb::ModelProto =
-            prost::Message::decode(bytes.as_slice()).map_err(|e| arch_error(format!("not an ONNX model: {e}")))?;
+        let proto = read_onnx(weights).map_err(arch_error)?;
         let (channels, h, w, _) = graph_shapes(&proto).map_err(arch_error)?;
         Ok((proto, InputSpec { channels, size: (h, w), inpaint_thermal: channels == 4 }))
     } else {
@@ -293,17 +313,7 @@ impl Network {
     ) -> Result<Self, NetworkError> {
         let (_, _, _, classes) = graph_shapes(&proto).map_err(NetworkError::Backend)?;
         let threads = options.thread_count();
-        let backend = match options.backend {
-            BackendChoice::Tract => Backend::Tract,
-            BackendChoice::Ort => Backend::Ort,
-            BackendChoice::Auto => {
-                if runtime::ort_environment(options.ort_library.as_deref()).is_ok() {
-                    Backend::Ort
-                } else {
-                    Backend::Tract
-                }
-            }
-        };
+        let backend = options.resolve_backend();
         let engine = match backend {
             Backend::Tract => {
                 use_threads(threads);

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 
 use tract_onnx::prelude::*;
 
-use crate::predict::network::runtime::{self, Backend, BackendChoice};
+use crate::predict::network::runtime::{self, Backend};
 use crate::predict::network::{LoadOptions, use_threads};
 
 /// One input: name, shape, values.
@@ -49,22 +49,8 @@ impl Engine {
         outputs: Vec<String>,
         options: &LoadOptions,
     ) -> Result<Self, String> {
-        let threads = if options.threads > 0 {
-            options.threads
-        } else {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
-        };
-        let backend = match options.backend {
-            BackendChoice::Tract => Backend::Tract,
-            BackendChoice::Ort => Backend::Ort,
-            BackendChoice::Auto => {
-                if runtime::ort_environment(options.ort_library.as_deref()).is_ok() {
-                    Backend::Ort
-                } else {
-                    Backend::Tract
-                }
-            }
-        };
+        let threads = options.thread_count();
+        let backend = options.resolve_backend();
         let inner = match backend {
             Backend::Tract => {
                 use_threads(threads);

@@ -196,10 +196,7 @@ impl std::fmt::Debug for SamModel {
 
 fn read_proto(path: &Path) -> Result<tract_onnx::pb::ModelProto, SegmentError> {
     let fail = |reason: String| SegmentError::Read { path: path.display().to_string(), reason };
-    let bytes = crate::base::files::read_bounded(path, crate::base::files::MAX_MODEL_FILE)
-        .map_err(|e| fail(format!("cannot read: {e}")))?;
-    let proto: tract_onnx::pb::ModelProto =
-        prost::Message::decode(bytes.as_slice()).map_err(|e| fail(format!("not an ONNX model: {e}")))?;
+    let proto = crate::predict::network::read_onnx(path).map_err(fail)?;
     let graph = proto.graph.as_ref().ok_or_else(|| fail("the file holds no graph".into()))?;
     // Weights kept in a separate file (ViT-H exports): the graph alone cannot run.
     if graph.initializer.iter().any(|t| t.data_location == Some(1)) {
