@@ -9,7 +9,7 @@
 //! target/bench-graphs/) with Python onnxruntime in the same session. Both sides feed one input
 //! buffer and read the logits where the runtime left them.
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/suite/common/mod.rs"]
 mod common;
 
 use std::hint::black_box;

@@ -1,6 +1,6 @@
 #![allow(dead_code)] // each fuzz target uses one entry point of this shared file
 //! What each fuzz target does with one input, shared by the libFuzzer targets (`fuzz/fuzz_targets/`)
-//! and the corpus replay in `cargo test` (`tests/hostile_inputs.rs`), so both exercise exactly the same
+//! and the corpus replay in `cargo test` (`tests/suite/hostile_inputs.rs`), so both exercise exactly the same
 //! code. Every reader of an outside file is given the bytes as a file on disk, the way the program
 //! meets them; it must return a value or an error that names the file. A panic, an abort, a hang or
 //! an allocation past libFuzzer's limits is a finding.

@@ -3,7 +3,7 @@
 # merges what each run found into the committed corpus (fuzz/corpus/<target>/), minimised by
 # libFuzzer's -merge (only inputs that add coverage are kept). Findings land in
 # fuzz/artifacts/<target>/; copy each into fuzz/corpus/<target>/ once it is fixed, so that
-# `cargo test` (tests/hostile_inputs.rs) replays it on every run.
+# `cargo test` (tests/suite/hostile_inputs.rs) replays it on every run.
 #   fuzz/run.sh [SECONDS] [TARGET...]
 set -euo pipefail
 cd "$(dirname "$0")/.."

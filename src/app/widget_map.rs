@@ -1,5 +1,5 @@
 //! Where the app's main widgets are on screen, for scripts that drive the real window (the scripted
-//! Xvfb session in `tests/session.rs`, a lab's own automation with xdotool). With
+//! Xvfb session in `tests/suite/session.rs`, a lab's own automation with xdotool). With
 //! `RGBT_LABEL_WIDGET_MAP=<file>` set, the app writes `{"name": [x0, y0, x1, y1], ...}` there, in
 //! window pixels, whenever the layout changes; without it, noting a widget costs nothing.
 

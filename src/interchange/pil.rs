@@ -4,7 +4,7 @@
 //! polygon with the corner fix-ups, the ellipse on a doubled integer grid, a wide line as a
 //! quadrilateral). Pillow truncates every coordinate toward zero before drawing; [`trunc`] does the
 //! same. Matching it bit for bit is what makes an import of labelme files equal to labelme's own
-//! masks (tests/interchange.rs compares with Pillow itself).
+//! masks (tests/suite/interchange.rs compares with Pillow itself).
 
 /// An 8-bit canvas, row-major, that shapes are drawn on in the current `ink`.
 #[derive(Clone, Debug)]

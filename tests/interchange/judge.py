@@ -1,4 +1,4 @@
-"""The other side's own code judges rgbt-label's interchange files (tests/interchange.rs runs this
+"""The other side's own code judges rgbt-label's interchange files (tests/suite/interchange.rs runs this
 in the venv that tests/interchange/venv.sh makes). Each command either reads our files with the
 real library and writes what it sees as class-id PNGs, or writes files with the real library (and
 the class-id PNGs it means) for our importer to read. Any disagreement inside a command (an

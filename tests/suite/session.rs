@@ -6,16 +6,15 @@
 //! what the screenshots show.
 //!
 //! The app tells scripts where its widgets are through `RGBT_LABEL_WIDGET_MAP` (see
-//! `src/app/widget_map.rs`). Needs Xvfb, ImageMagick's `import` and xdotool, as tests/window.rs.
-#![cfg(feature = "gui")]
+//! `src/app/widget_map.rs`). Needs Xvfb, ImageMagick's `import` and xdotool, as tests/suite/window.rs.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use common::xvfb::{Xvfb, tools_present};
+use crate::common::xvfb::{Xvfb, tools_present};
 use rgbt_label::base::raster;
 
 type WidgetMap = BTreeMap<String, [f32; 4]>;

@@ -10,7 +10,7 @@ use rgbt_label::eval::metrics::{Confusion, Convention};
 use rgbt_label::predict::forest::strokes::{self, StrokeStyle};
 use rgbt_label::predict::forest::{self, Classifier, FeatureConfig, ForestParams, Modalities, Samples, features};
 
-mod common;
+use crate::common;
 
 fn realdata() -> Option<PathBuf> {
     common::realdata("pst900")

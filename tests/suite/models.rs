@@ -5,9 +5,9 @@
 //! Also the preprocessing: Pillow's bilinear resize and OpenCV's Navier-Stokes hole filling, exactly
 //! (tests/fixtures/inpaint_reference.py).
 
-mod common;
+use crate::common;
 
-use common::{fixture_json, fixtures};
+use crate::common::{fixture_json, fixtures};
 use rgbt_label::base::raster;
 use rgbt_label::dataset::FrameData;
 use rgbt_label::predict::network::runtime::{self, BackendChoice};

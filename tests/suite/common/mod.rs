@@ -1,6 +1,6 @@
 //! Helpers shared by the integration tests: the real-data folder, fixtures, and the PSTNet
 //! deterministic weights and formula input that tests/fixtures/pstnet_reference.py also makes.
-#![allow(dead_code)] // each test binary uses its own subset
+#![allow(dead_code)] // the headless build (no `gui` feature) uses a subset
 
 use std::path::{Path, PathBuf};
 

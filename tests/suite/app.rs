@@ -1,9 +1,8 @@
 //! egui_kittest tests that drive the real app: open a generated dataset, drag to paint, undo,
 //! polygon fill, fill, save, autosave on frame change, error frames.
-#![cfg(feature = "gui")]
 
-mod common;
-use common::gui::*;
+use crate::common;
+use crate::common::gui::*;
 
 use egui::{Key, Modifiers, Pos2, Vec2};
 use egui_kittest::Harness;

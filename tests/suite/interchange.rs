@@ -11,7 +11,7 @@ use std::process::{Command, Output};
 
 use rgbt_label::base::raster::{self, Plane};
 
-mod common;
+use crate::common;
 
 fn run(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rgbt-label")).args(args).output().expect("binary runs")

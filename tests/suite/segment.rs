@@ -5,7 +5,7 @@
 //! to 1e-3, masks identical except at pixels whose reference logit is within 1e-4 of 0 (another
 //! runtime's rounding may flip those; how many did is printed).
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -23,7 +23,7 @@ fn info_json(path: &Path, extra: &[&str]) -> Value {
     serde_json::from_slice(&out.stdout).expect("info --json prints one JSON object")
 }
 
-mod common;
+use crate::common;
 
 fn realdata() -> Option<PathBuf> {
     common::realdata("")

@@ -10,7 +10,7 @@ use rgbt_label::dataset::camera::{self, CameraMapping, CameraSettings};
 use rgbt_label::dataset::{Dataset, Format};
 use rgbt_label::thermal::{ObjectOverrides, ThermalFile};
 
-mod common;
+use crate::common;
 
 const COPIED: &[&str] = &[
     "fie_flir_ax8.jpg",

@@ -4,8 +4,8 @@
 //! seeds are made here (or are the committed torch fixtures), so the corpus replays on every
 //! `cargo test`; the size bombs and special files have their own tests next to their readers.
 
-mod common;
-#[path = "../fuzz/entries.rs"]
+use crate::common;
+#[path = "../../fuzz/entries.rs"]
 mod entries;
 
 use std::path::{Path, PathBuf};

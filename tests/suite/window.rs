@@ -4,14 +4,13 @@
 //!
 //! Needs `Xvfb`, ImageMagick's `import` and `xdotool` (`.ci/run` installs them). Where they are
 //! absent the test says so and passes, except under CI (`CI` set), where it fails.
-#![cfg(feature = "gui")]
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use common::xvfb::{Xvfb, tools_present};
+use crate::common::xvfb::{Xvfb, tools_present};
 
 #[test]
 fn window_comes_up_under_xvfb() {

@@ -4,10 +4,9 @@
 //! disabled exactly when it would be refused, the app's own path dialog, and model review agreeing
 //! with `rgbt-label eval`; the alignment check of the registration issue (#13); and the Segment tool
 //! (#18: click, Shift-click, box, preview, Enter through the paint rule, Esc).
-#![cfg(feature = "gui")]
 
-mod common;
-use common::gui::*;
+use crate::common;
+use crate::common::gui::*;
 
 use egui::{Key, Modifiers};
 use egui_kittest::Harness;

@@ -1,4 +1,4 @@
-//! egui_kittest helpers shared by the GUI tests (tests/app.rs, tests/daily_use.rs): a generated
+//! egui_kittest helpers shared by the GUI tests (tests/suite/app.rs, tests/suite/daily_use.rs): a generated
 //! dataset, a harness running the real app, and pointer gestures in image coordinates.
 
 use std::path::PathBuf;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use rgbt_label::thermal::{ImageKind, ObjectOverrides, ThermalError, ThermalFile, ThermalFormat, jpeg};
 
-mod common;
+use crate::common;
 
 fn dir() -> Option<PathBuf> {
     common::realdata("thermal16")

@@ -1,0 +1,25 @@
+//! The integration tests, as one test crate: one binary to compile and link instead of one per file
+//! (issue #30: each extra binary re-linked the whole graph). Each module is what used to be its own
+//! `tests/<name>.rs`; run one with `cargo test --test suite <module>::`.
+
+mod common;
+
+mod camera_folders;
+mod cli;
+mod hostile_inputs;
+mod interchange;
+mod layers;
+mod learn;
+mod models;
+mod segment;
+mod thermal_files;
+
+// The GUI tests: egui_kittest drives the real app, and the real window under Xvfb.
+#[cfg(feature = "gui")]
+mod app;
+#[cfg(feature = "gui")]
+mod daily_use;
+#[cfg(feature = "gui")]
+mod session;
+#[cfg(feature = "gui")]
+mod window;
