@@ -8,8 +8,6 @@
 //! The app tells scripts where its widgets are through `RGBT_LABEL_WIDGET_MAP` (see
 //! `src/app/widget_map.rs`). Needs Xvfb, ImageMagick's `import` and xdotool, as tests/suite/window.rs.
 
-use crate::common;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

@@ -5,8 +5,6 @@
 //! Needs `Xvfb`, ImageMagick's `import` and `xdotool` (`.ci/run` installs them). Where they are
 //! absent the test says so and passes, except under CI (`CI` set), where it fails.
 
-use crate::common;
-
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
