@@ -144,7 +144,7 @@ impl WorkbenchApp {
                 self.align.all_job = Some(job);
                 self.align.status = "Scoring every frame…".into();
             }
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
     }
 
@@ -253,7 +253,7 @@ impl WorkbenchApp {
             _ => Err(format!("{name}: needs both RGB and thermal")),
         }) {
             Ok(job) => self.align.current_job = Some((i, job)),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
     }
 
@@ -312,7 +312,7 @@ impl WorkbenchApp {
         });
         match job {
             Ok(job) => self.align.preview_job = Some((i, nudge, job)),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
     }
 
@@ -325,24 +325,28 @@ impl WorkbenchApp {
             return;
         };
         if let Some(why) = self.correction_blocker() {
-            self.error = Some(why);
+            self.set_error(why);
             return;
         }
         let Some(Ok(calib)) = self.calibration() else { return };
         let nudge = self.align.nudge;
         let Some(wb) = self.workbench.as_mut() else { return };
         if let Err(e) = ops::record_alignment(wb.dataset(), i, &user, self.settings.role, Some(nudge)) {
-            self.error = Some(format!("Correction not saved: {e}"));
+            self.set_error(format!("Correction not saved: {e}"));
             return;
         }
+        let mut failure = None;
         match batch::register_one(wb.dataset(), i, &nudge.apply(&calib)) {
             Ok(written) => {
                 self.status = format!("Correction {} saved; re-registered {written}", nudge.describe());
             }
-            Err(e) => self.error = Some(format!("Correction saved, but re-registering failed: {e}")),
+            Err(e) => failure = Some(format!("Correction saved, but re-registering failed: {e}")),
         }
         if let Err(e) = wb.reload_current_images() {
-            self.error = Some(format!("{e}"));
+            failure = Some(format!("{e}"));
+        }
+        if let Some(text) = failure {
+            self.set_error(text);
         }
         self.layers = None;
         self.align.textures = None;
@@ -574,7 +578,11 @@ impl WorkbenchApp {
                 });
                 match job {
                     Ok(job) => self.align.masks_job = Some((key, job)),
-                    Err(e) => self.error = Some(e.to_string()),
+                    Err(e) => {
+                        let text = e.to_string();
+                        self.set_error(text);
+                        return;
+                    }
                 }
                 None
             }

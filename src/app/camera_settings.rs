@@ -151,150 +151,164 @@ impl WorkbenchApp {
         let is_camera = self.workbench.as_ref().is_some_and(|w| w.dataset().format() == Format::Camera);
         let info = if is_camera { self.camera_info() } else { None };
         let saved = self.workbench.as_ref().map(|w| w.dataset().config().thermal_camera.object).unwrap_or_default();
-        egui::Window::new("Thermal camera").open(&mut open).default_width(420.0).resizable(false).show(ctx, |ui| {
-            let Some(info) = info else {
-                ui.label(
-                    "Open a folder of thermal cameras' own files (FLIR .jpg, .fff, .seq, 16-bit .tif) to set the \
+        crate::app::dialogs::placed_window("Thermal camera", ctx, egui::Align2::CENTER_TOP)
+            .open(&mut open)
+            .default_width(420.0)
+            .resizable(false)
+            .show(ctx, |ui| {
+                let Some(info) = info else {
+                    ui.label(
+                        "Open a folder of thermal cameras' own files (FLIR .jpg, .fff, .seq, 16-bit .tif) to set the \
                      object parameters and the thermal-to-visible mapping here.",
-                );
-                return;
-            };
-            let info = match info {
-                Ok(info) => info,
-                Err(e) => {
-                    ui.colored_label(egui::Color32::LIGHT_RED, e);
+                    );
                     return;
-                }
-            };
-            ui.label(format!(
-                "Camera {:?}, thermal {}x{}",
-                if info.model.is_empty() { "(unnamed)" } else { info.model.as_str() },
-                info.thermal_size.0,
-                info.thermal_size.1
-            ));
-            ui.separator();
-            ui.heading("Object parameters");
-            let Some(cam) = &info.camera else {
-                ui.label("This file has no camera constants: raw counts only, no °C.");
-                return;
-            };
-            let draft = self.camera_window.draft.get_or_insert(saved);
-            let file_object = cam.object();
-            egui::Grid::new("object-params").num_columns(3).striped(true).show(ui, |ui| {
-                ui.strong("");
-                ui.strong("file");
-                ui.strong("dataset");
-                ui.end_row();
-                let row =
-                    |ui: &mut egui::Ui, name: &str, file: f64, value: &mut Option<f64>, unit: &str, speed: f64| {
-                        ui.label(name);
-                        ui.label(format!("{file:.3}{unit}"));
-                        ui.horizontal(|ui| {
-                            let mut on = value.is_some();
-                            if ui
-                                .checkbox(&mut on, "")
-                                .on_hover_text("Override the file's value for the whole dataset")
-                                .changed()
-                            {
-                                *value = on.then_some(file);
-                            }
-                            if let Some(v) = value {
-                                ui.add(egui::DragValue::new(v).speed(speed).suffix(unit).max_decimals(3));
-                            }
-                        });
-                        ui.end_row();
-                    };
-                row(ui, "emissivity", file_object.emissivity, &mut draft.emissivity, "", 0.005);
-                row(ui, "distance", file_object.object_distance_m, &mut draft.object_distance_m, " m", 0.05);
-                row(
-                    ui,
-                    "reflected",
-                    file_object.reflected_temperature_c,
-                    &mut draft.reflected_temperature_c,
-                    " °C",
-                    0.1,
-                );
-                row(ui, "air", file_object.atmospheric_temperature_c, &mut draft.atmospheric_temperature_c, " °C", 0.1);
-                row(ui, "humidity (0-1)", file_object.relative_humidity, &mut draft.relative_humidity, "", 0.01);
-            });
-            let draft = *draft;
-            ui.horizontal(|ui| {
-                if ui.add_enabled(draft != saved, egui::Button::new("Apply to the dataset")).clicked() {
-                    intents.push(CameraIntent::SaveObject(draft));
-                }
-                if ui.add_enabled(!saved.is_empty(), egui::Button::new("Use the files' values")).clicked() {
-                    intents.push(CameraIntent::SaveObject(ObjectOverrides::default()));
-                }
-            });
-            ui.separator();
-            ui.heading("Thermal over visible");
-            let Some(mapping) = &info.mapping else {
-                ui.label("This file has no visible image: labels are drawn on the thermal image itself.");
-                return;
-            };
-            ui.label(format!("mapping from {}", mapping.source));
-            if let (Some((u0, v0)), Some((u1, v1))) = (mapping.thermal_at(0.0, 0.0), mapping.thermal_at(1.0, 1.0)) {
-                let (sx, sy) = (1.0 / (u1 - u0), 1.0 / (v1 - v0));
-                ui.weak(format!("one thermal pixel = {sx:.2} x {sy:.2} visible pixels"));
-            }
-            if self.camera_window.step_px <= 0.0 {
-                self.camera_window.step_px = 1.0;
-            }
-            let step = self.camera_window.step_px;
-            ui.horizontal(|ui| {
-                ui.label("move by");
-                ui.add(
-                    egui::DragValue::new(&mut self.camera_window.step_px).range(0.25..=50.0).speed(0.25).suffix(" px"),
-                );
-                for (label, dx, dy) in
-                    [("Left", -step, 0.0), ("Right", step, 0.0), ("Up", 0.0, -step), ("Down", 0.0, step)]
-                {
-                    if ui.button(label).on_hover_text("Move the thermal image over the visible one").clicked() {
-                        intents.push(CameraIntent::Shift(dx, dy));
+                };
+                let info = match info {
+                    Ok(info) => info,
+                    Err(e) => {
+                        ui.colored_label(egui::Color32::LIGHT_RED, e);
+                        return;
                     }
+                };
+                ui.label(format!(
+                    "Camera {:?}, thermal {}x{}",
+                    if info.model.is_empty() { "(unnamed)" } else { info.model.as_str() },
+                    info.thermal_size.0,
+                    info.thermal_size.1
+                ));
+                ui.separator();
+                ui.heading("Object parameters");
+                let Some(cam) = &info.camera else {
+                    ui.label("This file has no camera constants: raw counts only, no °C.");
+                    return;
+                };
+                let draft = self.camera_window.draft.get_or_insert(saved);
+                let file_object = cam.object();
+                egui::Grid::new("object-params").num_columns(3).striped(true).show(ui, |ui| {
+                    ui.strong("");
+                    ui.strong("file");
+                    ui.strong("dataset");
+                    ui.end_row();
+                    let row =
+                        |ui: &mut egui::Ui, name: &str, file: f64, value: &mut Option<f64>, unit: &str, speed: f64| {
+                            ui.label(name);
+                            ui.label(format!("{file:.3}{unit}"));
+                            ui.horizontal(|ui| {
+                                let mut on = value.is_some();
+                                if ui
+                                    .checkbox(&mut on, "")
+                                    .on_hover_text("Override the file's value for the whole dataset")
+                                    .changed()
+                                {
+                                    *value = on.then_some(file);
+                                }
+                                if let Some(v) = value {
+                                    ui.add(egui::DragValue::new(v).speed(speed).suffix(unit).max_decimals(3));
+                                }
+                            });
+                            ui.end_row();
+                        };
+                    row(ui, "emissivity", file_object.emissivity, &mut draft.emissivity, "", 0.005);
+                    row(ui, "distance", file_object.object_distance_m, &mut draft.object_distance_m, " m", 0.05);
+                    row(
+                        ui,
+                        "reflected",
+                        file_object.reflected_temperature_c,
+                        &mut draft.reflected_temperature_c,
+                        " °C",
+                        0.1,
+                    );
+                    row(
+                        ui,
+                        "air",
+                        file_object.atmospheric_temperature_c,
+                        &mut draft.atmospheric_temperature_c,
+                        " °C",
+                        0.1,
+                    );
+                    row(ui, "humidity (0-1)", file_object.relative_humidity, &mut draft.relative_humidity, "", 0.01);
+                });
+                let draft = *draft;
+                ui.horizontal(|ui| {
+                    if ui.add_enabled(draft != saved, egui::Button::new("Apply to the dataset")).clicked() {
+                        intents.push(CameraIntent::SaveObject(draft));
+                    }
+                    if ui.add_enabled(!saved.is_empty(), egui::Button::new("Use the files' values")).clicked() {
+                        intents.push(CameraIntent::SaveObject(ObjectOverrides::default()));
+                    }
+                });
+                ui.separator();
+                ui.heading("Thermal over visible");
+                let Some(mapping) = &info.mapping else {
+                    ui.label("This file has no visible image: labels are drawn on the thermal image itself.");
+                    return;
+                };
+                ui.label(format!("mapping from {}", mapping.source));
+                if let (Some((u0, v0)), Some((u1, v1))) = (mapping.thermal_at(0.0, 0.0), mapping.thermal_at(1.0, 1.0)) {
+                    let (sx, sy) = (1.0 / (u1 - u0), 1.0 / (v1 - v0));
+                    ui.weak(format!("one thermal pixel = {sx:.2} x {sy:.2} visible pixels"));
                 }
+                if self.camera_window.step_px <= 0.0 {
+                    self.camera_window.step_px = 1.0;
+                }
+                let step = self.camera_window.step_px;
+                ui.horizontal(|ui| {
+                    ui.label("move by");
+                    ui.add(
+                        egui::DragValue::new(&mut self.camera_window.step_px)
+                            .range(0.25..=50.0)
+                            .speed(0.25)
+                            .suffix(" px"),
+                    );
+                    for (label, dx, dy) in
+                        [("Left", -step, 0.0), ("Right", step, 0.0), ("Up", 0.0, -step), ("Down", 0.0, step)]
+                    {
+                        if ui.button(label).on_hover_text("Move the thermal image over the visible one").clicked() {
+                            intents.push(CameraIntent::Shift(dx, dy));
+                        }
+                    }
+                });
+                ui.horizontal(|ui| {
+                    if ui.button("Smaller").on_hover_text("Shrink the thermal image by 1 %").clicked() {
+                        intents.push(CameraIntent::Scale(1.0 / 1.01));
+                    }
+                    if ui.button("Larger").on_hover_text("Grow the thermal image by 1 %").clicked() {
+                        intents.push(CameraIntent::Scale(1.01));
+                    }
+                    if ui.button("Camera's own tags").on_hover_text("Forget this model's saved mapping").clicked() {
+                        intents.push(CameraIntent::ResetMapping);
+                    }
+                });
+                ui.weak("Saved per camera model for the whole dataset. Check it in a thermal-over-RGB pane.");
+                ui.separator();
+                ui.label("From a rig calibration (its RGB camera is the visible one):");
+                if self.camera_window.plane_distance_m <= 0.0 {
+                    self.camera_window.plane_distance_m = cam.object_distance_m.max(0.5);
+                }
+                ui.horizontal(|ui| {
+                    ui.add(
+                        egui::TextEdit::singleline(&mut self.camera_window.calibration_path)
+                            .hint_text("calibration.json")
+                            .desired_width(220.0),
+                    );
+                    if ui.button("Browse…").clicked() {
+                        intents.push(CameraIntent::ChooseCalibration);
+                    }
+                });
+                ui.horizontal(|ui| {
+                    ui.label("exact for a plane at");
+                    ui.add(
+                        egui::DragValue::new(&mut self.camera_window.plane_distance_m)
+                            .range(0.1..=1000.0)
+                            .speed(0.05)
+                            .suffix(" m"),
+                    );
+                    let path = self.camera_window.calibration_path.trim();
+                    if ui.add_enabled(!path.is_empty(), egui::Button::new("Use calibration")).clicked() {
+                        intents.push(CameraIntent::FromCalibration(path.into(), self.camera_window.plane_distance_m));
+                    }
+                });
             });
-            ui.horizontal(|ui| {
-                if ui.button("Smaller").on_hover_text("Shrink the thermal image by 1 %").clicked() {
-                    intents.push(CameraIntent::Scale(1.0 / 1.01));
-                }
-                if ui.button("Larger").on_hover_text("Grow the thermal image by 1 %").clicked() {
-                    intents.push(CameraIntent::Scale(1.01));
-                }
-                if ui.button("Camera's own tags").on_hover_text("Forget this model's saved mapping").clicked() {
-                    intents.push(CameraIntent::ResetMapping);
-                }
-            });
-            ui.weak("Saved per camera model for the whole dataset. Check it in a thermal-over-RGB pane.");
-            ui.separator();
-            ui.label("From a rig calibration (its RGB camera is the visible one):");
-            if self.camera_window.plane_distance_m <= 0.0 {
-                self.camera_window.plane_distance_m = cam.object_distance_m.max(0.5);
-            }
-            ui.horizontal(|ui| {
-                ui.add(
-                    egui::TextEdit::singleline(&mut self.camera_window.calibration_path)
-                        .hint_text("calibration.json")
-                        .desired_width(220.0),
-                );
-                if ui.button("Browse…").clicked() {
-                    intents.push(CameraIntent::ChooseCalibration);
-                }
-            });
-            ui.horizontal(|ui| {
-                ui.label("exact for a plane at");
-                ui.add(
-                    egui::DragValue::new(&mut self.camera_window.plane_distance_m)
-                        .range(0.1..=1000.0)
-                        .speed(0.05)
-                        .suffix(" m"),
-                );
-                let path = self.camera_window.calibration_path.trim();
-                if ui.add_enabled(!path.is_empty(), egui::Button::new("Use calibration")).clicked() {
-                    intents.push(CameraIntent::FromCalibration(path.into(), self.camera_window.plane_distance_m));
-                }
-            });
-        });
         self.camera_window.open = open;
         for intent in intents {
             self.apply_camera_intent(intent);

@@ -187,15 +187,21 @@ impl WorkbenchApp {
                     });
             });
             self.settings.set_pane(i, content);
-            self.widget_map.note(&format!("{} pane", content.label()), rect);
+            self.widget_map.note_rect(&format!("{} pane", content.label()), rect);
             pane_rects.push((rect, content));
         }
+        // A frame of another size than the last one fitted (camera folders mix sizes) is fitted
+        // again, as a changed pane size is.
+        let other_size = self.fitted_image.is_some_and(|s| s != image_size);
         if let Some((r, _)) = pane_rects.first()
-            && (self.fit_pending || self.fitted_to.is_some_and(|size| size != r.size()))
+            && (self.fit_pending || other_size || self.fitted_to.is_some_and(|size| size != r.size()))
         {
             self.view = ViewTransform::fit(r.size(), image_size);
             self.fit_pending = false;
             self.fitted_to = Some(r.size());
+            self.fitted_image = Some(image_size);
+            // The status bar, drawn before the panes this frame, shows the new zoom on the next.
+            ctx.request_repaint();
         }
         let mut hover = None;
         for (i, &(rect, content)) in pane_rects.iter().enumerate() {
@@ -218,8 +224,20 @@ impl WorkbenchApp {
         self.refresh_wand_texture(&ctx);
         self.refresh_segment_texture(&ctx);
         self.refresh_align_textures(&ctx);
+        let no_rgb = self.workbench.as_ref().and_then(|w| w.current()).is_some_and(|s| s.data().rgb.is_none());
         for &(rect, content) in &pane_rects {
             self.paint_pane(ui, rect, content);
+            // A thermal-only frame (a camera file without an embedded photo): say why the RGB
+            // panes are plain grey.
+            if no_rgb && content.shows_rgb() {
+                ui.painter().text(
+                    rect.center(),
+                    egui::Align2::CENTER_CENTER,
+                    "no visible image in this frame",
+                    egui::FontId::proportional(16.0),
+                    Color32::from_gray(230),
+                );
+            }
         }
     }
 

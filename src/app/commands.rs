@@ -10,6 +10,8 @@ pub enum Command {
     Open,
     /// Save the current frame's labels.
     Save,
+    /// Close the window (unsaved edits are saved or asked about first).
+    Quit,
     /// Undo the last gesture.
     Undo,
     /// Redo.
@@ -108,9 +110,10 @@ pub enum Command {
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 49] = [
+    pub const ALL: [Command; 50] = [
         Command::Open,
         Command::Save,
+        Command::Quit,
         Command::Undo,
         Command::Redo,
         Command::PrevFrame,
@@ -165,6 +168,7 @@ impl Command {
         match self {
             Command::Open => "Open dataset…",
             Command::Save => "Save",
+            Command::Quit => "Quit",
             Command::Undo => "Undo",
             Command::Redo => "Redo",
             Command::PrevFrame => "Previous frame",
@@ -220,6 +224,7 @@ impl Command {
         match self {
             Command::Open => "Open a PST900 or MFNet dataset folder (or drop a folder on the window)",
             Command::Save => "Save the current frame's labels (atomic; the first original is kept in labels_orig/)",
+            Command::Quit => "Close rgbt-label (unsaved edits are saved, or asked about when autosave is off)",
             Command::Undo => "Undo the last gesture (stroke, fill or polygon)",
             Command::Redo => "Redo the last undone gesture",
             Command::PrevFrame => "Go to the previous frame in the list (autosaves)",
@@ -292,6 +297,7 @@ impl Command {
         match self {
             Command::Open => const { &[cmd(Key::O)] },
             Command::Save => const { &[cmd(Key::S)] },
+            Command::Quit => const { &[cmd(Key::Q)] },
             Command::Undo => const { &[cmd(Key::Z)] },
             Command::Redo => const { &[CMD_SHIFT_Z, cmd(Key::Y)] },
             Command::PrevFrame => const { &[plain(Key::A), plain(Key::ArrowLeft)] },

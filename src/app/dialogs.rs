@@ -78,14 +78,22 @@ pub fn hotkeys_window(ctx: &egui::Context) -> bool {
 /// first appears; it is no taller than the window (it scrolls instead) and stays inside it.
 pub fn placed_window<'a>(title: &'a str, ctx: &egui::Context, anchor: egui::Align2) -> egui::Window<'a> {
     let area = ctx.content_rect().shrink2(egui::vec2(12.0, 0.0));
-    let top = area.top() + 40.0;
+    // Each window opens one title bar lower than the windows already open, so that none opens over
+    // another's title and close button (the position only counts when the window first appears).
+    let this = egui::Id::unique(title);
+    let others = ctx.memory(|m| {
+        m.areas().visible_layer_ids().iter().filter(|l| l.order == egui::Order::Middle && l.id != this).count()
+    });
+    let top = area.top() + 40.0 + 32.0 * others.min(8) as f32;
     let x = match anchor.x() {
         egui::Align::Min => area.left() + 270.0,
         egui::Align::Center => area.center().x,
         egui::Align::Max => area.right() - 310.0,
     };
     let height = (area.bottom() - top - 40.0).max(200.0);
+    // The id named by the title alone (windows.rs finds a window's layer by it).
     egui::Window::new(title)
+        .id(this)
         .pivot(egui::Align2([anchor.x(), egui::Align::Min]))
         .default_pos(egui::pos2(x, top))
         // A resizable window starts as tall as fits (it scrolls within); a fixed-size one shrinks

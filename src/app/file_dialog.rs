@@ -231,6 +231,9 @@ pub struct PathDialog {
     pub text: String,
     message: Option<String>,
     focus: bool,
+    /// The entry clicked last, when (egui time) and where: a second click soon after on the same
+    /// spot, whatever the list shows there by then, is a double-click on that entry.
+    last_entry: Option<(String, f64, egui::Rect)>,
 }
 
 impl PathDialog {
@@ -252,7 +255,7 @@ impl PathDialog {
             PathKind::NewFile(extension) => format!("{start}forest.{extension}"),
             _ => start,
         };
-        Self { purpose, text, message: None, focus: true }
+        Self { purpose, text, message: None, focus: true, last_entry: None }
     }
 
     /// Checks the typed path; the answer when it passes, else the reason is shown.
@@ -315,17 +318,39 @@ impl PathDialog {
                 }
                 let current = self.text.clone();
                 let fresh = completions(&current, kind);
+                let (double, now) =
+                    ui.input(|i| (i.pointer.button_double_clicked(egui::PointerButton::Primary), i.time));
+                let first_click = self.last_entry.clone();
                 egui::ScrollArea::vertical().id_salt("completions").max_height(220.0).show(ui, |ui| {
                     for c in fresh.iter().filter(|c| **c != current) {
                         let name = c.trim_end_matches('/').rsplit('/').next().unwrap_or(c);
                         let shown = if c.ends_with('/') { format!("{name}/") } else { name.to_owned() };
-                        if ui.selectable_label(false, shown).on_hover_text(c).clicked() {
+                        let entry = ui.selectable_label(false, shown).on_hover_text(c);
+                        if entry.clicked() {
                             self.text = c.clone();
                             self.message = None;
                             self.focus = true;
+                            self.last_entry = Some((c.clone(), now, entry.rect));
                         }
                     }
                 });
+                // Double-click chooses, as in every desktop file dialog: a file, or a folder where
+                // a folder is asked for (elsewhere the first click has opened it). The first click
+                // already listed what is inside, so the second lands on another row: the choice is
+                // the row of the first.
+                let pointer = ui.input(|i| i.pointer.interact_pos());
+                if double
+                    && let Some((c, _, _)) = first_click
+                        .filter(|(_, at, rect)| now - at < 1.0 && pointer.is_some_and(|p| rect.expand(4.0).contains(p)))
+                {
+                    let chooses_folder = matches!(kind, PathKind::Folder | PathKind::Existing);
+                    if !c.ends_with('/') || chooses_folder {
+                        self.text = c.trim_end_matches('/').to_owned();
+                        self.message = None;
+                        answer = self.confirm();
+                    }
+                    self.last_entry = None;
+                }
                 if !recent.is_empty() {
                     ui.separator();
                     ui.label("Recent folders");

@@ -131,8 +131,11 @@ impl FrameList {
         let dataset = view.dataset;
         ui.heading(dataset.name());
         ui.label(format!("{}, {} frames", dataset.format().name(), dataset.frames().len()));
-        ui.horizontal(|ui| {
+        // Wrapped rows and fields sized to the room left: the filters never widen the panel.
+        let field_margin = 2.0 * ui.spacing().button_padding.x;
+        ui.horizontal_wrapped(|ui| {
             egui::ComboBox::new("split-filter", "split")
+                .width(90.0)
                 .selected_text(self.split.clone().unwrap_or_else(|| "all splits".into()))
                 .show_ui(ui, |ui| {
                     ui.selectable_value(&mut self.split, None, "all splits");
@@ -140,11 +143,12 @@ impl FrameList {
                         ui.selectable_value(&mut self.split, Some(s.clone()), s);
                     }
                 });
-            ui.add(egui::TextEdit::singleline(&mut self.text).hint_text("filter names").desired_width(110.0));
+            let room = (ui.available_width() - field_margin).max(80.0);
+            ui.add(egui::TextEdit::singleline(&mut self.text).hint_text("filter names").desired_width(room));
         });
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             let text = self.state.map_or("all states", FrameState::name);
-            egui::ComboBox::new("state-filter", "state").selected_text(text).show_ui(ui, |ui| {
+            egui::ComboBox::new("state-filter", "state").width(90.0).selected_text(text).show_ui(ui, |ui| {
                 ui.selectable_value(&mut self.state, None, "all states");
                 for s in FrameState::ALL {
                     ui.selectable_value(&mut self.state, Some(s), s.name());
@@ -152,7 +156,8 @@ impl FrameList {
             });
             ui.checkbox(&mut self.open_issues, "open issues");
         });
-        ui.add(egui::TextEdit::singleline(&mut self.labelled_by).hint_text("labelled by").desired_width(150.0));
+        let room = (ui.available_width() - field_margin).max(80.0);
+        ui.add(egui::TextEdit::singleline(&mut self.labelled_by).hint_text("labelled by").desired_width(room));
         let warnings = dataset.warnings();
         if !warnings.is_empty() {
             ui.collapsing(format!("{} warnings", warnings.len()), |ui| {
@@ -204,8 +209,16 @@ impl FrameList {
                             let color =
                                 if f.labelled { Color32::from_rgb(90, 200, 90) } else { Color32::from_gray(90) };
                             ui.painter().circle_filled(dot.center(), 4.0, color);
-                            let text = format!("{dirty}{}  ({}){}", f.name, f.split, (view.tag)(i));
-                            ui.add(egui::Button::selectable(view.current == Some(i), text).truncate())
+                            let tag = (view.tag)(i);
+                            let suffix = format!("  ({}){tag}", f.split);
+                            let text = fit_name(ui, dirty, &f.name, &suffix);
+                            let button = ui.add(egui::Button::selectable(view.current == Some(i), text).truncate());
+                            if button.hovered() {
+                                let state = if tag.is_empty() { String::new() } else { format!("\nstate:{tag}") };
+                                button.on_hover_text(format!("{}\nsplit: {}{state}", f.name, f.split))
+                            } else {
+                                button
+                            }
                         })
                         .inner;
                     if view.current == Some(i) && view.scroll_to_current {
@@ -220,6 +233,55 @@ impl FrameList {
         answer.clicked = clicked;
         answer
     }
+}
+
+/// `name` shortened in the middle to `keep` characters (an ellipsis replaces the rest), so that
+/// names that differ only at the end (frame numbers of one recording) stay told apart.
+pub fn elide_middle(name: &str, keep: usize) -> String {
+    let chars: Vec<char> = name.chars().collect();
+    if chars.len() <= keep {
+        return name.to_owned();
+    }
+    if keep <= 1 {
+        return "…".into();
+    }
+    // The distinguishing end gets the larger share.
+    let tail = (keep - 1).div_ceil(2).max(1);
+    let head = keep - 1 - tail;
+    let mut out: String = chars[..head].iter().collect();
+    out.push('…');
+    out.extend(&chars[chars.len() - tail..]);
+    out
+}
+
+/// The row text `dirty name suffix`, with the name shortened in the middle until the row fits the
+/// available width (the split and the state tag stay whole).
+fn fit_name(ui: &egui::Ui, dirty: &str, name: &str, suffix: &str) -> String {
+    // The selectable button's own padding on both sides.
+    let available = ui.available_width() - 2.0 * ui.spacing().button_padding.x;
+    let width_of = |text: &str| {
+        egui::WidgetText::from(text)
+            .into_galley(ui, Some(egui::TextWrapMode::Extend), f32::INFINITY, egui::TextStyle::Button)
+            .size()
+            .x
+    };
+    let full = format!("{dirty}{name}{suffix}");
+    let len = name.chars().count();
+    if len == 0 || width_of(&full) <= available {
+        return full;
+    }
+    // The longest kept length that fits: widths grow with it, so a binary search. At least a few
+    // characters of the name stay (a long state tag is cut at the end by the button instead).
+    let (mut lo, mut hi) = (len.min(12), len);
+    while lo < hi {
+        let mid = (lo + hi).div_ceil(2);
+        if width_of(&format!("{dirty}{}{suffix}", elide_middle(name, mid))) <= available {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    format!("{dirty}{}{suffix}", elide_middle(name, lo))
 }
 
 /// The workflow tag of a frame in the list: " [state changed !issues]", or nothing before the
@@ -251,6 +313,19 @@ mod tests {
             since: None,
             damaged: None,
         }
+    }
+
+    #[test]
+    fn names_are_shortened_in_the_middle_keeping_the_distinguishing_end() {
+        let a = "90_synth1_rect_rgb_frame000017";
+        let b = "90_synth1_rect_rgb_frame000018";
+        assert_eq!(elide_middle(a, 40), a, "a name that fits stays whole");
+        let (ea, eb) = (elide_middle(a, 15), elide_middle(b, 15));
+        assert_eq!(ea.chars().count(), 15);
+        assert_ne!(ea, eb, "names that differ at the end stay told apart");
+        assert!(ea.starts_with("90_synt") && ea.contains('…') && ea.ends_with("0017"), "{ea}");
+        assert_eq!(elide_middle(a, 1), "…");
+        assert_eq!(elide_middle("ab…cd", 3), "a…d", "characters, not bytes");
     }
 
     #[test]

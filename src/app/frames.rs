@@ -9,7 +9,8 @@ use anyhow::Context as _;
 use super::dialogs::{self, UnsavedChoice};
 use super::frame_list::{self, Chip, FrameListView};
 use super::{WorkbenchApp, learn, model_review, review};
-use crate::edit::workbench::{LeaveOutcome, Workbench, WorkbenchError};
+use crate::edit::workbench::{LeaveOutcome, SaveOutcome, Workbench, WorkbenchError};
+use crate::workflow::Action;
 
 /// A choice waiting for the user in a modal dialog.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,21 +48,26 @@ impl WorkbenchApp {
                         format!(", {} warnings", wb.dataset().warnings().len())
                     }
                 );
+                // Errors shown before were about what was open (or about an earlier attempt to
+                // open); one raised while starting up (the settings file) stays to be read.
+                self.clear_shown_error();
                 if wb.dataset().is_read_only() {
-                    self.error =
-                        Some("This dataset is read-only: you can view and paint, but saving will fail.".to_owned());
+                    self.set_error(
+                        "This dataset is read-only: you can view and paint, but saving will fail.".to_owned(),
+                    );
                 }
                 if self.class > wb.dataset().classes().max_id() {
                     self.class = 1.min(wb.dataset().classes().max_id());
                 }
                 self.workbench = Some(wb);
+                self.interchange.forget_dataset();
                 self.layers = None;
                 self.fit_pending = true;
                 self.polygon.clear();
                 self.raw_window = None;
                 self.save_settings();
             }
-            Err(e) => self.error = Some(format!("{e:#}")),
+            Err(e) => self.set_error(format!("{e:#}")),
         }
     }
 
@@ -71,7 +77,7 @@ impl WorkbenchApp {
             if self.settings.autosave {
                 let errors = self.workbench.as_mut().map(Workbench::save_all).unwrap_or_default();
                 if !errors.is_empty() {
-                    self.error = Some(format!("Not switching datasets: {}", errors.join("; ")));
+                    self.set_error(format!("Not switching datasets: {}", errors.join("; ")));
                     return;
                 }
             } else {
@@ -89,7 +95,7 @@ impl WorkbenchApp {
         match wb.go_to(index) {
             Ok(outcome) => self.after_leave(outcome),
             Err(WorkbenchError::Unsaved(_)) => self.pending = Some(Pending::Navigate(index)),
-            Err(e) => self.error = Some(format!("{e:#}")),
+            Err(e) => self.set_error(format!("{e:#}")),
         }
     }
 
@@ -100,20 +106,20 @@ impl WorkbenchApp {
             LeaveOutcome::Clean => {}
             LeaveOutcome::Saved(path) => self.status = format!("Saved {}", path.display()),
             LeaveOutcome::KeptInMemory(why) => {
-                self.error = Some(format!("Edits kept in memory, not saved: {why}"));
+                self.set_error(format!("Edits kept in memory, not saved: {why}"));
             }
             LeaveOutcome::SavedWithoutHistory(why) => {
-                self.error = Some(format!("Labels saved, but the review history was not updated: {why}"));
+                self.set_error(format!("Labels saved, but the review history was not updated: {why}"));
             }
         }
         self.polygon.clear();
         self.raw_window = None;
         self.learn_frame_changed();
         if let Some(e) = self.workbench.as_ref().and_then(|w| w.current_error()) {
-            self.error = Some(e.to_owned());
+            self.set_error(e.to_owned());
         }
         if let Some(w) = self.workbench.as_mut().and_then(Workbench::take_scribble_warning) {
-            self.error = Some(w);
+            self.set_error(w);
         }
         self.save_settings();
     }
@@ -135,18 +141,32 @@ impl WorkbenchApp {
         }
     }
 
-    /// Saves the current frame (Ctrl+S).
+    /// Saves the current frame (Ctrl+S): only what differs from the files.
     pub fn save(&mut self) {
+        self.save_for(None);
+    }
+
+    /// Saves the current frame, before `action` is recorded when there is one (a submit of a
+    /// frame with no label file writes the all-background labels it shows).
+    pub(super) fn save_for(&mut self, action: Option<Action>) {
         let Some(wb) = self.workbench.as_mut() else { return };
-        match wb.save_current() {
-            Ok(path) => {
-                self.status = format!("Saved {}", path.display());
-                if self.error.as_deref().is_some_and(|e| e.starts_with("Save failed")) {
-                    self.error = None;
-                }
+        let result = match action {
+            Some(action) => wb.save_before(action),
+            None => wb.save_current(),
+        };
+        match result {
+            Ok(outcome) => {
+                self.status = match outcome {
+                    SaveOutcome::Nothing => "Nothing to save: no label pixel or scribble changed".into(),
+                    SaveOutcome::Labels(path) => format!("Saved {}", path.display()),
+                    SaveOutcome::Scribbles(path) => {
+                        format!("No label pixel changed; scribbles saved to {}", path.display())
+                    }
+                };
+                self.clear_error_if(|e| e.starts_with("Save failed"));
             }
-            Err(e @ WorkbenchError::History(_)) => self.error = Some(format!("{e:#}")),
-            Err(e) => self.error = Some(format!("Save failed, edits kept in memory: {e:#}")),
+            Err(e @ WorkbenchError::History(_)) => self.set_error(format!("{e:#}")),
+            Err(e) => self.set_error(format!("Save failed, edits kept in memory: {e:#}")),
         }
         self.reload_review();
     }
@@ -158,7 +178,7 @@ impl WorkbenchApp {
             let errors = self.workbench.as_mut().map(Workbench::save_all).unwrap_or_default();
             if !errors.is_empty() {
                 ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
-                self.error = Some(format!("Not closing: saving failed: {}", errors.join("; ")));
+                self.set_error(format!("Not closing: saving failed: {}", errors.join("; ")));
                 self.pending = Some(Pending::Quit);
                 return;
             }
@@ -243,7 +263,7 @@ impl WorkbenchApp {
                 self.allow_close = true;
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             } else {
-                self.error = Some(format!("Saving failed: {}", errors.join("; ")));
+                self.set_error(format!("Saving failed: {}", errors.join("; ")));
             }
             return;
         }
@@ -259,7 +279,7 @@ impl WorkbenchApp {
         match pending {
             Pending::Navigate(index) => {
                 if let Err(e) = wb.go_to(index) {
-                    self.error = Some(format!("{e:#}"));
+                    self.set_error(format!("{e:#}"));
                 }
                 self.after_leave(outcome);
             }

@@ -62,8 +62,10 @@ pub struct InterchangeWindow {
     read_job: Option<Job<ReadResult>>,
     import_job: Option<Job<Result<ImportReport, String>>>,
     export_job: Option<Job<Result<ExportSummary, String>>>,
-    /// What the last export or import did.
-    pub last: Option<String>,
+    /// What the last export did (for the dataset open now).
+    pub last_export: Option<String>,
+    /// What the last import did (for the dataset open now).
+    pub last_import: Option<String>,
 }
 
 impl Default for InterchangeWindow {
@@ -85,7 +87,8 @@ impl Default for InterchangeWindow {
             read_job: None,
             import_job: None,
             export_job: None,
-            last: None,
+            last_export: None,
+            last_import: None,
         }
     }
 }
@@ -101,6 +104,14 @@ impl InterchangeWindow {
             Some(Ok(p)) if p.key == self.key() => Some(p),
             _ => None,
         }
+    }
+
+    /// Forgets what was read and done for the dataset that was open: results and a prepared
+    /// import belong to their dataset.
+    pub fn forget_dataset(&mut self) {
+        self.prepared = None;
+        self.last_export = None;
+        self.last_import = None;
     }
 
     /// A job is running.
@@ -225,7 +236,7 @@ impl WorkbenchApp {
                 let w = &mut self.interchange;
                 let destination = PathBuf::from(w.destination.trim());
                 if let Err(why) = crate::app::file_dialog::PathKind::NewFolder.check(&destination) {
-                    w.last = Some(format!("Export: {why}"));
+                    w.last_export = Some(format!("Export: {why}"));
                     return;
                 }
                 let options = ExportOptions {
@@ -283,7 +294,7 @@ impl WorkbenchApp {
                 Err(e) => format!("Export failed: {e}"),
             };
             self.status = text.clone();
-            w.last = Some(text);
+            w.last_export = Some(text);
         }
         let mut reopen = false;
         if let Some(job) = &mut w.import_job
@@ -307,15 +318,28 @@ impl WorkbenchApp {
                 Err(e) => format!("Import failed: {e}"),
             };
             self.status = text.lines().next().unwrap_or_default().to_owned();
-            w.last = Some(text);
+            w.last_import = Some(text);
         }
         if reopen && let Some(wb) = &self.workbench {
             let root = wb.dataset().root().to_owned();
             let frame = wb.current_index().and_then(|i| wb.dataset().frames().get(i)).map(|f| f.name.clone());
-            let last = self.interchange.last.clone();
+            let last = self.interchange.last_import.clone();
             self.open_dataset_now(&root, frame.as_deref());
-            self.interchange.last = last;
+            self.interchange.last_import = last;
         }
+    }
+
+    /// How many frames the Export window's choice would write; `None` until every frame's review
+    /// state is read.
+    pub fn export_count(&self) -> Option<usize> {
+        let wb = self.workbench.as_ref()?;
+        let statuses = &self.review.statuses;
+        let frames = wb.dataset().frames();
+        if statuses.len() != frames.len() || statuses.iter().any(Option::is_none) {
+            return None;
+        }
+        let selection = Selection { only: self.interchange.only, split: self.interchange.split.clone() };
+        Some(frames.iter().zip(statuses).filter(|(f, s)| s.as_ref().is_some_and(|s| selection.picks(f, s))).count())
     }
 
     pub(in crate::app) fn interchange_ui(&mut self, ctx: &egui::Context) {
@@ -323,94 +347,126 @@ impl WorkbenchApp {
         let mut intents = Vec::new();
         let splits: Vec<String> = self.workbench.as_ref().map(|w| w.dataset().splits().to_vec()).unwrap_or_default();
         let has_dataset = self.workbench.is_some();
+        let export_count = self.export_count();
         let map = &self.widget_map;
         if self.interchange.export_open {
             let mut open = true;
             let w = &mut self.interchange;
-            egui::Window::new("Export labels").open(&mut open).default_width(460.0).resizable(false).show(ctx, |ui| {
-                egui::Grid::new("export-grid").num_columns(2).show(ui, |ui| {
-                    ui.label("Format");
-                    egui::ComboBox::from_id_salt("export-format").selected_text(w.export_format.title()).show_ui(
-                        ui,
-                        |ui| {
-                            for f in InterchangeFormat::ALL {
-                                ui.selectable_value(&mut w.export_format, f, f.title());
-                            }
-                        },
-                    );
-                    ui.end_row();
-                    ui.label("Frames");
-                    let shown = w.only.map_or("every labelled frame".to_owned(), |s| s.name().to_owned());
-                    egui::ComboBox::from_id_salt("export-only").selected_text(shown).show_ui(ui, |ui| {
-                        ui.selectable_value(&mut w.only, None, "every labelled frame");
-                        for s in FrameState::ALL {
-                            ui.selectable_value(&mut w.only, Some(s), s.name());
-                        }
-                    });
-                    ui.end_row();
-                    ui.label("Split");
-                    egui::ComboBox::from_id_salt("export-split")
-                        .selected_text(w.split.clone().unwrap_or_else(|| "all".into()))
-                        .show_ui(ui, |ui| {
-                            ui.selectable_value(&mut w.split, None, "all");
-                            for s in &splits {
-                                ui.selectable_value(&mut w.split, Some(s.clone()), s);
+            let will_write = export_count;
+            crate::app::dialogs::placed_window("Export labels", ctx, egui::Align2::CENTER_TOP)
+                .open(&mut open)
+                .default_width(460.0)
+                .resizable(false)
+                .show(ctx, |ui| {
+                    egui::Grid::new("export-grid").num_columns(2).show(ui, |ui| {
+                        ui.label("Format");
+                        egui::ComboBox::from_id_salt("export-format").selected_text(w.export_format.title()).show_ui(
+                            ui,
+                            |ui| {
+                                for f in InterchangeFormat::ALL {
+                                    ui.selectable_value(&mut w.export_format, f, f.title());
+                                }
+                            },
+                        );
+                        ui.end_row();
+                        ui.label("Frames");
+                        let shown = w.only.map_or("every labelled frame".to_owned(), |s| s.name().to_owned());
+                        egui::ComboBox::from_id_salt("export-only").selected_text(shown).show_ui(ui, |ui| {
+                            ui.selectable_value(&mut w.only, None, "every labelled frame");
+                            for s in FrameState::ALL {
+                                ui.selectable_value(&mut w.only, Some(s), s.name());
                             }
                         });
-                    ui.end_row();
-                    ui.label("Into");
-                    ui.horizontal(|ui| {
-                        let field = ui.add(
-                            egui::TextEdit::singleline(&mut w.destination)
-                                .hint_text("a new folder")
-                                .desired_width(250.0),
+                        ui.end_row();
+                        ui.label("Split");
+                        egui::ComboBox::from_id_salt("export-split")
+                            .selected_text(w.split.clone().unwrap_or_else(|| "all".into()))
+                            .show_ui(ui, |ui| {
+                                ui.selectable_value(&mut w.split, None, "all");
+                                for s in &splits {
+                                    ui.selectable_value(&mut w.split, Some(s.clone()), s);
+                                }
+                            });
+                        ui.end_row();
+                        ui.label("Into");
+                        ui.horizontal(|ui| {
+                            let field = ui.add(
+                                egui::TextEdit::singleline(&mut w.destination)
+                                    .hint_text("a new folder")
+                                    .desired_width(250.0),
+                            );
+                            map.note("export-destination", &field);
+                            if ui.button("Browse…").clicked() {
+                                intents.push(InterchangeIntent::ChooseDestination);
+                            }
+                        });
+                        ui.end_row();
+                    });
+                    ui.weak(w.export_format.summary());
+                    if w.export_format == InterchangeFormat::Coco {
+                        ui.checkbox(
+                            &mut w.coco_rle,
+                            "RLE with iscrowd 1 (trainers skip crowd objects; polygons are exact too)",
                         );
-                        map.note("export-destination", field.rect);
-                        if ui.button("Browse…").clicked() {
-                            intents.push(InterchangeIntent::ChooseDestination);
+                    }
+                    if w.export_format != InterchangeFormat::Pst900 {
+                        ui.checkbox(&mut w.images, "Write the RGB and thermal images where the format has a place");
+                    }
+                    // How many frames the button would write, before it is pressed.
+                    match will_write {
+                        Some(0) => ui.colored_label(
+                            egui::Color32::from_rgb(230, 180, 90),
+                            "No frame matches: change Frames or Split",
+                        ),
+                        Some(n) => ui.label(format!("Will write {n} frame(s)")),
+                        None => ui.weak("Counting the matching frames (reading the review states)…"),
+                    };
+                    ui.horizontal(|ui| {
+                        let refusal = if !has_dataset {
+                            Some("open a dataset first")
+                        } else if w.busy() {
+                            Some("an export or import is running")
+                        } else if w.destination.trim().is_empty() {
+                            Some("choose the folder to write into")
+                        } else if will_write == Some(0) {
+                            Some("no frame matches the choice")
+                        } else {
+                            None
+                        };
+                        let mut button = ui.add_enabled(refusal.is_none(), egui::Button::new("Export"));
+                        if let Some(why) = refusal {
+                            button = button.on_disabled_hover_text(format!("Not now: {why}"));
+                        }
+                        map.note("export-go", &button);
+                        if button.clicked() {
+                            intents.push(InterchangeIntent::Export);
+                        }
+                        if let Some(job) = &w.export_job {
+                            let (done, total) = job.progress().get();
+                            ui.add(
+                                egui::ProgressBar::new(job.progress().fraction())
+                                    .text(format!("{done}/{total} frames"))
+                                    .desired_width(200.0),
+                            );
+                            if ui.button("Stop").clicked() {
+                                intents.push(InterchangeIntent::Cancel);
+                            }
                         }
                     });
-                    ui.end_row();
-                });
-                ui.weak(w.export_format.summary());
-                if w.export_format == InterchangeFormat::Coco {
-                    ui.checkbox(
-                        &mut w.coco_rle,
-                        "RLE with iscrowd 1 (trainers skip crowd objects; polygons are exact too)",
-                    );
-                }
-                if w.export_format != InterchangeFormat::Pst900 {
-                    ui.checkbox(&mut w.images, "Write the RGB and thermal images where the format has a place");
-                }
-                ui.horizontal(|ui| {
-                    let can = has_dataset && !w.busy() && !w.destination.trim().is_empty();
-                    let button = ui.add_enabled(can, egui::Button::new("Export"));
-                    map.note("export-go", button.rect);
-                    if button.clicked() {
-                        intents.push(InterchangeIntent::Export);
-                    }
-                    if let Some(job) = &w.export_job {
-                        let (done, total) = job.progress().get();
-                        ui.add(
-                            egui::ProgressBar::new(job.progress().fraction())
-                                .text(format!("{done}/{total} frames"))
-                                .desired_width(200.0),
-                        );
-                        if ui.button("Stop").clicked() {
-                            intents.push(InterchangeIntent::Cancel);
-                        }
+                    if let Some(last) = &w.last_export {
+                        ui.label(last);
                     }
                 });
-                if let Some(last) = &w.last {
-                    ui.label(last);
-                }
-            });
             self.interchange.export_open = open;
         }
         if self.interchange.import_open {
             let mut open = true;
             let w = &mut self.interchange;
-            egui::Window::new("Import labels").open(&mut open).default_width(520.0).resizable(false).show(ctx, |ui| {
+            crate::app::dialogs::placed_window("Import labels", ctx, egui::Align2::CENTER_TOP)
+                .open(&mut open)
+                .default_width(520.0)
+                .resizable(false)
+                .show(ctx, |ui| {
                 egui::Grid::new("import-grid").num_columns(2).show(ui, |ui| {
                     ui.label("Format");
                     egui::ComboBox::from_id_salt("import-format").selected_text(w.import_format.title()).show_ui(ui, |ui| {
@@ -424,7 +480,7 @@ impl WorkbenchApp {
                         let field = ui.add(
                             egui::TextEdit::singleline(&mut w.source).hint_text("folder or .json").desired_width(300.0),
                         );
-                        map.note("import-source", field.rect);
+                        map.note("import-source", &field);
                         if ui.button("Browse…").clicked() {
                             intents.push(InterchangeIntent::ChooseSource);
                         }
@@ -443,7 +499,7 @@ impl WorkbenchApp {
                 ui.horizontal(|ui| {
                     let can = has_dataset && !w.busy() && !w.source.trim().is_empty();
                     let button = ui.add_enabled(can, egui::Button::new("Read and show the mapping"));
-                    map.note("import-read", button.rect);
+                    map.note("import-read", &button);
                     if button.clicked() {
                         intents.push(InterchangeIntent::Read);
                     }
@@ -509,7 +565,7 @@ impl WorkbenchApp {
                     let n = w.ready().map_or(0, |p| p.plan.written.len() - if w.force { 0 } else { p.plan.forced.len() });
                     let button =
                         ui.add_enabled(ready && !w.busy() && n > 0, egui::Button::new(format!("Import {n} frame(s)")));
-                    map.note("import-go", button.rect);
+                    map.note("import-go", &button);
                     if button.clicked() {
                         intents.push(InterchangeIntent::Import);
                     }
@@ -519,7 +575,7 @@ impl WorkbenchApp {
                     }
                 });
                 ui.weak("Frames are matched by name; submitted and verified frames are kept unless you tick the box. Each written frame keeps its previous label in labels_orig/ and gets an import entry in its history.");
-                if let Some(last) = &w.last {
+                if let Some(last) = &w.last_import {
                     ui.label(last);
                 }
             });

@@ -26,6 +26,8 @@ impl WorkbenchApp {
                     ui.separator();
                     item(ui, Command::Calibration);
                     item(ui, Command::ThermalCamera);
+                    ui.separator();
+                    item(ui, Command::Quit);
                 });
                 ui.menu_button("Edit", |ui| {
                     item(ui, Command::Undo);
@@ -67,21 +69,23 @@ impl WorkbenchApp {
     }
 
     pub(super) fn status_bar_ui(&mut self, ui: &mut egui::Ui) {
+        // One line, always: an error takes the status text's place (truncated, whole on hover), so
+        // that its coming and going never changes the panes' height.
         egui::Panel::bottom("status").show(ui, |ui| {
-            if let Some(err) = self.error.clone() {
-                ui.horizontal(|ui| {
-                    ui.colored_label(Color32::from_rgb(255, 120, 100), format!("Error: {err}"));
-                    if ui.small_button("Dismiss").clicked() {
-                        self.error = None;
-                    }
-                });
-            }
             ui.horizontal(|ui| {
                 ui.label(self.inspector_text());
                 ui.separator();
                 ui.label(format!("zoom {:.0}%", self.view.zoom * 100.0));
                 ui.separator();
-                ui.label(&self.status);
+                if let Some(err) = self.error().map(str::to_owned) {
+                    if ui.small_button("Dismiss").clicked() {
+                        self.error = None;
+                    }
+                    let text = egui::RichText::new(format!("Error: {err}")).color(Color32::from_rgb(255, 120, 100));
+                    ui.add(egui::Label::new(text).truncate()).on_hover_text(err);
+                } else {
+                    ui.add(egui::Label::new(&self.status).truncate());
+                }
             });
         });
     }

@@ -10,6 +10,7 @@ pub mod camera_settings;
 mod canvas;
 pub mod commands;
 pub mod dialogs;
+mod errors;
 pub mod file_dialog;
 pub mod frame_list;
 mod frames;
@@ -23,6 +24,8 @@ pub mod settings;
 mod tools_panel;
 pub mod view;
 pub mod widget_map;
+mod widgets;
+mod windows;
 
 use std::path::{Path, PathBuf};
 
@@ -69,7 +72,7 @@ pub struct WorkbenchApp {
     workbench: Option<Workbench>,
     /// Message for the status bar (last action, or an error).
     status: String,
-    error: Option<String>,
+    error: Option<errors::ErrorLine>,
     tool: Tool,
     class: u8,
     protected: [bool; 256],
@@ -80,6 +83,8 @@ pub struct WorkbenchApp {
     /// when that pane changes size (a side panel opens, the window is resized) the view is fitted
     /// again, so the whole frame stays in sight.
     fitted_to: Option<Vec2>,
+    /// The frame size the view was last fitted to: a frame of another size is fitted again.
+    fitted_image: Option<Vec2>,
     layers: Option<(usize, Layers)>,
     hover_in_image: Option<Vec2>,
     pointer: PointerState,
@@ -87,6 +92,11 @@ pub struct WorkbenchApp {
     frame_list: FrameList,
     pending: Option<Pending>,
     show_help: bool,
+    /// The tool window that has the user's attention (Esc closes it).
+    focused_window: Option<&'static str>,
+    /// Whether the window has been fitted to its screen (once, when the screen's size is known);
+    /// `None` when it started at a remembered size, `Some(false)` on a first start, until then.
+    fitted_to_screen: Option<bool>,
     title: String,
     hide_labels: bool,
     allow_close: bool,
@@ -118,12 +128,14 @@ impl WorkbenchApp {
             Ok(s) => (s, None),
             Err(e) => (Settings::default(), Some(format!("{e:#}; using defaults"))),
         };
+        let first_start = settings.window_size.is_none();
         let mut app = Self {
+            fitted_to_screen: first_start.then_some(false),
             settings,
             settings_path,
             workbench: None,
             status: String::new(),
-            error: settings_error,
+            error: settings_error.map(errors::ErrorLine::new),
             tool: Tool::Brush,
             class: 1,
             protected: [false; 256],
@@ -131,6 +143,7 @@ impl WorkbenchApp {
             view: ViewTransform::default(),
             fit_pending: true,
             fitted_to: None,
+            fitted_image: None,
             layers: None,
             hover_in_image: None,
             pointer: PointerState::default(),
@@ -138,6 +151,7 @@ impl WorkbenchApp {
             frame_list: FrameList::default(),
             pending: None,
             show_help: false,
+            focused_window: None,
             title: String::new(),
             hide_labels: false,
             allow_close: false,
@@ -217,11 +231,6 @@ impl WorkbenchApp {
         &self.status
     }
 
-    /// Error shown in the banner, if any.
-    pub fn error(&self) -> Option<&str> {
-        self.error.as_deref()
-    }
-
     /// The shared view transform.
     pub fn view(&self) -> ViewTransform {
         self.view
@@ -244,7 +253,7 @@ impl WorkbenchApp {
                 wb.current_index().and_then(|i| wb.dataset().frames().get(i)).map(|f| f.name.clone());
         }
         if let Err(e) = self.settings.save(&self.settings_path) {
-            self.error = Some(format!("{e:#}"));
+            self.set_error(format!("{e:#}"));
         }
     }
 
@@ -281,6 +290,7 @@ impl WorkbenchApp {
         match command {
             Command::Open => self.ask_path(file_dialog::PathPurpose::OpenDataset),
             Command::Save => self.save(),
+            Command::Quit => self.quit(),
             Command::Undo => {
                 if let Some(s) = self.workbench.as_mut().and_then(Workbench::current_mut) {
                     self.status = if s.undo() { "Undone".into() } else { "Nothing to undo".into() };
@@ -327,28 +337,23 @@ impl WorkbenchApp {
             Command::FinishPolygon if self.learn.wand.is_some() => self.commit_wand(),
             Command::FinishPolygon if self.segment.has_prompt() => self.commit_segment(),
             Command::FinishPolygon => self.finish_polygon(),
+            Command::CancelPolygon if self.close_focused_window() => {}
             Command::CancelPolygon if self.learn.wand.is_some() => self.learn.wand = None,
             Command::CancelPolygon if self.segment.has_prompt() => self.drop_segment_prompt(),
             Command::CancelPolygon => self.polygon.clear(),
             Command::RemoveVertex => {
                 self.polygon.pop();
             }
-            Command::Help => self.show_help = !self.show_help,
-            Command::Submit => {
-                let state = self.review.record.as_ref().map_or(crate::workflow::FrameState::Unlabeled, |r| r.state);
-                self.do_action(crate::workflow::submit_action(state));
-            }
+            Command::Help => self.toggle_window("Hotkeys"),
+            Command::Submit => self.do_action(self.with_action_context(|c| c.submit_action())),
             Command::Verify => self.do_action(crate::workflow::Action::Verify),
-            Command::Reject => {
-                let state = self.review.record.as_ref().map_or(crate::workflow::FrameState::Unlabeled, |r| r.state);
-                self.do_action(crate::workflow::reject_action(state));
-            }
+            Command::Reject => self.do_action(self.with_action_context(|c| c.send_back_action())),
             Command::NextTask => self.next_task(),
             Command::IssueTool => self.tool = Tool::Issue,
             Command::ShowChanges => self.review.show_changes = !self.review.show_changes,
-            Command::Dashboard => self.review.dashboard.open = !self.review.dashboard.open,
+            Command::Dashboard => self.toggle_window("Progress"),
             Command::ModelReview => {
-                self.eval.open = !self.eval.open;
+                self.toggle_window("Model review");
                 if self.eval.open {
                     // Sets written by the CLI while the window was closed show up.
                     let n = self.rescan_prediction_sets();
@@ -357,11 +362,11 @@ impl WorkbenchApp {
                     }
                 }
             }
-            Command::Statistics => self.eval.stats.open = !self.eval.stats.open,
-            Command::Calibration => self.calibration.open = !self.calibration.open,
-            Command::ThermalCamera => self.camera_window.open = !self.camera_window.open,
-            Command::ExportLabels => self.interchange.export_open = !self.interchange.export_open,
-            Command::ImportLabels => self.interchange.import_open = !self.interchange.import_open,
+            Command::Statistics => self.toggle_window("Statistics"),
+            Command::Calibration => self.toggle_window("Calibrate rig"),
+            Command::ThermalCamera => self.toggle_window("Thermal camera"),
+            Command::ExportLabels => self.toggle_window("Export labels"),
+            Command::ImportLabels => self.toggle_window("Import labels"),
             Command::SendBack => self.send_back_error_region(),
             Command::Scribble => self.tool = Tool::Scribble,
             Command::Wand => self.tool = Tool::Wand,
@@ -485,10 +490,13 @@ impl WorkbenchApp {
                 if typing && !shortcut.modifiers.command {
                     continue;
                 }
-                // Enter, Esc and Backspace belong to the polygon only while one is being drawn.
+                // Enter, Esc and Backspace belong to the polygon only while one is being drawn (Esc also
+                // closes the tool window that has the attention).
                 let polygon_key =
                     matches!(command, Command::FinishPolygon | Command::CancelPolygon | Command::RemoveVertex);
+                let closes_window = command == Command::CancelPolygon && self.focused_window_is_open();
                 if polygon_key
+                    && !closes_window
                     && self.polygon.is_empty()
                     && ((self.learn.wand.is_none() && !self.segment.has_prompt()) || command == Command::RemoveVertex)
                 {
@@ -521,6 +529,12 @@ impl WorkbenchApp {
 
     /// Per-frame logic before layout: keys, dropped folders, title, close requests.
     pub fn logic(&mut self, ctx: &egui::Context) {
+        self.track_window_focus(ctx);
+        self.fit_window_to_screen(ctx);
+        // Remembered for the next start (a real window reports it; tests' harnesses do not).
+        if let Some(r) = ctx.input(|i| i.viewport().inner_rect) {
+            self.settings.window_size = Some([r.width(), r.height()]);
+        }
         if self.pending.is_none() && self.path_dialog.is_none() && self.user().is_some() {
             self.handle_keys(ctx);
         }
@@ -559,22 +573,54 @@ impl WorkbenchApp {
             // Widths stay where the user dragged them: contents whose text changes (a dirty mark, a
             // state tag, a job status) are truncated or wrapped, never widen a panel, so nothing
             // moves the panes under the pen.
-            egui::Panel::left("frames").resizable(true).default_size(250.0).size_range(160.0..=600.0).show(ui, |ui| {
-                ui.style_mut().wrap_mode = Some(egui::TextWrapMode::Truncate);
-                self.frame_list_ui(ui)
-            });
-            egui::Panel::right("tools").resizable(true).default_size(300.0).size_range(280.0..=600.0).show(ui, |ui| {
-                egui::ScrollArea::vertical().auto_shrink(false).show(ui, |ui| {
-                    ui.set_max_width(ui.available_width());
-                    self.tools_ui(ui)
+            let (left, right) = side_panel_sizes(ctx.content_rect().width());
+            egui::Panel::left("frames")
+                .resizable(true)
+                .default_size(left.default)
+                .size_range(left.min..=left.max)
+                .show(ui, |ui| {
+                    ui.style_mut().wrap_mode = Some(egui::TextWrapMode::Truncate);
+                    self.frame_list_ui(ui)
                 });
-            });
+            egui::Panel::right("tools")
+                .resizable(true)
+                .default_size(right.default)
+                .size_range(right.min..=right.max)
+                .show(ui, |ui| {
+                    egui::ScrollArea::vertical().auto_shrink(false).show(ui, |ui| {
+                        ui.set_max_width(ui.available_width());
+                        self.tools_ui(ui)
+                    });
+                });
         }
         egui::CentralPanel::default().show(ui, |ui| self.panes_ui(ui));
         self.dialogs_ui(&ctx);
         self.path_dialog_ui(&ctx);
+        self.widget_map.note_controls(&ctx, &windows::named_layers());
         self.widget_map.flush(ctx.pixels_per_point());
+        self.expire_error();
     }
+}
+
+/// A side panel's first width and the range it may be dragged (or remembered) in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PanelSize {
+    /// Width with fresh settings.
+    pub default: f32,
+    /// Narrowest.
+    pub min: f32,
+    /// Widest: a share of the window, so that a width remembered on a large screen is clamped on a
+    /// small one.
+    pub max: f32,
+}
+
+/// The frame list's and the tools panel's sizes for a window `width` points wide: with fresh
+/// settings a 1280-point window keeps 845 points for the panes (two columns of at least 400), and
+/// together the panels never take more than 55 % of the window.
+pub fn side_panel_sizes(width: f32) -> (PanelSize, PanelSize) {
+    let left = PanelSize { default: (width * 0.135).clamp(160.0, 250.0), min: 140.0, max: (width * 0.25).max(140.0) };
+    let right = PanelSize { default: (width * 0.205).clamp(250.0, 300.0), min: 240.0, max: (width * 0.30).max(240.0) };
+    (left, right)
 }
 
 impl eframe::App for WorkbenchApp {
@@ -592,17 +638,26 @@ impl eframe::App for WorkbenchApp {
     }
 }
 
+/// The window's first size: the size it had when last closed, else maximised (a 1920x1080 screen
+/// gets all of it, not 1600x900). Where the window manager cannot maximise, or the remembered
+/// size does not fit this screen, `fit_window_to_screen` corrects it on the first frame.
+fn first_viewport(settings: &Settings) -> egui::ViewportBuilder {
+    let builder = egui::ViewportBuilder::default().with_title("rgbt-label").with_drag_and_drop(true);
+    match settings.window_size {
+        Some([w, h]) if w >= 640.0 && h >= 400.0 && w.is_finite() && h.is_finite() => builder.with_inner_size([w, h]),
+        _ => builder.with_inner_size([1600.0, 900.0]).with_maximized(true),
+    }
+}
+
 /// Opens the window.
 pub fn run(dataset: Option<PathBuf>, frame: Option<String>, user: Option<String>) -> anyhow::Result<()> {
+    let settings_path = Settings::default_path();
+    let saved = Settings::load(&settings_path).unwrap_or_default();
     let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default()
-            .with_inner_size([1600.0, 900.0])
-            .with_title("rgbt-label")
-            .with_drag_and_drop(true),
+        viewport: first_viewport(&saved),
         renderer: eframe::Renderer::Glow,
         ..Default::default()
     };
-    let settings_path = Settings::default_path();
     eframe::run_native(
         "rgbt-label",
         options,

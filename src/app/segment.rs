@@ -192,7 +192,7 @@ impl WorkbenchApp {
                 .map_err(|e| e.to_string())
         }) {
             Ok(job) => self.segment.load_job = Some(job),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_tool_error(e.to_string()),
         }
     }
 
@@ -269,10 +269,11 @@ impl WorkbenchApp {
                     self.segment.status = format!("Model: {}", model.describe());
                     self.status = "Segment: click an object, Shift-click to exclude, drag a box".into();
                     self.segment.model = Some(Arc::new(model));
+                    self.clear_error_if(|e| e.starts_with("Segment model"));
                 }
                 Err(e) => {
                     self.segment.status = "No model".into();
-                    self.error = Some(format!("Segment model: {e}"));
+                    self.set_tool_error(format!("Segment model: {e}"));
                 }
             }
         }
@@ -378,7 +379,7 @@ impl WorkbenchApp {
             model.embed(&image).map_err(|e| e.to_string())
         }) {
             Ok(job) => self.segment.embed_job = Some((key, job)),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_tool_error(e.to_string()),
         }
     }
 
@@ -406,7 +407,7 @@ impl WorkbenchApp {
             Ok((answer, started.elapsed().as_secs_f64() * 1e3))
         }) {
             Ok(job) => self.segment.decode_job = Some((generation, job)),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_tool_error(e.to_string()),
         }
     }
 
@@ -582,19 +583,21 @@ impl WorkbenchApp {
         if self.tool != Tool::Segment {
             return;
         }
-        let file = |p: &Option<PathBuf>| {
-            p.as_ref().and_then(|p| p.file_name()).map_or("(none)".to_string(), |n| n.to_string_lossy().into_owned())
+        let file = |p: &Option<PathBuf>, unset: &str| {
+            p.as_ref().and_then(|p| p.file_name()).map_or(unset.to_owned(), |n| n.to_string_lossy().into_owned())
         };
         let mut choose = None;
         ui.horizontal(|ui| {
             ui.label("Encoder");
-            if ui.button(file(&self.settings.segment.encoder)).on_hover_text("The image encoder .onnx").clicked() {
+            let text = file(&self.settings.segment.encoder, "choose the encoder…");
+            if ui.button(text).on_hover_text("The image encoder .onnx").clicked() {
                 choose = Some(super::file_dialog::PathPurpose::SegmentEncoder);
             }
         });
         ui.horizontal(|ui| {
             ui.label("Decoder");
-            if ui.button(file(&self.settings.segment.decoder)).on_hover_text("The prompt decoder .onnx").clicked() {
+            let text = file(&self.settings.segment.decoder, "choose the decoder…");
+            if ui.button(text).on_hover_text("The prompt decoder .onnx").clicked() {
                 choose = Some(super::file_dialog::PathPurpose::SegmentDecoder);
             }
         });
@@ -637,27 +640,42 @@ impl WorkbenchApp {
             }
             ui.weak("Bring your own ONNX pair (docs/USER_GUIDE.md, Segment).");
         }
-        if self.segment.embed_job.is_some() {
+        // With a model, the same one-line rows whether or not a prompt is being made or an
+        // embedding computed (long texts truncated, whole on hover), so that prompting never moves
+        // the sections below (Class) under the pen.
+        let with_model = self.segment.model.is_some() || self.segment.has_prompt();
+        if with_model || self.segment.embed_job.is_some() || !self.segment.status.is_empty() {
             ui.horizontal(|ui| {
-                ui.spinner();
-                ui.label(&self.segment.status);
+                ui.set_min_height(ui.spacing().interact_size.y);
+                if self.segment.embed_job.is_some() {
+                    ui.spinner();
+                }
+                ui.add(egui::Label::new(egui::RichText::new(&self.segment.status).weak()).truncate());
             });
-        } else if !self.segment.status.is_empty() {
-            ui.weak(&self.segment.status);
         }
-        if let Some(p) = &self.segment.preview {
-            ui.label(format!("{} px, predicted IoU {:.2}", p.area(), p.score));
-        }
-        if let Some(ms) = self.segment.last_decode_ms {
-            ui.weak(format!("last answer {ms:.0} ms; {} embedding(s) cached", self.segment.cache.len()));
-        }
-        if self.segment.has_prompt() {
+        if with_model {
+            let one_line = |ui: &mut egui::Ui, text: egui::RichText| ui.add(egui::Label::new(text).truncate());
+            match &self.segment.preview {
+                Some(p) => one_line(ui, format!("{} px, predicted IoU {:.2}", p.area(), p.score).into()),
+                None => one_line(ui, egui::RichText::new("no prompt yet").weak()),
+            };
+            let cached = self.segment.cache.len();
+            match self.segment.last_decode_ms {
+                Some(ms) => one_line(
+                    ui,
+                    egui::RichText::new(format!("last answer {ms:.0} ms; {cached} embedding(s) cached")).weak(),
+                ),
+                None => one_line(ui, egui::RichText::new(format!("{cached} embedding(s) cached")).weak()),
+            };
+            let has_prompt = self.segment.has_prompt();
             let mut out = None;
             ui.horizontal(|ui| {
-                if ui.button("Commit (Enter)").clicked() {
+                let why = "Click an object first";
+                if ui.add_enabled(has_prompt, egui::Button::new("Commit (Enter)")).on_disabled_hover_text(why).clicked()
+                {
                     out = Some(true);
                 }
-                if ui.button("Drop (Esc)").clicked() {
+                if ui.add_enabled(has_prompt, egui::Button::new("Drop (Esc)")).on_disabled_hover_text(why).clicked() {
                     out = Some(false);
                 }
             });
@@ -666,7 +684,6 @@ impl WorkbenchApp {
                 Some(false) => self.drop_segment_prompt(),
                 None => {}
             }
-        } else if self.segment.model.is_some() {
             ui.weak("Click an object; Shift-click what is not it; drag a box.");
         }
     }

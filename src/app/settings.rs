@@ -37,6 +37,11 @@ pub enum PaneContent {
 }
 
 impl PaneContent {
+    /// Whether the pane shows the colour image (alone or under something).
+    pub fn shows_rgb(self) -> bool {
+        matches!(self, Self::Rgb | Self::LabelsOverRgb | Self::PredictionOverRgb | Self::Uncertainty)
+    }
+
     /// Every choice, in menu order.
     pub const ALL: [PaneContent; 10] = [
         PaneContent::Rgb,
@@ -169,6 +174,8 @@ pub struct Settings {
     pub panes: Vec<PaneContent>,
     /// Side panels (frame list, tools) hidden to give the panes the whole window.
     pub side_panels_hidden: bool,
+    /// The window's inner size when it was last closed (points); `None`: open maximised.
+    pub window_size: Option<[f32; 2]>,
     /// Folders chosen last in the path dialog, newest first.
     pub recent_folders: Vec<PathBuf>,
     /// Thermal palette.
@@ -343,6 +350,7 @@ impl Default for Settings {
             layout: PaneLayout::Grid,
             panes: Self::DEFAULT_PANES.to_vec(),
             side_panels_hidden: false,
+            window_size: None,
             recent_folders: Vec::new(),
             palette: Palette::Ironbow,
             thermal_source: ThermalSource::Agc8,

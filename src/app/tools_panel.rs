@@ -33,8 +33,10 @@ impl WorkbenchApp {
                 }
             }
         });
-        ui.add(
-            egui::Slider::new(&mut self.settings.brush_radius, 0.5..=200.0).logarithmic(true).text("radius px  [ ]"),
+        crate::app::widgets::fitted_slider(
+            ui,
+            egui::Slider::new(&mut self.settings.brush_radius, 0.5..=200.0).logarithmic(true),
+            "radius px  [ ]",
         );
         ui.horizontal_wrapped(|ui| {
             ui.selectable_value(&mut self.settings.paint_mode, PaintMode::Overwrite, "Overwrite")
@@ -78,7 +80,11 @@ impl WorkbenchApp {
         self.learn_panel_ui(ui);
         ui.separator();
         ui.heading("Labels");
-        ui.add(egui::Slider::new(&mut self.settings.label_opacity, 0.0..=1.0).text("opacity"));
+        crate::app::widgets::fitted_slider(
+            ui,
+            egui::Slider::new(&mut self.settings.label_opacity, 0.0..=1.0),
+            "opacity",
+        );
         ui.checkbox(&mut self.settings.outline_only, "Outline only (O)");
         ui.label("Hold H to hide labels");
         ui.separator();
@@ -122,8 +128,16 @@ impl WorkbenchApp {
         if self.settings.thermal_source == ThermalSource::Raw16
             || (self.settings.thermal_source == ThermalSource::Celsius && self.settings.celsius_range.is_none())
         {
-            ui.add(egui::Slider::new(&mut self.settings.stretch_low_pct, 0.0..=20.0).text("low %"));
-            ui.add(egui::Slider::new(&mut self.settings.stretch_high_pct, 80.0..=100.0).text("high %"));
+            crate::app::widgets::fitted_slider(
+                ui,
+                egui::Slider::new(&mut self.settings.stretch_low_pct, 0.0..=20.0),
+                "low %",
+            );
+            crate::app::widgets::fitted_slider(
+                ui,
+                egui::Slider::new(&mut self.settings.stretch_high_pct, 80.0..=100.0),
+                "high %",
+            );
             ui.horizontal_wrapped(|ui| {
                 match self.raw_window {
                     Some(w) => ui.label(format!("window {}..{}", w.lo, w.hi)),
@@ -136,7 +150,11 @@ impl WorkbenchApp {
             ui.label("Right-drag in a thermal pane: window / level");
         }
         ui.checkbox(&mut self.settings.fill_holes, "Fill holes (display only)");
-        ui.add(egui::Slider::new(&mut self.settings.thermal_blend, 0.0..=1.0).text("blend over RGB"));
+        crate::app::widgets::fitted_slider(
+            ui,
+            egui::Slider::new(&mut self.settings.thermal_blend, 0.0..=1.0),
+            "blend over RGB",
+        );
         ui.separator();
         ui.heading("Panes");
         ui.horizontal_wrapped(|ui| {

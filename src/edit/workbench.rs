@@ -26,6 +26,27 @@ pub enum LeaveOutcome {
     SavedWithoutHistory(String),
 }
 
+/// What a save wrote.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SaveOutcome {
+    /// No file: no label pixel and no scribble differed from what is on disk.
+    Nothing,
+    /// The label file (and the scribbles, if they changed too).
+    Labels(PathBuf),
+    /// Only the scribble file: the labels were unchanged.
+    Scribbles(PathBuf),
+}
+
+impl SaveOutcome {
+    /// The file written first (labels before scribbles), if any.
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            Self::Nothing => None,
+            Self::Labels(p) | Self::Scribbles(p) => Some(p),
+        }
+    }
+}
+
 /// Errors of the workbench.
 #[derive(Debug, thiserror::Error)]
 pub enum WorkbenchError {
@@ -156,23 +177,49 @@ impl Workbench {
         Ok(path)
     }
 
-    /// Writes what changed in `s` (labels and/or scribbles) and marks it saved. Returns the label
-    /// file when labels were written, else the scribble file. On a label write failure nothing is
-    /// marked saved; on a history failure the labels count as saved. `force_labels` writes the labels
-    /// even when unchanged (an explicit save, or a submit of an untouched unlabelled frame).
-    fn persist(&mut self, s: &mut FrameSession, force_labels: bool) -> Result<Option<PathBuf>, WorkbenchError> {
+    /// Whether `labels` differ from what frame `index` has on disk: its label file, or all
+    /// background where it has none. A file that cannot be read counts as different, so the save
+    /// replaces it.
+    fn labels_differ_from_disk(&self, index: usize, labels: &Labels) -> bool {
+        let Ok(entry) = self.dataset.frame(index) else { return true };
+        if !entry.label_path.exists() {
+            return labels.pixels().iter().any(|&id| id != 0);
+        }
+        match crate::base::raster::read_labels(&entry.label_path, u8::MAX) {
+            Ok(on_disk) => {
+                on_disk.width() != labels.width()
+                    || on_disk.height() != labels.height()
+                    || on_disk.pixels() != labels.pixels()
+            }
+            Err(_) => true,
+        }
+    }
+
+    /// Writes what changed in `s` (labels and/or scribbles) and marks it saved. Labels are written
+    /// only when a pixel differs from the file (an undone stroke, a stroke painted back, or an
+    /// accepted prediction equal to the labels write nothing and record nothing: scribbles are not
+    /// labels). `write_missing_labels` writes them also when the frame has no label file yet (a
+    /// submit of an untouched unlabelled frame: what is shown, all background, is what gets
+    /// submitted). On a label write failure nothing is marked saved; on a history failure the labels
+    /// count as saved.
+    fn persist(&mut self, s: &mut FrameSession, write_missing_labels: bool) -> Result<SaveOutcome, WorkbenchError> {
         s.end_stroke();
-        let mut written = None;
+        let mut outcome = SaveOutcome::Nothing;
         let mut history_error = None;
-        if s.labels_dirty() || force_labels {
+        let no_file = self.dataset.frames().get(s.index).is_some_and(|e| !e.label_path.exists());
+        let write =
+            (write_missing_labels && no_file) || (s.labels_dirty() && self.labels_differ_from_disk(s.index, &s.labels));
+        if write {
             match self.write_labels(s.index, &s.labels, s.accepted_from.as_deref()) {
-                Ok(path) => written = Some(path),
+                Ok(path) => outcome = SaveOutcome::Labels(path),
                 Err(WorkbenchError::History(e)) => {
-                    written = Some(self.dataset.frames()[s.index].label_path.clone());
+                    outcome = SaveOutcome::Labels(self.dataset.frames()[s.index].label_path.clone());
                     history_error = Some(e);
                 }
                 Err(e) => return Err(e),
             }
+        }
+        if write || s.labels_dirty() {
             s.history.mark_saved();
             s.accepted_from = None;
         }
@@ -184,25 +231,32 @@ impl Workbench {
             crate::predict::forest::save_scribbles(&path, &s.scribbles)
                 .map_err(|e| WorkbenchError::Scribbles(e.to_string()))?;
             s.scribble_history.mark_saved();
-            written.get_or_insert(path);
+            if outcome == SaveOutcome::Nothing {
+                outcome = SaveOutcome::Scribbles(path);
+            }
         }
         match history_error {
             Some(e) => Err(WorkbenchError::History(e)),
-            None => Ok(written),
+            None => Ok(outcome),
         }
     }
 
-    /// Saves the current frame's labels.
-    pub fn save_current(&mut self) -> Result<PathBuf, WorkbenchError> {
+    /// Saves the current frame (Ctrl+S): what differs from the files, nothing else.
+    pub fn save_current(&mut self) -> Result<SaveOutcome, WorkbenchError> {
+        self.save_current_with(false)
+    }
+
+    /// Saves the current frame before `action` is recorded (see [`Workbench::needs_save_before`]):
+    /// a submit of a frame with no label file writes the all-background labels it shows.
+    pub fn save_before(&mut self, action: Action) -> Result<SaveOutcome, WorkbenchError> {
+        self.save_current_with(matches!(action, Action::Submit | Action::Resubmit))
+    }
+
+    fn save_current_with(&mut self, write_missing_labels: bool) -> Result<SaveOutcome, WorkbenchError> {
         let mut session = self.current.take().ok_or(WorkbenchError::NoFrame)?;
-        let result = self.persist(&mut session, true);
-        let index = session.index;
+        let result = self.persist(&mut session, write_missing_labels);
         self.current = Some(session);
-        match result {
-            Ok(Some(path)) => Ok(path),
-            Ok(None) => Ok(self.dataset.frame(index)?.label_path.clone()),
-            Err(e) => Err(e),
-        }
+        result
     }
 
     /// Saves every frame with unsaved edits; returns the errors of those that failed.
@@ -264,7 +318,9 @@ impl Workbench {
         }
         if save {
             match self.persist(&mut s, false) {
-                Ok(path) => return path.map_or(LeaveOutcome::Clean, LeaveOutcome::Saved),
+                Ok(outcome) => {
+                    return outcome.path().map_or(LeaveOutcome::Clean, |p| LeaveOutcome::Saved(p.to_path_buf()));
+                }
                 Err(WorkbenchError::History(e)) => return LeaveOutcome::SavedWithoutHistory(e),
                 Err(e) => {
                     let msg = e.to_string();
@@ -448,6 +504,58 @@ mod tests {
         std::fs::remove_file(&wb.dataset().frames()[0].label_path).unwrap();
         assert!(wb.needs_save_before(Action::Submit) && wb.needs_save_before(Action::Resubmit));
         assert!(!wb.needs_save_before(Action::Start), "starting needs no file");
+    }
+
+    #[test]
+    fn a_save_that_changes_no_label_pixel_writes_nothing_and_records_nothing() {
+        let (_dir, mut wb) = bench();
+        wb.user = Some(("ann".into(), Role::Annotator));
+        wb.go_to(0).unwrap();
+        let entry = wb.dataset().frames()[0].clone();
+        let label_bytes = std::fs::read(&entry.label_path).unwrap();
+        // Nothing edited.
+        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Nothing);
+        // A scribble only: the scribble file, not the labels, no original kept, no history.
+        let scribble = BrushParams { layer: Layer::Scribbles, class: 2, ..brush() };
+        let s = wb.current_mut().unwrap();
+        s.begin_stroke((10.0, 10.0), &scribble);
+        s.end_stroke();
+        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Scribbles(entry.scribble_path()));
+        // A stroke undone, and a stroke painted back over with what was there.
+        let s = wb.current_mut().unwrap();
+        s.begin_stroke((40.0, 30.0), &brush());
+        s.end_stroke();
+        assert!(s.undo());
+        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Nothing);
+        let s = wb.current_mut().unwrap();
+        let class_at_origin = s.labels().get(0, 0).unwrap();
+        let unused = (1..=u8::MAX).find(|c| !s.labels().pixels().contains(c)).unwrap();
+        s.fill((0, 0), unused, &PaintRule::default());
+        s.fill((0, 0), class_at_origin, &PaintRule::default());
+        assert!(s.labels_dirty(), "two edits that cancel out leave the history dirty");
+        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Nothing);
+        assert!(!wb.has_unsaved(), "and the frame counts as saved");
+        assert_eq!(std::fs::read(&entry.label_path).unwrap(), label_bytes);
+        assert!(!entry.original_label_path().exists(), "no labels_orig/ copy");
+        assert!(!entry.sidecar_path().exists(), "no review history");
+        // A real change is written and recorded.
+        wb.current_mut().unwrap().fill((0, 0), unused, &PaintRule::default());
+        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Labels(entry.label_path.clone()));
+        assert!(entry.original_label_path().exists() && entry.sidecar_path().exists());
+    }
+
+    #[test]
+    fn an_untouched_unlabelled_frame_is_written_on_submit_only() {
+        let (dir, wb) = bench();
+        let entry = wb.dataset().frames()[0].clone();
+        drop(wb);
+        std::fs::remove_file(&entry.label_path).unwrap();
+        let mut wb = Workbench::open(dir.path()).unwrap();
+        wb.go_to(0).unwrap();
+        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Nothing, "Ctrl+S on an untouched unlabelled frame");
+        assert!(!entry.label_path.exists());
+        assert_eq!(wb.save_before(Action::Submit).unwrap(), SaveOutcome::Labels(entry.label_path.clone()));
+        assert!(crate::base::raster::read_labels(&entry.label_path, u8::MAX).unwrap().pixels().iter().all(|&v| v == 0));
     }
 
     #[test]

@@ -187,23 +187,6 @@ pub fn import(
             skip(format!("its review record cannot be read ({damage}); fix it first"));
             continue;
         }
-        let state = status.state.state;
-        let protected = matches!(state, FrameState::Submitted | FrameState::Verified | FrameState::Relabeled);
-        if !options.force && protected {
-            skip(format!("the frame is {state}; importing over it needs --force"));
-            continue;
-        }
-        match crate::workflow::lease::held_by_other(&entry.lease_path(), &options.user) {
-            Ok(Some(lease)) => {
-                skip(format!("{} is editing it (lease until {})", lease.user, lease.expires_text()));
-                continue;
-            }
-            Ok(None) => {}
-            Err(e) => {
-                skip(e.to_string());
-                continue;
-            }
-        }
         let size = match frame_size(dataset, index) {
             Ok(s) => s,
             Err(e) => {
@@ -223,9 +206,28 @@ pub fn import(
             continue;
         }
         let labels: Labels = Plane::from_pixels(w, h, ids).unwrap_or_else(|| Plane::filled(w, h, 0));
+        // Before the state and lease checks: a file equal to the labels changes nothing, so it
+        // needs no --force and no lease.
         if entry.labelled && raster::read_labels(&entry.label_path, u8::MAX).is_ok_and(|old| old == labels) {
             report.unchanged.push(label);
             continue;
+        }
+        let state = status.state.state;
+        let protected = matches!(state, FrameState::Submitted | FrameState::Verified | FrameState::Relabeled);
+        if !options.force && protected {
+            skip(format!("the frame is {state}; importing over it needs --force"));
+            continue;
+        }
+        match crate::workflow::lease::held_by_other(&entry.lease_path(), &options.user) {
+            Ok(Some(lease)) => {
+                skip(format!("{} is editing it (lease until {})", lease.user, lease.expires_text()));
+                continue;
+            }
+            Ok(None) => {}
+            Err(e) => {
+                skip(e.to_string());
+                continue;
+            }
         }
         if !options.dry_run {
             let was_labelled = entry.labelled;

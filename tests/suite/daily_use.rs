@@ -98,11 +98,12 @@ fn the_panes_stay_put_while_the_side_panels_texts_change() {
     assert_tools_panel_at_default_width(&h);
 }
 
-/// The right panel's width is its default: 300 px, plus 29 px of margins and scroll bar between it
-/// and the panes of the right column of the 2 x 2 layout (the harness window is 1500 px wide).
+/// The right panel's width is exactly its default: 300 px, plus the central panel's 8 px margin and
+/// the harness's own 8 px, between it and the panes of the right column of the 2 x 2 layout (the
+/// harness window is 1500 px wide). Until #31 it was 13 px wider: the Learn sliders pushed it.
 fn assert_tools_panel_at_default_width(h: &Harness<'_, WorkbenchApp>) {
     let beside = 1500.0 - pane_rect(h, "Thermal pane").right();
-    assert!((beside - 329.0).abs() < 4.0, "the tools panel and its margins are {beside} px wide, not 329");
+    assert!((beside - 316.0).abs() < 1.0, "the tools panel and its margins are {beside} px wide, not 316");
 }
 
 #[test]
@@ -269,6 +270,8 @@ fn a_lease_left_by_a_dead_process_here_frees_the_frame_and_a_live_one_shows_loca
 fn verify_is_disabled_with_the_reason_for_whoever_labelled_the_frame() {
     let f = fixture();
     let mut h = harness_as(&f, "ann", Role::Annotator);
+    // A stroke that changes label pixels (a save that changes none records no labeller).
+    clear_labels(&mut h);
     h.key_press(Key::B);
     drag_image(&mut h, "Labels over RGB pane", &[(30.0, 30.0), (60.0, 30.0)]);
     h.key_press_modifiers(Modifiers::COMMAND, Key::Enter);
@@ -291,12 +294,7 @@ fn verify_is_disabled_with_the_reason_for_whoever_labelled_the_frame() {
 #[test]
 fn open_dataset_asks_with_the_apps_own_path_dialog_with_tab_completion_and_recent_folders() {
     let f = fixture();
-    let second = f._dir.path().join("second_dataset");
-    rgbt_label::dataset::synth::generate(
-        &second,
-        &rgbt_label::dataset::synth::SynthOptions { frames: 2, width: 64, height: 48, seed: 3 },
-    )
-    .unwrap();
+    let second = small_dataset(&f, "second_dataset", 2, 3);
     let mut h = harness(&f);
     h.key_press_modifiers(Modifiers::COMMAND, Key::O);
     h.run_steps(2);
@@ -541,6 +539,17 @@ fn a_rig_is_calibrated_in_the_calibration_window_and_saved_as_the_datasets_calib
     assert_eq!(h.query_all_by_label("not found").count(), missing.len());
     assert!(h.query_by_label_contains("Corners coloured by reprojection error").is_some(), "the pair's images show");
     assert!(h.query_by_label_contains("Open frame registered with this calibration").is_some());
+    // The pair list is where it was before the solution came (issue #31: it moved down by the
+    // summary's height when solving ended).
+    let list_top =
+        |h: &Harness<'_, WorkbenchApp>| h.get_by_label_contains("pairs (click a name to see it)").rect().top();
+    let solved_at = list_top(&h);
+    let solution = h.state_mut().calibration.report.take();
+    h.run_steps(2);
+    assert!(h.get_by_label("Save calibration…").accesskit_node().is_disabled(), "nothing to save before a solution");
+    assert_eq!(list_top(&h), solved_at, "the pair list does not move when the solution comes");
+    h.state_mut().calibration.report = solution;
+    h.run_steps(2);
     // Unticking a pair solves again without it.
     let untick = (0..6).find(|k| !missing.contains(k) && *k > 0).unwrap();
     h.get_all_by_label("use").nth(untick).unwrap().click();
@@ -684,7 +693,7 @@ fn labels_go_out_as_labelme_and_come_back_from_another_tool_through_the_file_men
     h.run_steps(1);
     h.state_mut().wait_for_interchange();
     h.run_steps(2);
-    assert!(h.query_all_by_label_contains("Exported 3 frames").count() > 0, "{:?}", h.state().interchange.last);
+    assert!(h.query_all_by_label_contains("Exported 3 frames").count() > 0, "{:?}", h.state().interchange.last_export);
     let jsons: Vec<_> = ["train", "test"]
         .iter()
         .flat_map(|s| std::fs::read_dir(out.join(s)).into_iter().flatten().flatten())
@@ -761,9 +770,9 @@ fn labels_go_out_as_labelme_and_come_back_from_another_tool_through_the_file_men
         assert_eq!(&raster::read_gray8(&frame_label_file(&f, &h, i)).unwrap(), want, "frame {i} imported");
     }
     assert!(
-        h.state().interchange.last.as_deref().unwrap_or("").starts_with("Imported 3 frame(s)"),
+        h.state().interchange.last_import.as_deref().unwrap_or("").starts_with("Imported 3 frame(s)"),
         "{:?}",
-        h.state().interchange.last
+        h.state().interchange.last_import
     );
     // The open frame shows the imported labels.
     assert_eq!(label_at(&h, 20, 20), 2);

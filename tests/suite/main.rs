@@ -20,6 +20,12 @@ mod app;
 #[cfg(feature = "gui")]
 mod daily_use;
 #[cfg(feature = "gui")]
+mod layout;
+#[cfg(feature = "gui")]
+mod review_trail;
+#[cfg(feature = "gui")]
 mod session;
 #[cfg(feature = "gui")]
 mod window;
+#[cfg(feature = "gui")]
+mod windows;

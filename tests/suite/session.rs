@@ -8,44 +8,12 @@
 //! The app tells scripts where its widgets are through `RGBT_LABEL_WIDGET_MAP` (see
 //! `src/app/widget_map.rs`). Needs Xvfb, ImageMagick's `import` and xdotool, as tests/suite/window.rs.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
+use crate::common::script::{Session, changed_in, copy_dir, map_when, widgets};
 use crate::common::xvfb::{Xvfb, tools_present};
 use rgbt_label::base::raster;
-
-type WidgetMap = BTreeMap<String, [f32; 4]>;
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap().flatten() {
-        let target = to.join(e.file_name());
-        if e.path().is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
-    }
-}
-
-/// The widget map once it has every widget in `names` (the app writes it as the layout settles).
-fn widgets(map: &Path, names: &[&str]) -> WidgetMap {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        if let Some(m) = std::fs::read_to_string(map).ok().and_then(|t| serde_json::from_str::<WidgetMap>(&t).ok())
-            && names.iter().all(|n| m.contains_key(*n))
-        {
-            return m;
-        }
-        assert!(Instant::now() < deadline, "the widget map never listed {names:?}");
-        std::thread::sleep(Duration::from_millis(200));
-    }
-}
-
-fn centre(r: [f32; 4]) -> (i32, i32) {
-    (((r[0] + r[2]) / 2.0) as i32, ((r[1] + r[3]) / 2.0) as i32)
-}
 
 /// Screen position of image pixel `(x, y)` in a pane fitted to a `size` frame (the view after Fit).
 fn in_pane(pane: [f32; 4], size: (u32, u32), x: i64, y: i64) -> (i32, i32) {
@@ -66,76 +34,6 @@ fn inside(labels: &raster::Labels, class: u8, margin: i64) -> (i64, i64) {
             (-margin..=margin).all(|d| labels.get(x + d, y) == Some(class) && labels.get(x, y + d) == Some(class))
         })
         .unwrap_or_else(|| panic!("no pixel {margin} px inside class {class}"))
-}
-
-struct Session<'a> {
-    x: &'a Xvfb,
-    window: String,
-    map: PathBuf,
-    shots: PathBuf,
-    taken: Vec<PathBuf>,
-}
-
-impl Session<'_> {
-    /// Clicks the middle of a widget where the app says it is now.
-    fn click_widget(&self, name: &str) {
-        self.click(centre(widgets(&self.map, &[name])[name]));
-    }
-
-    fn click(&self, (x, y): (i32, i32)) {
-        self.x.xdotool(&["mousemove", &x.to_string(), &y.to_string()]);
-        std::thread::sleep(Duration::from_millis(150));
-        self.x.xdotool(&["click", "1"]);
-        std::thread::sleep(Duration::from_millis(300));
-        // With no window manager, a click does not focus: give the window the keyboard.
-        self.x.xdotool(&["windowfocus", &self.window]);
-    }
-
-    fn keys(&self, keys: &[&str]) {
-        for k in keys {
-            self.x.xdotool(&["key", k]);
-            std::thread::sleep(Duration::from_millis(200));
-        }
-    }
-
-    fn type_text(&self, text: &str) {
-        self.x.xdotool(&["type", "--delay", "60", text]);
-        std::thread::sleep(Duration::from_millis(300));
-    }
-
-    /// Presses the left button at the first point, moves through the rest, releases.
-    fn drag(&self, points: &[(i32, i32)]) {
-        let at = |(x, y): (i32, i32)| {
-            self.x.xdotool(&["mousemove", &x.to_string(), &y.to_string()]);
-            std::thread::sleep(Duration::from_millis(80));
-        };
-        at(points[0]);
-        self.x.xdotool(&["mousedown", "1"]);
-        std::thread::sleep(Duration::from_millis(120));
-        for &p in &points[1..] {
-            at(p);
-        }
-        self.x.xdotool(&["mouseup", "1"]);
-        std::thread::sleep(Duration::from_millis(400));
-    }
-
-    fn shot(&mut self, name: &str) -> image::RgbImage {
-        // Let a frame or two draw first.
-        std::thread::sleep(Duration::from_millis(700));
-        let path = self.shots.join(format!("{:02}-{name}.png", self.taken.len() + 1));
-        let img = self.x.screenshot(&path);
-        self.taken.push(path);
-        img
-    }
-}
-
-/// Pixels that differ between two screenshots inside `r`.
-fn changed_in(a: &image::RgbImage, b: &image::RgbImage, r: [f32; 4]) -> usize {
-    let (x0, y0, x1, y1) = (r[0] as u32, r[1] as u32, (r[2] as u32).min(a.width()), (r[3] as u32).min(a.height()));
-    (y0..y1)
-        .flat_map(|y| (x0..x1).map(move |x| (x, y)))
-        .filter(|&(x, y)| a.get_pixel(x, y) != b.get_pixel(x, y))
-        .count()
 }
 
 #[test]
@@ -181,11 +79,12 @@ fn a_new_annotators_first_session_in_the_real_window() {
         .find(|&(x, y)| clear(x, y))
         .unwrap_or_else(|| inside(&truth, 0, 14));
     s.keys(&["b", "2"]);
-    let stroke: Vec<(i32, i32)> = (0..6).map(|i| in_pane(m["Thermal pane"], size, bg.0 - 10 + 4 * i, bg.1)).collect();
+    let stroke: Vec<(i32, i32)> =
+        (0..6).map(|i| in_pane(m["Thermal pane"].rect, size, bg.0 - 10 + 4 * i, bg.1)).collect();
     s.drag(&stroke);
     let painted = s.shot("painted-in-thermal");
     // The stroke shows in every pane, the labels pane included (one view, one label).
-    let near = in_pane(m["Labels over RGB pane"], size, bg.0, bg.1);
+    let near = in_pane(m["Labels over RGB pane"].rect, size, bg.0, bg.1);
     let around = [near.0 as f32 - 30.0, near.1 as f32 - 12.0, near.0 as f32 + 30.0, near.1 as f32 + 12.0];
     assert!(changed_in(&s_opened, &painted, around) > 30, "the stroke is not in the labels pane");
 
@@ -202,24 +101,26 @@ fn a_new_annotators_first_session_in_the_real_window() {
     let other_bg = spots[0];
     s.keys(&["s", "0"]);
     for &(x, y) in &spots {
-        s.drag(&(0..5).map(|i| in_pane(m["RGB pane"], size, x - 10 + 5 * i, y)).collect::<Vec<_>>());
+        s.drag(&(0..5).map(|i| in_pane(m["RGB pane"].rect, size, x - 10 + 5 * i, y)).collect::<Vec<_>>());
     }
     let object_key = object.to_string();
     s.keys(&[object_key.as_str()]);
     s.drag(
-        &(0..3).map(|i| in_pane(m["RGB pane"], size, inside_object.0 - 2 + 2 * i, inside_object.1)).collect::<Vec<_>>(),
+        &(0..3)
+            .map(|i| in_pane(m["RGB pane"].rect, size, inside_object.0 - 2 + 2 * i, inside_object.1))
+            .collect::<Vec<_>>(),
     );
     // The first live prediction turns the prediction layer on over the label panes.
     let deadline = Instant::now() + Duration::from_secs(60);
     let predicted = loop {
         let img = s.shot("prediction");
-        if changed_in(&painted, &img, m["Labels over RGB pane"]) > 2000 || Instant::now() > deadline {
+        if changed_in(&painted, &img, m["Labels over RGB pane"].rect) > 2000 || Instant::now() > deadline {
             break img;
         }
         s.taken.pop();
     };
     assert!(
-        changed_in(&painted, &predicted, m["Labels over RGB pane"]) > 2000,
+        changed_in(&painted, &predicted, m["Labels over RGB pane"].rect) > 2000,
         "no prediction appeared over the labels pane (see {})",
         s.shots.display()
     );
@@ -245,8 +146,8 @@ fn a_new_annotators_first_session_in_the_real_window() {
     s.shot("submitted");
     let now = widgets(&map_file, &["RGB pane", "Thermal pane"]);
     assert_eq!(
-        (now["RGB pane"], now["Thermal pane"]),
-        (m["RGB pane"], m["Thermal pane"]),
+        (now["RGB pane"].rect, now["Thermal pane"].rect),
+        (m["RGB pane"].rect, m["Thermal pane"].rect),
         "the panes moved during the session"
     );
 
@@ -278,9 +179,170 @@ fn a_new_annotators_first_session_in_the_real_window() {
     assert_eq!(saved.get(other_bg.0, other_bg.1), Some(0), "and the scribbled background");
     assert_eq!(raster::read_gray8(&entry.original_label_path()).unwrap(), truth, "the first version is kept");
     assert_eq!(s.taken.len(), 9);
-    // A copy of the screenshots for a person to look at.
-    let keep = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/session");
-    let _ = std::fs::remove_dir_all(&keep);
-    copy_dir(&s.shots, &keep);
+    s.keep_shots("session");
     drop(app);
+}
+
+/// The tool windows driven through the widget map alone, as a lab's script would, on a 1280x720
+/// and a 1920x1080 screen with fresh settings: the window takes the screen, the panes keep 400
+/// pixels at 1280x720, and Calibration, Verify, Export, Import, Segment and Train each do their
+/// job. Screenshots go to `target/tour-1280x720/` and `target/tour-1920x1080/`.
+#[test]
+fn the_tool_windows_driven_through_the_widget_map_at_1280x720_and_1920x1080() {
+    if !tools_present() {
+        return;
+    }
+    for (width, height) in [(1280, 720), (1920, 1080)] {
+        tour(width, height);
+    }
+}
+
+fn tour(width: u32, height: u32) {
+    let long = Duration::from_secs(120);
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    rgbt_label::dataset::synth::generate(
+        &ds,
+        &rgbt_label::dataset::synth::SynthOptions { frames: 3, width: 640, height: 360, seed: 5 },
+    )
+    .unwrap();
+    let captures = dir.path().join("captures");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
+        .args(["synth-calibration", captures.to_str().unwrap(), "--views", "6", "--synth-rig", "640x360"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let map_file = dir.path().join("widgets.json");
+    let log = dir.path().join("app.log");
+    let x = Xvfb::start_sized(width, height);
+    let mut app = x.app(
+        &["open", ds.to_str().unwrap(), "--user", "vera"],
+        &dir.path().join("config"),
+        &log,
+        &[("RGBT_LABEL_WIDGET_MAP", map_file.as_path())],
+    );
+    let (window, title) = x.window_titled(&mut app, &log, "ds", Duration::from_secs(90));
+    let frame = title.rsplit(" — ").next().unwrap().trim_end_matches(" ●").to_owned();
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    let entry = d.frames()[d.find(&frame).unwrap_or_else(|| panic!("title {title:?} names no frame"))].clone();
+    let truth = raster::read_gray8(&entry.label_path).unwrap();
+    // Straight into target/ (kept also when a step fails, to see where it stood).
+    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("target/tour-{width}x{height}"));
+    let _ = std::fs::remove_dir_all(&shots);
+    std::fs::create_dir_all(&shots).unwrap();
+    let mut s = Session { x: &x, window, map: map_file.clone(), shots, taken: Vec::new() };
+    let screen = width as f32;
+    // The window takes the screen (no window manager here to maximise it): the tools panel ends
+    // at the screen's right edge, and every pane keeps 400 pixels.
+    let m = map_when(&map_file, Duration::from_secs(60), "the panes on a fitted window", |m| {
+        m.get("Dashboard").is_some_and(|w| w.rect[2] > screen - 300.0)
+            && m.get("Thermal pane").is_some_and(|w| w.rect[2] > screen * 0.7)
+    });
+    let panes: Vec<f32> = m.iter().filter(|(k, _)| k.ends_with(" pane")).map(|(_, w)| w.rect[2] - w.rect[0]).collect();
+    assert!(panes.len() == 4 && panes.iter().all(|&w| w >= 400.0), "{width}x{height}: panes {panes:?}");
+    let opened = s.shot("opened");
+
+    // Verify the frame as the verifier: the button says it can be pressed before it is.
+    s.click_widget("Verifier");
+    s.click_when_enabled("Verify (V)", long);
+    let sidecar = entry.sidecar_path();
+    let state_is = |want: &str| {
+        std::fs::read_to_string(&sidecar)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .is_some_and(|v| v["state"] == want)
+    };
+    wait_until("the verify", long, || state_is("verified"));
+    s.shot("verified");
+
+    // Calibration: captures folder, Find corners, and the solution saved as the dataset's.
+    let calibration = ds.join("calibration.json");
+    let calibration_before = std::fs::read(&calibration).ok();
+    s.keys(&["F5"]);
+    s.fill("Calibrate rig/folder with rgb/ and thermal/", captures.to_str().unwrap());
+    s.click_widget("Calibrate rig/Find corners");
+    s.click_when_enabled("Calibrate rig/Save as the dataset's calibration.json", long);
+    wait_until("calibration.json", long, || std::fs::read(&calibration).ok() != calibration_before);
+    rgbt_label::align::Calibration::read(&calibration).unwrap();
+    s.shot("calibrated");
+    // The window has the attention since the click in it: Esc closes it.
+    s.keys(&["Escape"]);
+    map_when(&map_file, long, "the Calibration window closed", |m| !m.contains_key("Calibrate rig/Find corners"));
+
+    // Export the verified frame, then import it back: nothing changes, so nothing is written.
+    let exported = dir.path().join("exported");
+    s.keys(&["ctrl+e"]);
+    s.fill("export-destination", exported.to_str().unwrap());
+    s.click_when_enabled("Export labels/Export", long);
+    wait_until("the export", long, || std::fs::read_dir(&exported).is_ok_and(|mut d| d.next().is_some()));
+    s.shot("exported");
+    s.keys(&["Escape"]);
+    let label_before = std::fs::metadata(&entry.label_path).unwrap().modified().unwrap();
+    s.keys(&["ctrl+i"]);
+    s.fill("import-source", exported.to_str().unwrap());
+    s.click_when_enabled("Import labels/Read and show the mapping", long);
+    let m = map_when(&map_file, long, "the import plan", |m| m.contains_key("Import labels/Import 0 frame(s)"));
+    assert!(!m["Import labels/Import 0 frame(s)"].enabled, "an import that changes nothing is not offered");
+    s.shot("import-unchanged");
+    s.keys(&["Escape"]);
+    assert_eq!(std::fs::metadata(&entry.label_path).unwrap().modified().unwrap(), label_before);
+
+    // Segment: the model pair chosen in the path dialog, a click on the largest object, Enter.
+    let sam = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sam");
+    s.click_widget("Segment (Shift+W)");
+    for (button, file) in [("choose the encoder…", "sam_encoder.onnx"), ("choose the decoder…", "sam_decoder.onnx")]
+    {
+        s.click_widget(button);
+        widgets(&map_file, &["Path dialog/Open"]);
+        s.keys(&["ctrl+a"]);
+        s.type_text(sam.join(file).to_str().unwrap());
+        s.keys(&["Return"]);
+        map_when(&map_file, long, "the path dialog closed", |m| !m.contains_key("Path dialog/Open"));
+    }
+    // Choosing the pair loads it: Commit / Drop appear.
+    let m = widgets(&map_file, &["Commit (Enter)", "RGB pane"]);
+    let object = (1..=4u8).max_by_key(|&c| truth.pixels().iter().filter(|&&v| v == c).count()).unwrap();
+    let target = inside(&truth, object, 3);
+    s.click(in_pane(m["RGB pane"].rect, truth.size(), target.0, target.1));
+    s.click_when_enabled("Commit (Enter)", long);
+    s.shot("segment-committed");
+
+    // Train: scribble background and the object, Train now; the prediction shows over the labels.
+    let before_train = s.shot("before-train");
+    s.click_widget("Scribble (S)");
+    let spots = [(0.1, 0.15), (0.9, 0.15), (0.1, 0.85), (0.9, 0.85)];
+    s.keys(&["0"]);
+    for (fx, fy) in spots {
+        let (px, py) = ((fx * truth.width() as f64) as i64, (fy * truth.height() as f64) as i64);
+        if truth.get(px, py) == Some(0) {
+            s.drag(&(0..4).map(|i| in_pane(m["RGB pane"].rect, truth.size(), px - 6 + 4 * i, py)).collect::<Vec<_>>());
+        }
+    }
+    s.keys(&[object.to_string().as_str()]);
+    s.drag(
+        &(0..3).map(|i| in_pane(m["RGB pane"].rect, truth.size(), target.0 - 2 + 2 * i, target.1)).collect::<Vec<_>>(),
+    );
+    s.keys(&["u"]);
+    let deadline = Instant::now() + long;
+    let trained = loop {
+        let img = s.shot("trained");
+        if changed_in(&before_train, &img, m["Labels over RGB pane"].rect) > 1000 || Instant::now() > deadline {
+            break img;
+        }
+        s.taken.pop();
+    };
+    assert!(
+        changed_in(&before_train, &trained, m["Labels over RGB pane"].rect) > 1000,
+        "no prediction after Train now"
+    );
+    assert!(changed_in(&opened, &trained, [0.0, 0.0, screen, height as f32]) > 10_000);
+    drop(app);
+}
+
+fn wait_until(what: &str, within: Duration, done: impl Fn() -> bool) {
+    let deadline = Instant::now() + within;
+    while !done() {
+        assert!(Instant::now() < deadline, "{what} did not happen within {within:?}");
+        std::thread::sleep(Duration::from_millis(200));
+    }
 }

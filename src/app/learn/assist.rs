@@ -285,7 +285,13 @@ impl WorkbenchApp {
             let max = self.settings.wand_source.max_tolerance();
             let mut t = self.learn.wand.as_ref().map_or(self.settings.wand_tolerance, |w| w.tolerance).min(max);
             let unit = self.settings.wand_source.tolerance_unit();
-            if ui.add(egui::Slider::new(&mut t, 0..=max).text(format!("tolerance ({unit})"))).changed() {
+            if crate::app::widgets::fitted_slider(
+                ui,
+                egui::Slider::new(&mut t, 0..=max),
+                &format!("tolerance ({unit})"),
+            )
+            .changed()
+            {
                 out.push(AssistIntent::SetTolerance(t));
             }
             if let Some(w) = &self.learn.wand {
@@ -327,8 +333,8 @@ impl WorkbenchApp {
                 self.learn.range.hi = max;
             }
             self.learn.range.lo = self.learn.range.lo.min(max);
-            ui.add(egui::Slider::new(&mut self.learn.range.lo, 0..=max).text("low"));
-            ui.add(egui::Slider::new(&mut self.learn.range.hi, 0..=max).text("high"));
+            crate::app::widgets::fitted_slider(ui, egui::Slider::new(&mut self.learn.range.lo, 0..=max), "low");
+            crate::app::widgets::fitted_slider(ui, egui::Slider::new(&mut self.learn.range.hi, 0..=max), "high");
         }
         if self.learn.range.enabled {
             ui.horizontal(|ui| {

@@ -406,7 +406,7 @@ impl WorkbenchApp {
                     );
                     self.learn.network = Some(Arc::new(net));
                 }
-                Err(e) => self.error = Some(format!("Network not loaded: {e}")),
+                Err(e) => self.set_error(format!("Network not loaded: {e}")),
             }
         }
         if let Some(job) = &mut self.learn.apply_job
@@ -422,7 +422,7 @@ impl WorkbenchApp {
                 if report.cancelled { " (cancelled)" } else { "" }
             );
             if let Some(first) = report.failed.first() {
-                self.error = Some(format!("{} frames failed, e.g. {first}", report.failed.len()));
+                self.set_error(format!("{} frames failed, e.g. {first}", report.failed.len()));
             }
             // Model review picks the new set up.
             let open = self.eval.open;
@@ -523,7 +523,7 @@ impl WorkbenchApp {
             predict::run_batch(&dataset, &frames, &name, predictor.as_ref(), &options, cancel, progress)
         }) {
             Ok(job) => self.learn.apply_job = Some(job),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
     }
 
@@ -545,7 +545,7 @@ impl WorkbenchApp {
             Ok(net)
         }) {
             Ok(job) => self.learn.network_job = Some(job),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
     }
 
@@ -568,7 +568,7 @@ impl WorkbenchApp {
             net.predict(&data).map_err(|e| LearnError::Mismatch(e.to_string()))
         }) {
             Ok(job) => self.learn.predict_job = Some((frame, generation, job)),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
     }
 
@@ -577,7 +577,7 @@ impl WorkbenchApp {
         let Some(model) = &self.learn.model else { return };
         match model.save(&path) {
             Ok(()) => self.status = format!("Saved model {}", path.display()),
-            Err(e) => self.error = Some(format!("{e}")),
+            Err(e) => self.set_error(format!("{e}")),
         }
     }
 
@@ -600,7 +600,7 @@ impl WorkbenchApp {
                 self.learn.want_predict = true;
                 self.status = format!("Loaded model {}", path.display());
             }
-            Err(e) => self.error = Some(e),
+            Err(e) => self.set_error(e),
         }
     }
 

@@ -121,7 +121,11 @@ impl LearnPanel {
                      thermal, fewer scales) that predicts the held-out strokes best.",
                 );
             });
-            ui.add(egui::Slider::new(&mut settings.trees, 4..=200).logarithmic(true).text("trees"));
+            crate::app::widgets::fitted_slider(
+                ui,
+                egui::Slider::new(&mut settings.trees, 4..=200).logarithmic(true),
+                "trees",
+            );
             ui.horizontal_wrapped(|ui| {
                 let text = format!("{} ({})", Command::Train.text(), Command::Train.shortcut_text());
                 if ui.button(text).on_hover_text(Command::Train.help()).clicked() {
@@ -169,11 +173,23 @@ impl LearnPanel {
             }
             ui.separator();
             ui.checkbox(&mut settings.prediction_over_labels, "Prediction over label panes");
-            ui.add(egui::Slider::new(&mut settings.prediction_opacity, 0.0..=1.0).text("prediction opacity"));
-            ui.add(egui::Slider::new(&mut settings.low_confidence, 0.0..=1.0).text("low-confidence mark"));
+            crate::app::widgets::fitted_slider(
+                ui,
+                egui::Slider::new(&mut settings.prediction_opacity, 0.0..=1.0),
+                "prediction opacity",
+            );
+            crate::app::widgets::fitted_slider(
+                ui,
+                egui::Slider::new(&mut settings.low_confidence, 0.0..=1.0),
+                "low-confidence mark",
+            );
             ui.separator();
             ui.label("Accept prediction");
-            ui.add(egui::Slider::new(&mut settings.accept_min_confidence, 0.0..=1.0).text("min confidence"));
+            crate::app::widgets::fitted_slider(
+                ui,
+                egui::Slider::new(&mut settings.accept_min_confidence, 0.0..=1.0),
+                "min confidence",
+            );
             ui.checkbox(&mut settings.accept_only_background, "only where label is background");
             if !view.class_names.is_empty() {
                 if self.accept_classes.len() != view.class_names.len() {

@@ -131,7 +131,7 @@ impl WorkbenchApp {
                 self.status = format!("Predictions {}: {} frames, paired {}", set.name, set.count(), set.pairing);
                 self.add_prediction_set(set, as_b);
             }
-            Err(e) => self.error = Some(e),
+            Err(e) => self.set_error(e),
         }
     }
 
@@ -152,7 +152,7 @@ impl WorkbenchApp {
         match job {
             // Replacing a running job drops it, which cancels it.
             Ok(job) => self.eval.job = Some(job),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
         self.eval.overlay = None;
     }
@@ -276,15 +276,14 @@ impl WorkbenchApp {
     /// Sends the current frame back for relabel with an issue pinned to the largest region of the
     /// selected errors (uses the workflow's reject; needs the verifier role).
     pub fn send_back_error_region(&mut self) {
-        if self.settings.role != Role::Verifier {
-            self.error = Some("Sending a frame back is a verifier action: switch the role to Verifier".into());
+        if let Some(why) = self.send_back_refusal() {
+            self.status = format!("Send back not possible now: {why}");
             return;
         }
         let (Some(pred), Some(labels)) = (
             self.eval.current_prediction.clone(),
             self.workbench.as_ref().and_then(|w| w.current()).map(|s| s.labels().clone()),
         ) else {
-            self.error = Some("No prediction for this frame to take an error region from".into());
             return;
         };
         let filter = self.eval.filter;
@@ -301,7 +300,20 @@ impl WorkbenchApp {
                 self.eval.a.and_then(|i| self.eval.sets.get(i)).map_or("the model", |s| s.name.as_str()).to_owned();
             self.review.draft.comment = format!("model review: labels disagree with {set} here ({w}x{h} px)");
         }
-        self.do_action(crate::workflow::Action::Reject);
+        self.do_action(self.with_action_context(|c| c.send_back_action()));
+    }
+
+    /// Why "Send back with issue at error region" would be refused now (`None`: it would be
+    /// taken): a verifier action, on a frame with a prediction, that the workflow allows (a
+    /// verified frame is reopened).
+    pub fn send_back_refusal(&self) -> Option<String> {
+        if self.settings.role != Role::Verifier {
+            return Some("sending a frame back is a verifier action: switch the role to Verifier".into());
+        }
+        if self.eval.current_prediction.is_none() || self.workbench.as_ref().and_then(|w| w.current()).is_none() {
+            return Some("no prediction for this frame to take an error region from".into());
+        }
+        self.with_action_context(|c| c.refusal(c.send_back_action(), 1))
     }
 
     /// Selects a confusion cell: the list shows only frames with such pixels and the error panes
@@ -320,7 +332,8 @@ impl WorkbenchApp {
     /// The model review window: it edits its choices in place, the app carries out the rest.
     pub(super) fn eval_window_ui(&mut self, ctx: &egui::Context) {
         let Some(classes) = self.workbench.as_ref().map(|w| w.dataset().classes().clone()) else { return };
-        for intent in window::window(ctx, &mut self.eval, &classes) {
+        let send_back_refusal = self.send_back_refusal();
+        for intent in window::window(ctx, &mut self.eval, &classes, send_back_refusal.as_deref()) {
             match intent {
                 ModelReviewIntent::SetsChanged => self.start_errors_job(),
                 ModelReviewIntent::ChooseFolder { as_b } => {

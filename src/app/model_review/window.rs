@@ -28,8 +28,14 @@ pub enum ModelReviewIntent {
 
 /// The model review window: sets A and B, the per-class table, sorting and filters, the clickable
 /// confusion matrix. Choices (sets, sort, filter, convention) are edited in `state`; what needs the
-/// app comes back as intents.
-pub fn window(ctx: &egui::Context, state: &mut ModelReviewState, classes: &ClassSet) -> Vec<ModelReviewIntent> {
+/// app comes back as intents. `send_back_refusal` says why the send-back button is disabled (the
+/// app's rule); `None` enables it.
+pub fn window(
+    ctx: &egui::Context,
+    state: &mut ModelReviewState,
+    classes: &ClassSet,
+    send_back_refusal: Option<&str>,
+) -> Vec<ModelReviewIntent> {
     let mut out = Vec::new();
     if !state.open {
         return out;
@@ -82,7 +88,7 @@ pub fn window(ctx: &egui::Context, state: &mut ModelReviewState, classes: &Class
             if state.job.is_some() {
                 ui.label("Evaluating…");
             }
-            summary_ui(ui, state, classes, &mut out);
+            summary_ui(ui, state, classes, send_back_refusal, &mut out);
         });
     state.open = open;
     if let Some(as_b) = load_folder {
@@ -91,7 +97,13 @@ pub fn window(ctx: &egui::Context, state: &mut ModelReviewState, classes: &Class
     out
 }
 
-fn summary_ui(ui: &mut egui::Ui, state: &mut ModelReviewState, classes: &ClassSet, out: &mut Vec<ModelReviewIntent>) {
+fn summary_ui(
+    ui: &mut egui::Ui,
+    state: &mut ModelReviewState,
+    classes: &ClassSet,
+    send_back_refusal: Option<&str>,
+    out: &mut Vec<ModelReviewIntent>,
+) {
     let k = classes.len();
     let (total, frames, bad) = review::total_confusion(&state.errors, k);
     let convention = state.convention.unwrap_or_else(|| review::default_convention(classes));
@@ -182,7 +194,12 @@ fn summary_ui(ui: &mut egui::Ui, state: &mut ModelReviewState, classes: &ClassSe
         if state.filter != DiffFilter::All && ui.button("Show all errors").clicked() {
             state.filter = DiffFilter::All;
         }
-        if ui.button("Send back with issue at error region (X)").clicked() {
+        let mut button =
+            ui.add_enabled(send_back_refusal.is_none(), egui::Button::new("Send back with issue at error region (X)"));
+        if let Some(why) = send_back_refusal {
+            button = button.on_disabled_hover_text(format!("Not now: {why}"));
+        }
+        if button.clicked() {
             out.push(ModelReviewIntent::SendBack);
         }
     });

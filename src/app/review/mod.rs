@@ -6,7 +6,7 @@ mod dashboard;
 mod panel;
 
 pub use dashboard::DashboardWindow;
-pub use panel::{IssueDraft, ReviewIntent, ReviewPanel, ReviewView};
+pub use panel::{ActionContext, IssueDraft, ReviewIntent, ReviewPanel, ReviewView, new_issues_of};
 
 use std::time::{Duration, Instant};
 
@@ -81,6 +81,31 @@ impl WorkbenchApp {
         !matches!(self.review.lock, LockState::Held(_) | LockState::Expired(_))
     }
 
+    /// Applies `f` to the rule that decides which workflow actions the current frame allows now.
+    pub fn with_action_context<R>(&self, f: impl FnOnce(&ActionContext<'_>) -> R) -> R {
+        let status = self.review.index.and_then(|i| self.review.statuses.get(i).cloned().flatten());
+        let context = ActionContext {
+            user: self.user(),
+            role: self.settings.role,
+            record: self.review.record.as_ref(),
+            status: status.as_ref(),
+            can_edit: self.can_edit(),
+            allow_self_verify: self.workbench.as_ref().is_some_and(|w| w.dataset().config().allow_self_verify),
+        };
+        f(&context)
+    }
+
+    /// Why `action` would be refused on the current frame now (`None`: it would be taken), by the
+    /// rule every button that offers it is enabled by.
+    pub fn action_refusal(&self, action: Action) -> Option<String> {
+        self.with_action_context(|c| c.refusal(action, new_issues_of(action)))
+    }
+
+    /// Where the issue being written is pinned, if it is.
+    pub fn issue_draft_region(&self) -> Option<&IssueRegion> {
+        self.review.draft.region.as_ref()
+    }
+
     /// The current frame's review record.
     pub fn review_record(&self) -> Option<&ReviewRecord> {
         self.review.record.as_ref()
@@ -103,7 +128,7 @@ impl WorkbenchApp {
         self.review.statuses = vec![None; dataset.frames().len()];
         match Job::spawn("review-status", self.waker(), move |_, _| ops::all_status(&dataset)) {
             Ok(job) => self.review.statuses_job = Some(job),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
     }
 
@@ -202,14 +227,20 @@ impl WorkbenchApp {
     /// Carries out a workflow action on the current frame. Unsaved labels are saved first, so the
     /// recorded hash is that of what the person sees.
     pub fn do_action(&mut self, action: Action) {
-        let Some(user) = self.user().map(str::to_owned) else {
-            self.error = Some("Set your name first (Review panel)".into());
-            return;
-        };
-        if !self.can_edit() {
-            self.error = Some("This frame is locked by someone else".into());
+        // Unsaved edits are saved first (so the recorded hash is what the person sees, and a
+        // submitted frame with changed labels is in progress again); then the rule the buttons
+        // are enabled by: a refused hotkey says why and changes nothing more.
+        if self.user().is_some()
+            && self.can_edit()
+            && self.workbench.as_ref().is_some_and(|w| w.needs_save_before(action))
+        {
+            self.save_for(Some(action));
+        }
+        if let Some(why) = self.action_refusal(action) {
+            self.status = format!("{action} not possible now: {why}");
             return;
         }
+        let Some(user) = self.user().map(str::to_owned) else { return };
         let role = self.settings.role;
         let Some(index) = self.review.index else { return };
         let mut issues = Vec::new();
@@ -228,19 +259,18 @@ impl WorkbenchApp {
                 None => {}
             }
         }
-        if self.workbench.as_ref().is_some_and(|w| w.needs_save_before(action)) {
-            self.save();
-        }
         let Some(wb) = &self.workbench else { return };
         let note = std::mem::take(&mut self.review.panel.note);
         let request = ActionRequest { action, user: &user, role, note: &note, issues, take_over_expired: false };
         match ops::act(wb.dataset(), index, request) {
             Ok(state) => {
                 self.status = format!("{action}: frame is now {state}");
+                // An earlier refusal of an action on this frame is answered.
+                self.error = None;
                 self.review.draft.comment.clear();
                 self.review.draft.kind = None;
             }
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.set_error(e.to_string()),
         }
         self.reload_review();
         // The dashboard's counts are stale now; it reads them again when next shown.
@@ -262,7 +292,7 @@ impl WorkbenchApp {
             if let Err(e) = ops::update(wb.dataset(), index, |r| {
                 r.add_issue(kind, region, class, comment, &user, &time);
             }) {
-                self.error = Some(e.to_string());
+                self.set_error(e.to_string());
             }
         }
         self.review.draft.comment.clear();
@@ -276,7 +306,7 @@ impl WorkbenchApp {
                 r.set_issue_status(id, status, &user);
             })
         {
-            self.error = Some(e.to_string());
+            self.set_error(e.to_string());
         }
         self.reload_review();
     }
@@ -284,7 +314,7 @@ impl WorkbenchApp {
     /// Goes to the next frame of this user's queue.
     pub fn next_task(&mut self) {
         let Some(user) = self.user().map(str::to_owned) else {
-            self.error = Some("Set your name first (Review panel)".into());
+            self.set_error("Set your name first (Review panel)");
             return;
         };
         self.wait_for_statuses();
@@ -363,8 +393,9 @@ impl WorkbenchApp {
 
     /// Pointer handling of the issue tool: click pins a point, drag pins a box.
     pub(super) fn issue_tool_input(&mut self, response: &egui::Response, to_image: impl Fn(Pos2) -> (f32, f32)) {
+        // The box starts where the button went down, not where the drag threshold was crossed.
         if response.drag_started()
-            && let Some(p) = response.interact_pointer_pos()
+            && let Some(p) = response.ctx.input(|i| i.pointer.press_origin()).or(response.interact_pointer_pos())
         {
             self.review.issue_drag_start = Some(to_image(p));
         }

@@ -59,6 +59,59 @@ impl IssueDraft {
     }
 }
 
+/// What decides whether a workflow action may be taken on the current frame now; the one rule
+/// behind every place that offers an action (Review panel, issue form, model review, hotkeys).
+#[derive(Clone, Copy)]
+pub struct ActionContext<'a> {
+    /// The user name, when set.
+    pub user: Option<&'a str>,
+    /// Annotator or verifier.
+    pub role: Role,
+    /// The current frame's record.
+    pub record: Option<&'a ReviewRecord>,
+    /// The current frame's status (its effective state).
+    pub status: Option<&'a FrameStatus>,
+    /// This user may edit the frame (no one else holds its lease).
+    pub can_edit: bool,
+    /// The dataset lets whoever labelled a frame verify it too.
+    pub allow_self_verify: bool,
+}
+
+impl ActionContext<'_> {
+    /// Why `action` would be refused now (`None`: it would be taken), as the core checks it: the
+    /// transition table, the self-verify rule, the lease. `new_issues` is how many issues the
+    /// action brings with it (a reject asks for its issue itself, so that is not a refusal).
+    pub fn refusal(&self, action: Action, new_issues: usize) -> Option<String> {
+        let Some(status) = self.status else { return Some("the frame's review state is not read yet".into()) };
+        let Some(user) = self.user else { return Some("set your name first (Review panel)".into()) };
+        if !self.can_edit {
+            return Some("read-only: someone else holds the frame".into());
+        }
+        let state = status.state.state;
+        match self.record {
+            Some(r) => r.check(state, action, user, self.role, new_issues, self.allow_self_verify),
+            None => next_state(state, action, self.role, status.open_issues + new_issues),
+        }
+        .err()
+        .map(|e| e.to_string())
+    }
+
+    /// The send-back that fits the frame (a verified frame is reopened, any other rejected).
+    pub fn send_back_action(&self) -> Action {
+        self.status.map_or(Action::Reject, |s| crate::workflow::reject_action(s.state.state))
+    }
+
+    /// The submit that fits the frame (a rejected frame is resubmitted).
+    pub fn submit_action(&self) -> Action {
+        self.status.map_or(Action::Submit, |s| crate::workflow::submit_action(s.state.state))
+    }
+}
+
+/// Issues a send-back (reject or reopen) brings: the one being pinned, counted as given.
+pub fn new_issues_of(action: Action) -> usize {
+    usize::from(matches!(action, Action::Reject | Action::Reopen))
+}
+
 /// What the panel shows, read from the app and the core.
 pub struct ReviewView<'a> {
     /// The user name, when set.
@@ -85,6 +138,20 @@ pub struct ReviewView<'a> {
     pub allow_self_verify: bool,
     /// Where scripts find the panel's widgets.
     pub map: &'a crate::app::widget_map::WidgetMap,
+}
+
+impl ReviewView<'_> {
+    /// The rule for this view's action buttons.
+    pub fn action_context(&self) -> ActionContext<'_> {
+        ActionContext {
+            user: self.user,
+            role: self.role,
+            record: self.record,
+            status: self.status,
+            can_edit: self.can_edit,
+            allow_self_verify: self.allow_self_verify,
+        }
+    }
 }
 
 /// The panel's own state: the user-name field being typed and the note for the next action.
@@ -116,7 +183,7 @@ impl ReviewPanel {
             let name_len = name.chars().count();
             let edit = ui.add(egui::TextEdit::singleline(name).hint_text("your name").desired_width(110.0));
             let edit = edit.labelled_by(label.id);
-            view.map.note("user name", edit.rect);
+            view.map.note("user name", &edit);
             if std::mem::take(&mut self.focus_name) {
                 edit.request_focus();
                 if let Some(mut state) = egui::TextEdit::load_state(ui.ctx(), edit.id) {
@@ -140,7 +207,7 @@ impl ReviewPanel {
             let mut role = view.role;
             for (r, text) in [(Role::Annotator, "Annotator"), (Role::Verifier, "Verifier")] {
                 let button = ui.selectable_value(&mut role, r, text);
-                view.map.note(text, button.rect);
+                view.map.note(text, &button);
             }
             if role != view.role {
                 out.push(ReviewIntent::SetRole(role));
@@ -191,28 +258,16 @@ impl ReviewPanel {
                     &[(Action::Verify, "Verify (V)"), (Action::Reject, "Reject (R)"), (Action::Reopen, "Reopen")]
                 }
             };
-            let state = view.status.map(|s| s.state.state);
-            let open = view.status.map_or(0, |s| s.open_issues);
+            let context = view.action_context();
             for &(action, text) in actions {
-                // Enabled exactly when the action would be taken: the table and the self-verify
-                // rule, as the core checks them (a missing issue is fine: the button asks for one).
-                let new_issues = usize::from(matches!(action, Action::Reject | Action::Reopen));
-                let refusal = match (state, view.user) {
-                    (None, _) => Some("the frame's review state is not read yet".to_owned()),
-                    (Some(_), None) => Some("set your name first".to_owned()),
-                    (Some(st), Some(user)) => match view.record {
-                        Some(r) => r.check(st, action, user, view.role, new_issues, view.allow_self_verify),
-                        None => next_state(st, action, view.role, open + new_issues),
-                    }
-                    .err()
-                    .map(|e| e.to_string()),
-                };
-                let enabled = view.can_edit && refusal.is_none();
-                let button = ui.add_enabled(enabled, egui::Button::new(text));
-                view.map.note(text, button.rect);
+                // Enabled exactly when the action would be taken: the table, the self-verify rule
+                // and the lease, as the core checks them (a missing issue is fine: the button asks
+                // for one).
+                let refusal = context.refusal(action, new_issues_of(action));
+                let button = ui.add_enabled(refusal.is_none(), egui::Button::new(text));
+                view.map.note(text, &button);
                 let button = match &refusal {
                     Some(why) => button.on_disabled_hover_text(format!("Not now: {why}")),
-                    None if !view.can_edit => button.on_disabled_hover_text("Read-only: someone else holds the frame"),
                     None => button,
                 };
                 if button.clicked() {
@@ -263,8 +318,19 @@ fn issue_form_ui(ui: &mut egui::Ui, view: &ReviewView<'_>, draft: &mut IssueDraf
         }
         ui.add(egui::TextEdit::singleline(&mut draft.comment).hint_text("what is wrong").desired_width(220.0));
         ui.horizontal_wrapped(|ui| {
-            if view.role == Role::Verifier && ui.button("Reject with this issue").clicked() {
-                out.push(ReviewIntent::Act(Action::Reject));
+            if view.role == Role::Verifier {
+                let context = view.action_context();
+                let action = context.send_back_action();
+                let text = if action == Action::Reopen { "Reopen with this issue" } else { "Reject with this issue" };
+                let refusal = context.refusal(action, 1);
+                let mut button = ui.add_enabled(refusal.is_none(), egui::Button::new(text));
+                view.map.note(text, &button);
+                if let Some(why) = &refusal {
+                    button = button.on_disabled_hover_text(format!("Not now: {why}"));
+                }
+                if button.clicked() {
+                    out.push(ReviewIntent::Act(action));
+                }
             }
             if ui.button("Add issue").clicked() {
                 out.push(ReviewIntent::AddIssue);

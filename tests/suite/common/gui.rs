@@ -25,6 +25,13 @@ pub fn fixture() -> Fixture {
     Fixture { root, config, _dir: dir }
 }
 
+/// A second, small generated dataset (64x48 frames) beside the fixture's, at `<fixture dir>/name`.
+pub fn small_dataset(f: &Fixture, name: &str, frames: usize, seed: u64) -> PathBuf {
+    let root = f._dir.path().join(name);
+    generate(&root, &SynthOptions { frames, width: 64, height: 48, seed }).unwrap();
+    root
+}
+
 pub fn harness(f: &Fixture) -> Harness<'static, WorkbenchApp> {
     harness_as(f, "tester", rgbt_label::workflow::Role::Annotator)
 }

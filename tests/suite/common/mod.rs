@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 #[cfg(feature = "gui")]
 pub mod gui;
 #[cfg(feature = "gui")]
+pub mod script;
+#[cfg(feature = "gui")]
 pub mod xvfb;
 
 use rgbt_label::predict::network::checkpoint::{DType, StateDict, Tensor};

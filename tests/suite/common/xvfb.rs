@@ -55,11 +55,17 @@ pub struct Xvfb {
 impl Xvfb {
     /// Starts a 1600x900 server on a free display and waits until it answers.
     pub fn start() -> Self {
+        Self::start_sized(1600, 900)
+    }
+
+    /// Starts a `width`x`height` server on a free display and waits until it answers.
+    pub fn start_sized(width: u32, height: u32) -> Self {
+        let screen = format!("{width}x{height}x24");
         // `-displayfd` makes Xvfb pick a free display itself and print its number: no race with
         // other X servers. `-noreset`: by default the server resets when its last client leaves,
         // and refuses connections while it does; the readiness probe below is such a client.
         let mut xvfb = Command::new("Xvfb")
-            .args(["-displayfd", "1", "-noreset", "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
+            .args(["-displayfd", "1", "-noreset", "-screen", "0", &screen, "-nolisten", "tcp"])
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()

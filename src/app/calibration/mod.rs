@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use egui::{Color32, ColorImage, Pos2, Rect, Stroke, TextureHandle, TextureOptions, Vec2};
+use egui::{Color32, ColorImage, TextureHandle, TextureOptions, Vec2};
 
 use crate::align::calibrate::preview::undistort;
 use crate::align::calibrate::session::{self, PairImages};
@@ -22,6 +22,8 @@ use crate::base::raster::{self, Gray8, Rgb8};
 
 use super::WorkbenchApp;
 use super::file_dialog::PathPurpose;
+
+mod layout;
 
 /// Corners whose error is below this are drawn green, below [`ERROR_BAD_PX`] yellow, else red.
 pub const ERROR_GOOD_PX: f64 = 0.3;
@@ -361,336 +363,6 @@ impl CalibrationWindow {
             self.preview_job = Some((k, job));
         }
     }
-
-    /// Lays the window out; returns what it asks the app to do.
-    pub fn ui(&mut self, ctx: &egui::Context, dataset_open: bool) -> Vec<CalibrationIntent> {
-        let mut intents = Vec::new();
-        let mut open = self.open;
-        super::dialogs::placed_window("Calibrate rig", ctx, egui::Align2::CENTER_TOP)
-            .open(&mut open)
-            .default_width(1100.0)
-            .resizable(true)
-            .show(ctx, |ui| self.contents(ui, dataset_open, &mut intents));
-        self.open = open;
-        intents
-    }
-
-    fn contents(&mut self, ui: &mut egui::Ui, dataset_open: bool, intents: &mut Vec<CalibrationIntent>) {
-        ui.horizontal(|ui| {
-            ui.label("Captures:");
-            ui.add(
-                egui::TextEdit::singleline(&mut self.folder)
-                    .desired_width(360.0)
-                    .hint_text("folder with rgb/ and thermal/"),
-            );
-            if ui.button("Choose…").clicked() {
-                intents.push(CalibrationIntent::ChooseFolder);
-            }
-        });
-        ui.horizontal(|ui| {
-            ui.label("Board (inner corners):");
-            ui.add(egui::TextEdit::singleline(&mut self.board).desired_width(50.0));
-            ui.label("square");
-            ui.add(egui::DragValue::new(&mut self.square).range(0.001..=1.0).speed(0.001).suffix(" m").max_decimals(4));
-            ui.separator();
-            model_combo(ui, "RGB model", &mut self.rgb_model);
-            model_combo(ui, "Thermal model", &mut self.thermal_model);
-            ui.checkbox(&mut self.joint, "Joint refinement")
-                .on_hover_text("After the extrinsics with each camera's own intrinsics, refine everything together");
-        });
-        ui.horizontal(|ui| {
-            let can = !self.folder.trim().is_empty() && !self.busy();
-            if ui.add_enabled(can, egui::Button::new("Find corners")).clicked() {
-                intents.push(CalibrationIntent::FindCorners);
-            }
-            if let Some(job) = &self.detect_job {
-                let (done, total) = job.progress().get();
-                ui.add(
-                    egui::ProgressBar::new(job.progress().fraction())
-                        .desired_width(200.0)
-                        .text(format!("{done}/{total} pairs")),
-                );
-                if ui.button("Cancel").clicked() {
-                    job.cancel();
-                }
-            }
-            if self.solve_job.is_some() {
-                ui.spinner();
-                ui.label("solving…");
-            }
-            ui.label(&self.status);
-        });
-        let Some((pairs, detections)) = &self.detections else {
-            ui.label("Choose the folder of capture pairs (rgb/<name>.png and thermal/<name>.png) and the board, then Find corners.");
-            return;
-        };
-        let (pairs, detections) = (pairs.clone(), detections.clone());
-        ui.separator();
-        self.summary(ui, dataset_open, intents);
-        ui.separator();
-        ui.horizontal_top(|ui| {
-            ui.vertical(|ui| {
-                ui.set_width(330.0);
-                self.view_list(ui, &pairs, &detections);
-            });
-            ui.separator();
-            ui.vertical(|ui| {
-                self.view_images(ui, &detections);
-                self.preview_ui(ui);
-            });
-        });
-    }
-
-    fn view_list(&mut self, ui: &mut egui::Ui, pairs: &[CapturePair], detections: &Detections) {
-        ui.label("pairs (click a name to see it) · RGB / thermal error bars");
-        let reports = self.report.as_ref().map(|r| &r.views);
-        let scale = reports
-            .map(|views| views.iter().flat_map(|v| [v.rms_rgb_px, v.rms_thermal_px]).flatten().fold(0.5f64, f64::max))
-            .unwrap_or(1.0);
-        egui::ScrollArea::vertical().id_salt("calibration-views").max_height(520.0).show(ui, |ui| {
-            for (k, pair) in pairs.iter().enumerate() {
-                let view = &detections.views[k];
-                let report = reports.and_then(|r| r.get(k));
-                ui.horizontal(|ui| {
-                    let mut used = !self.excluded.contains(&k);
-                    let both = view.rgb.is_ok() && view.thermal.is_ok();
-                    if ui
-                        .add_enabled(both, egui::Checkbox::new(&mut used, "use"))
-                        .on_hover_text("Untick to leave this pair out; the calibration is solved again")
-                        .changed()
-                    {
-                        if used {
-                            self.excluded.retain(|&e| e != k);
-                        } else {
-                            self.excluded.push(k);
-                        }
-                    }
-                    let text = format!("{:<14}", pair.name);
-                    if ui.selectable_label(self.selected == k, egui::RichText::new(text).monospace()).clicked() {
-                        self.selected = k;
-                    }
-                    let (rect, bar_response) = ui.allocate_exact_size(Vec2::new(110.0, 14.0), egui::Sense::hover());
-                    let painter = ui.painter();
-                    painter.rect_filled(rect, 2.0, Color32::from_gray(40));
-                    let bar = |row: f32, e: Option<f64>, found: bool| {
-                        let y = rect.top() + 1.0 + row * 6.5;
-                        match (found, e) {
-                            (false, _) => {
-                                painter.line_segment(
-                                    [Pos2::new(rect.left() + 2.0, y + 2.5), Pos2::new(rect.left() + 12.0, y + 2.5)],
-                                    Stroke::new(2.0, Color32::from_rgb(240, 70, 60)),
-                                );
-                            }
-                            (true, Some(e)) => {
-                                let w = (e / scale).min(1.0) as f32 * (rect.width() - 2.0);
-                                painter.rect_filled(
-                                    Rect::from_min_size(Pos2::new(rect.left() + 1.0, y), Vec2::new(w.max(1.0), 5.0)),
-                                    1.0,
-                                    error_colour(e),
-                                );
-                            }
-                            (true, None) => {}
-                        }
-                    };
-                    bar(0.0, report.and_then(|r| r.rms_rgb_px), view.rgb.is_ok());
-                    bar(1.0, report.and_then(|r| r.rms_thermal_px), view.thermal.is_ok());
-                    let tip = match report {
-                        Some(r) => format!(
-                            "RGB: {}\nthermal: {}\n{}",
-                            r.rgb
-                                .as_ref()
-                                .map_or_else(|e| e.clone(), |_| format!("{:.3} px", r.rms_rgb_px.unwrap_or(0.0))),
-                            r.thermal
-                                .as_ref()
-                                .map_or_else(|e| e.clone(), |_| format!("{:.3} px", r.rms_thermal_px.unwrap_or(0.0))),
-                            r.not_used.clone().unwrap_or_else(|| "used".into())
-                        ),
-                        None => format!(
-                            "RGB: {}\nthermal: {}",
-                            view.rgb.as_ref().map_or_else(|e| e.to_string(), |_| "found".into()),
-                            view.thermal.as_ref().map_or_else(|e| e.to_string(), |_| "found".into())
-                        ),
-                    };
-                    ui.label(if both { "" } else { "not found" }).on_hover_text(tip.clone());
-                    bar_response.on_hover_text(tip);
-                });
-            }
-        });
-        ui.label(format!("bars: full width = {scale:.2} px; green < {ERROR_GOOD_PX} px, yellow < {ERROR_BAD_PX} px"));
-    }
-
-    fn view_images(&mut self, ui: &mut egui::Ui, detections: &Detections) {
-        let k = self.selected;
-        let Some(view) = detections.views.get(k) else { return };
-        let report = self.report.as_ref().and_then(|r| r.views.get(k));
-        ui.label(format!(
-            "{}: RGB {} · thermal {}",
-            view.name,
-            view.rgb.as_ref().map_or_else(|e| e.to_string(), |_| "found".into()),
-            view.thermal.as_ref().map_or_else(|e| e.to_string(), |_| "found".into())
-        ));
-        let Some(ShownPair { index: shown, rgb, thermal, rgb_size, thermal_size }) = &self.view else {
-            ui.spinner();
-            return;
-        };
-        if *shown != k {
-            ui.spinner();
-        }
-        let zoom = self.zoom_to_board;
-        ui.horizontal_top(|ui| {
-            for (texture, size, corners, errors, max_width) in [
-                (rgb, *rgb_size, view.rgb.as_ref().ok(), report.and_then(|r| r.rgb_errors.as_ref()), 420.0),
-                (
-                    thermal,
-                    *thermal_size,
-                    view.thermal.as_ref().ok(),
-                    report.and_then(|r| r.thermal_errors.as_ref()),
-                    320.0,
-                ),
-            ] {
-                let full = Rect::from_min_size(Pos2::ZERO, Vec2::new(size.0 as f32, size.1 as f32));
-                // The part shown: the board with a margin (so its corners can be told apart), or all.
-                let crop = match corners {
-                    Some(found) if zoom => board_crop(&found.points, full),
-                    _ => full,
-                };
-                let scale = (240.0 / crop.height().max(1.0)).min(max_width / crop.width().max(1.0));
-                let uv = Rect::from_min_max(
-                    Pos2::new(crop.min.x / full.width(), crop.min.y / full.height()),
-                    Pos2::new(crop.max.x / full.width(), crop.max.y / full.height()),
-                );
-                let response = ui.add(egui::Image::new((texture.id(), crop.size() * scale)).uv(uv));
-                let rect = response.rect;
-                if let Some(found) = corners {
-                    let painter = ui.painter_at(rect);
-                    let errors_match = errors.filter(|e| e.len() == found.points.len());
-                    let radius = (0.18 * scale * corner_spacing(&found.points)).clamp(1.5, 5.0);
-                    for (i, p) in found.points.iter().enumerate() {
-                        let image_at = Vec2::new(p[0] as f32 + 0.5, p[1] as f32 + 0.5) - crop.min.to_vec2();
-                        let at = rect.min + image_at * scale;
-                        let colour = errors_match.map_or(Color32::from_rgb(0, 220, 255), |e| error_colour(e[i]));
-                        painter.circle_stroke(at, radius, Stroke::new(1.5, colour));
-                        if i == 0 {
-                            // The board's origin, so that a flipped labelling shows.
-                            painter.circle_stroke(at, 2.0 * radius + 2.0, Stroke::new(1.5, Color32::WHITE));
-                        }
-                    }
-                }
-            }
-        });
-        ui.checkbox(&mut self.zoom_to_board, "Zoom to the board");
-        ui.label("Corners coloured by reprojection error; the white ring marks corner (0, 0).");
-    }
-
-    fn preview_ui(&mut self, ui: &mut egui::Ui) {
-        if self.report.is_none() {
-            return;
-        }
-        ui.horizontal_top(|ui| {
-            if let Some((_, flat, registered)) = &self.preview {
-                ui.vertical(|ui| {
-                    ui.label("Selected thermal, undistorted");
-                    match flat {
-                        Some(t) => {
-                            let s = t.size_vec2();
-                            ui.add(egui::Image::new((t.id(), s * (200.0 / s.y.max(1.0)))));
-                        }
-                        None => {
-                            ui.label("—");
-                        }
-                    }
-                });
-                ui.vertical(|ui| {
-                    ui.label("Open frame registered with this calibration");
-                    match registered {
-                        Ok(t) => {
-                            let s = t.size_vec2();
-                            ui.add(egui::Image::new((t.id(), s * (200.0 / s.y.max(1.0)))));
-                        }
-                        Err(e) => {
-                            ui.label(e);
-                        }
-                    }
-                });
-            } else {
-                ui.spinner();
-            }
-        });
-    }
-
-    fn summary(&mut self, ui: &mut egui::Ui, dataset_open: bool, intents: &mut Vec<CalibrationIntent>) {
-        let Some(report) = &self.report else {
-            return;
-        };
-        let c = &report.calibration;
-        ui.label(format!(
-            "{} pairs used · RMS reprojection error: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; {:.3} px with each camera's own intrinsics)",
-            report.used,
-            report.rms_rgb_px,
-            report.rms_thermal_px,
-            report.rms_stereo_px,
-            if report.joint { "joint" } else { "intrinsics fixed" },
-            report.rms_stereo_fixed_px
-        ));
-        ui.label(format!(
-            "RGB {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · thermal {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · baseline {:.1} mm",
-            c.rgb.model.name(),
-            c.rgb.fx,
-            c.rgb.fy,
-            c.rgb.cx,
-            c.rgb.cy,
-            c.thermal.model.name(),
-            c.thermal.fx,
-            c.thermal.fy,
-            c.thermal.cx,
-            c.thermal.cy,
-            c.thermal_from_rgb.translation.norm() * 1000.0
-        ));
-        ui.horizontal(|ui| {
-            if ui.button("Save calibration…").clicked() {
-                intents.push(CalibrationIntent::ChooseSavePath);
-            }
-            if ui
-                .add_enabled(dataset_open, egui::Button::new("Save as the dataset's calibration.json"))
-                .on_hover_text("register-dataset and the alignment check read it from the dataset's root")
-                .clicked()
-            {
-                intents.push(CalibrationIntent::SaveToDataset);
-            }
-        });
-    }
-}
-
-/// The part of an image to show for a board: its corners' bounding box grown by a fifth of its
-/// size (at least 8 px) on each side, inside the image.
-fn board_crop(points: &[[f64; 2]], full: Rect) -> Rect {
-    let (mut lo, mut hi) = (Pos2::new(f32::MAX, f32::MAX), Pos2::new(f32::MIN, f32::MIN));
-    for p in points {
-        lo = lo.min(Pos2::new(p[0] as f32, p[1] as f32));
-        hi = hi.max(Pos2::new(p[0] as f32, p[1] as f32));
-    }
-    if lo.x > hi.x {
-        return full;
-    }
-    let margin = ((hi - lo) * 0.2).max(Vec2::splat(8.0));
-    Rect::from_min_max(lo - margin, hi + margin).intersect(full)
-}
-
-/// Mean distance between neighbouring corners (the first row's), pixels.
-fn corner_spacing(points: &[[f64; 2]]) -> f32 {
-    let steps: Vec<f64> = points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).collect();
-    let mut sorted = steps;
-    sorted.sort_by(f64::total_cmp);
-    sorted.get(sorted.len() / 2).copied().unwrap_or(10.0) as f32
-}
-
-fn model_combo(ui: &mut egui::Ui, label: &str, model: &mut ModelKind) {
-    ui.label(label);
-    egui::ComboBox::from_id_salt(label).selected_text(model.name()).show_ui(ui, |ui| {
-        for kind in ModelKind::ALL {
-            ui.selectable_value(model, kind, kind.name());
-        }
-    });
 }
 
 /// What the preview needs of the open frame.
@@ -789,7 +461,7 @@ impl WorkbenchApp {
     /// Writes the solved calibration to `path` (atomically).
     pub fn save_calibration_to(&mut self, path: PathBuf) {
         let Some(report) = &self.calibration.report else {
-            self.error = Some("Nothing to save: the calibration is not solved".into());
+            self.set_error("Nothing to save: the calibration is not solved");
             return;
         };
         match report.write(&path) {
@@ -799,7 +471,7 @@ impl WorkbenchApp {
                 // The alignment tools read the dataset's calibration again.
                 self.align.forget_calibration();
             }
-            Err(e) => self.error = Some(format!("Calibration not saved: {e}")),
+            Err(e) => self.set_error(format!("Calibration not saved: {e}")),
         }
     }
 }
