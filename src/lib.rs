@@ -29,6 +29,7 @@ pub mod interchange;
 pub mod predict;
 pub mod render;
 pub mod thermal;
+pub mod train;
 pub mod workflow;
 
 pub mod cli;

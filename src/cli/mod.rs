@@ -11,6 +11,7 @@ mod interchange;
 mod learn;
 mod segment;
 mod thermal;
+mod train;
 
 pub use learn::{Arch, ExportOnnxArgs, InferArgs, LearnArgs, PrelabelArgs};
 pub use segment::SegmentArgs;
@@ -243,6 +244,9 @@ pub enum Command {
     /// Click to segment: one prompt (points, a box, a previous mask) through a Segment-Anything-style
     /// encoder + decoder pair (ONNX files you supply) on RGB, thermal or both; writes the mask PNG.
     Segment(SegmentArgs),
+    /// Train PSTNet or MFNet on the dataset's verified frames with PyTorch (resumable; --check
+    /// says whether the Python side is ready).
+    Train(train::TrainArgs),
     /// Predict one frame given as image files.
     Infer(InferArgs),
     /// Write a network built from a checkpoint as an ONNX file (for ONNX Runtime, a Jetson, ...).
@@ -359,6 +363,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         }
         Some(Command::Learn(args)) => learn::run_learn(&args).map(|_| Outcome::Done),
         Some(Command::Prelabel(args)) => learn::run_prelabel(&args).map(|_| Outcome::Done),
+        Some(Command::Train(args)) => train::run_train(&args).map(|_| Outcome::Done),
         Some(Command::Segment(args)) => segment::run_segment(&args).map(|_| Outcome::Done),
         Some(Command::Infer(args)) => learn::run_infer(&args).map(|_| Outcome::Done),
         Some(Command::ExportOnnx(args)) => learn::run_export_onnx(&args).map(|_| Outcome::Done),

@@ -104,6 +104,19 @@ pub struct GroupStats {
     pub object_sizes: Vec<Option<SizeSummary>>,
 }
 
+/// ENet's (Paszke et al.) class weights `1 / ln(1.02 + p)`, `p` a class's share of the pixels
+/// counted (an absent class gets the bound 1 / ln 1.02 = 50.50).
+pub fn enet_weights(pixel_counts: &[u64]) -> Vec<f64> {
+    let total: u64 = pixel_counts.iter().sum();
+    pixel_counts
+        .iter()
+        .map(|&n| {
+            let p = if total == 0 { 0.0 } else { n as f64 / total as f64 };
+            1.0 / (1.02 + p).ln()
+        })
+        .collect()
+}
+
 fn group(frames: &[&FrameCounts], classes: usize) -> GroupStats {
     let mut pixels = vec![0u64; classes];
     let mut containing = vec![0usize; classes];
@@ -131,7 +144,7 @@ fn group(frames: &[&FrameCounts], classes: usize) -> GroupStats {
         frames: n,
         pixel_share: share.iter().map(|p| p * 100.0).collect(),
         instance_share: containing.iter().map(|&c| if n == 0 { 0.0 } else { c as f64 * 100.0 / n as f64 }).collect(),
-        class_weights: share.iter().map(|p| 1.0 / (1.02 + p).ln()).collect(),
+        class_weights: enet_weights(&pixels),
         frames_without_objects: without,
         objects_per_frame: if n == 0 { 0.0 } else { objects as f64 / n as f64 },
         object_sizes: sizes

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 /// The layers in order; each may use the ones before it.
-const ORDER: [&str; 12] = [
+const ORDER: [&str; 13] = [
     "base",
     "thermal",
     "render",
@@ -14,6 +14,7 @@ const ORDER: [&str; 12] = [
     "interchange",
     "eval",
     "predict",
+    "train",
     "edit",
     "cli",
     "app",

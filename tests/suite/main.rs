@@ -13,6 +13,7 @@ mod learn;
 mod models;
 mod segment;
 mod thermal_files;
+mod train;
 
 // The GUI tests: egui_kittest drives the real app, and the real window under Xvfb.
 #[cfg(feature = "gui")]

@@ -247,25 +247,66 @@ pub fn graph_shapes(proto: &tract_onnx::pb::ModelProto) -> Result<(usize, usize,
     }
 }
 
+impl Architecture {
+    /// The input layout of an architecture rgbt-label builds from a checkpoint (`None` for ONNX,
+    /// whose graph says it).
+    pub fn input_spec(self) -> Option<InputSpec> {
+        let pstnet_size = (pstnet::HEIGHT, pstnet::WIDTH);
+        Some(match self {
+            Architecture::Mfnet => {
+                InputSpec { channels: 4, size: (mfnet::HEIGHT, mfnet::WIDTH), inpaint_thermal: false }
+            }
+            Architecture::PstnetRgb => InputSpec { channels: 3, size: pstnet_size, inpaint_thermal: false },
+            Architecture::Pstnet => InputSpec { channels: 4, size: pstnet_size, inpaint_thermal: true },
+            Architecture::Onnx => return None,
+        })
+    }
+}
+
 /// Builds an architecture's graph from a (prefix-stripped) state dict, with its input layout.
 fn build_from_checkpoint(
     architecture: Architecture,
     dict: &checkpoint::StateDict,
 ) -> Result<(tract_onnx::pb::ModelProto, InputSpec), String> {
-    let pstnet_size = (pstnet::HEIGHT, pstnet::WIDTH);
-    Ok(match architecture {
-        Architecture::Mfnet => {
-            let size = (mfnet::HEIGHT, mfnet::WIDTH);
-            (mfnet::build(dict)?.0, InputSpec { channels: 4, size, inpaint_thermal: false })
-        }
-        Architecture::PstnetRgb => {
-            (pstnet::build_rgb(dict)?.0, InputSpec { channels: 3, size: pstnet_size, inpaint_thermal: false })
-        }
-        Architecture::Pstnet => {
-            (pstnet::build_fusion(dict)?.0, InputSpec { channels: 4, size: pstnet_size, inpaint_thermal: true })
-        }
+    let graph = match architecture {
+        Architecture::Mfnet => mfnet::build(dict)?.0,
+        Architecture::PstnetRgb => pstnet::build_rgb(dict)?.0,
+        Architecture::Pstnet => pstnet::build_fusion(dict)?.0,
         Architecture::Onnx => return Err("this is a checkpoint, not an ONNX graph: choose its architecture".into()),
-    })
+    };
+    let input = architecture.input_spec().ok_or("this is a checkpoint, not an ONNX graph: choose its architecture")?;
+    Ok((graph, input))
+}
+
+impl InputSpec {
+    /// A frame's input planes as the network sees them before the scaling to [0, 1]: R, G, B (and
+    /// T), 8-bit, resized with Pillow's bilinear filter, thermal holes filled with OpenCV's
+    /// Navier-Stokes inpainting (radius 10) where the architecture's reference does it. Training
+    /// caches exactly these planes, so training and pre-labelling see the same pixels.
+    pub fn planes_of(&self, frame: &FrameData) -> Result<Vec<Vec<u8>>, NetworkError> {
+        let rgb = frame.rgb.as_ref().ok_or(NetworkError::MissingInput("RGB"))?;
+        let (h, w) = self.size;
+        let (fw, fh) = (frame.width as usize, frame.height as usize);
+        let mut planes: Vec<Vec<u8>> = (0..3).map(|c| rgb.pixels().iter().map(|p| p[c]).collect()).collect();
+        if self.channels == 4 {
+            let thermal = frame.thermal.as_ref().ok_or(NetworkError::MissingInput("8-bit thermal"))?;
+            planes.push(thermal.pixels().to_vec());
+        }
+        planes
+            .into_iter()
+            .enumerate()
+            .map(|(c, p)| {
+                let p = preprocess::resize_bilinear_u8(&p, fw, fh, w, h);
+                if c == 3 && self.inpaint_thermal {
+                    let plane =
+                        Plane::from_pixels(w as u32, h as u32, p).ok_or(NetworkError::MissingInput("thermal"))?;
+                    Ok(crate::render::inpaint::inpaint_ns(&plane, 10).into_pixels())
+                } else {
+                    Ok(p)
+                }
+            })
+            .collect()
+    }
 }
 
 /// Reads an ONNX file (bounded by `MAX_MODEL_FILE`); the error says why, the caller names the file.
@@ -397,29 +438,10 @@ impl Network {
         }
     }
 
-    /// The network input of a frame: R, G, B (and T) as the reference preprocessing makes them:
-    /// 8-bit planes resized with Pillow's bilinear filter, thermal holes filled with OpenCV's
-    /// Navier-Stokes inpainting (radius 10) where the architecture's reference does it, scaled to
-    /// [0, 1].
+    /// The network input of a frame: [`InputSpec::planes_of`] scaled to [0, 1].
     pub fn input_of(&self, frame: &FrameData) -> Result<Vec<f32>, NetworkError> {
-        let rgb = frame.rgb.as_ref().ok_or(NetworkError::MissingInput("RGB"))?;
-        let (h, w) = self.input_size;
-        let (fw, fh) = (frame.width as usize, frame.height as usize);
-        let mut planes: Vec<Vec<u8>> = (0..3).map(|c| rgb.pixels().iter().map(|p| p[c]).collect()).collect();
-        if self.input.channels == 4 {
-            let thermal = frame.thermal.as_ref().ok_or(NetworkError::MissingInput("8-bit thermal"))?;
-            planes.push(thermal.pixels().to_vec());
-        }
-        let mut out = Vec::with_capacity(planes.len() * h * w);
-        for (c, p) in planes.into_iter().enumerate() {
-            let mut p = preprocess::resize_bilinear_u8(&p, fw, fh, w, h);
-            if c == 3 && self.input.inpaint_thermal {
-                let plane = Plane::from_pixels(w as u32, h as u32, p).ok_or(NetworkError::MissingInput("thermal"))?;
-                p = crate::render::inpaint::inpaint_ns(&plane, 10).into_pixels();
-            }
-            out.extend(p.iter().map(|&v| f32::from(v) / 255.0));
-        }
-        Ok(out)
+        let planes = self.input.planes_of(frame)?;
+        Ok(planes.iter().flat_map(|p| p.iter().map(|&v| f32::from(v) / 255.0)).collect())
     }
 
     /// Predicts a frame: logits at the network size, upsampled bilinearly to the frame, then

@@ -1,0 +1,197 @@
+//! `rgbt-label train` end to end with the real PyTorch trainer (issue #32): MFNet trained from
+//! random values on a generated dataset whose frames were verified through the workflow, the
+//! held-out mIoU rising above the initial weights'; train/serve parity (the trained checkpoint's
+//! logits from rgbt-label's own inference equal PyTorch's); resuming; two processes under torchrun;
+//! and the refusals (no Python, no verified frame, CUDA without a GPU).
+//!
+//! Needs a Python with the trainer's packages (`RGBT_LABEL_PYTHON`, made by trainer/venv.sh, which
+//! .ci/run runs); where it is absent the tests say so and pass, except under CI, where they fail.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use crate::common::read_npy;
+
+fn rgbt(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rgbt-label")).args(args).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// The trainer's Python, or `None` (with the reason printed) where it is not set up.
+fn python() -> Option<PathBuf> {
+    match std::env::var_os("RGBT_LABEL_PYTHON").map(PathBuf::from) {
+        Some(p) => Some(p),
+        None if std::env::var_os("CI").is_some() => {
+            panic!("RGBT_LABEL_PYTHON is not set under CI: .ci/run must make the trainer's venv (trainer/venv.sh)")
+        }
+        None => {
+            println!("skipped: RGBT_LABEL_PYTHON is not set (run trainer/venv.sh and export what it prints)");
+            None
+        }
+    }
+}
+
+/// A generated dataset with every frame verified by "vera" through the workflow command.
+fn verified_dataset(dir: &Path, frames: usize) -> PathBuf {
+    let ds = dir.join("ds");
+    rgbt_label::dataset::synth::generate(
+        &ds,
+        &rgbt_label::dataset::synth::SynthOptions { frames, width: 160, height: 120, seed: 4 },
+    )
+    .unwrap();
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    for f in d.frames() {
+        let o = rgbt(&["workflow", ds.to_str().unwrap(), &f.name, "verify", "--user", "vera"]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    ds
+}
+
+fn metrics(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn train(ds: &Path, run: &Path, py: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "train",
+        ds.to_str().unwrap(),
+        "--arch",
+        "mfnet",
+        "--out",
+        run.to_str().unwrap(),
+        "--batch",
+        "3",
+        "--python",
+        py.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    rgbt(&args)
+}
+
+#[test]
+fn mfnet_trained_on_verified_frames_beats_its_initial_weights_and_serves_the_same_logits() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = verified_dataset(dir.path(), 10);
+    let run = dir.path().join("run");
+    // Two epochs, then the same command with three: it resumes at epoch 3.
+    let o = train(&ds, &run, &py, &["--epochs", "2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = train(&ds, &run, &py, &["--epochs", "3"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("resuming"), "{}", text(&o));
+    let m = metrics(&run);
+    let epochs: Vec<u64> = m.iter().map(|e| e["epoch"].as_u64().unwrap()).collect();
+    assert_eq!(epochs, vec![0, 1, 2, 3], "every epoch once, epoch 0 the initial weights");
+    let initial = m[0]["val_miou"].as_f64().unwrap();
+    let best = m.iter().map(|e| e["val_miou"].as_f64().unwrap()).fold(f64::MIN, f64::max);
+    assert!(best > initial + 0.1, "held-out mIoU {initial} -> {best}");
+    // The recipe names every frame with its label hash; the held-out ones never trained.
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    let frames = record["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 10);
+    assert!(frames.iter().all(|f| f["label_sha256"].as_str().is_some_and(|h| h.len() == 64)));
+    let held: Vec<&str> =
+        frames.iter().filter(|f| f["role"] == "held-out").map(|f| f["name"].as_str().unwrap()).collect();
+    assert_eq!(held.len(), 2);
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("spec.json")).unwrap()).unwrap();
+    assert!(spec["train"].as_array().unwrap().iter().all(|n| !held.contains(&n.as_str().unwrap())));
+
+    // Train/serve parity on a held-out frame: rgbt-label's inference (tract) of model_best.pth
+    // against the trainer's own PyTorch forward on the cached input.
+    let weights = run.join("model_best.pth");
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    let entry = &d.frames()[d.find(held[0]).unwrap()];
+    let logits = dir.path().join("logits.npy");
+    let o = rgbt(&[
+        "infer",
+        "--arch",
+        "mfnet",
+        "--weights",
+        weights.to_str().unwrap(),
+        "--rgb",
+        entry.rgb.as_ref().unwrap().to_str().unwrap(),
+        "--thermal",
+        entry.thermal.as_ref().unwrap().to_str().unwrap(),
+        "--out",
+        dir.path().join("pred.png").to_str().unwrap(),
+        "--logits",
+        logits.to_str().unwrap(),
+        "--backend",
+        "tract",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (_, ours) = read_npy(&logits);
+    let theirs_path = dir.path().join("torch.npy");
+    let script = format!(
+        "import numpy as np, torch\n\
+         from PIL import Image\n\
+         from rgbt_trainer.models import MFNet\n\
+         m = MFNet(5); m.load_state_dict(torch.load({w:?}, weights_only=True)); m.eval()\n\
+         x = torch.from_numpy(np.asarray(Image.open({i:?}), dtype=np.float32).copy()).permute(2, 0, 1)[None] / 255\n\
+         with torch.no_grad(): y = m(x)[0].numpy().astype(np.float32)\n\
+         np.save({o:?}, y)\n",
+        w = weights.to_str().unwrap(),
+        i = run.join(format!("cache/{}.input.png", held[0])).to_str().unwrap(),
+        o = theirs_path.to_str().unwrap(),
+    );
+    let o = Command::new(&py).args(["-c", &script]).env("PYTHONPATH", run.join("trainer")).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let (_, theirs) = read_npy(&theirs_path);
+    assert_eq!(ours.len(), theirs.len());
+    let scale = theirs.iter().fold(0f32, |a, v| a.max(v.abs())).max(1e-6);
+    let worst = ours.iter().zip(&theirs).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max) / scale;
+    assert!(worst <= 1e-4, "max difference {worst} of the largest logit");
+}
+
+#[test]
+fn two_processes_under_torchrun_write_a_checkpoint() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = verified_dataset(dir.path(), 6);
+    let run = dir.path().join("run");
+    let o = train(&ds, &run, &py, &["--epochs", "1", "--nproc", "2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(metrics(&run).len(), 2);
+    assert!(run.join("model_best.pth").exists());
+}
+
+#[test]
+fn what_cannot_train_is_refused_with_the_reason_and_leaves_the_dataset_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    // No Python there: the check names it and the pip command.
+    let missing = dir.path().join("no-python");
+    let o = rgbt(&["train", "--check", "--python", missing.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("no-python") && text(&o).contains("pip install torch=="), "{}", text(&o));
+    let Some(py) = python() else { return };
+    // No verified frame (a fresh synthetic dataset's frames are submitted).
+    let ds = dir.path().join("fresh");
+    rgbt_label::dataset::synth::generate(
+        &ds,
+        &rgbt_label::dataset::synth::SynthOptions { frames: 3, width: 64, height: 48, seed: 2 },
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let o = train(&ds, &run, &py, &["--epochs", "1"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("no frame to train on"), "{}", text(&o));
+    assert!(!run.join("model_best.pth").exists());
+    // CUDA asked for on a machine without a GPU (skipped where PyTorch sees one).
+    let check = rgbt(&["train", "--check", "--json", "--python", py.to_str().unwrap()]);
+    let report: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
+    if report["cuda_devices"] == 0 {
+        let o = train(&ds, &run, &py, &["--device", "cuda"]);
+        assert!(!o.status.success());
+        assert!(text(&o).contains("sees no CUDA GPU"), "{}", text(&o));
+    }
+}
