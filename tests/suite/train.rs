@@ -195,3 +195,54 @@ fn what_cannot_train_is_refused_with_the_reason_and_leaves_the_dataset_alone() {
         assert!(text(&o).contains("sees no CUDA GPU"), "{}", text(&o));
     }
 }
+
+#[test]
+fn stopped_with_ctrl_c_it_resumes_where_it_stopped_and_every_epoch_appears_once() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = verified_dataset(dir.path(), 8);
+    let run = dir.path().join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
+        .args(["train", ds.to_str().unwrap(), "--arch", "mfnet", "--out", run.to_str().unwrap(), "--batch", "3"])
+        .args(["--epochs", "3", "--python", py.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Ctrl+C once the first epoch is scored (as a terminal sends SIGINT).
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    while !std::fs::read_to_string(run.join("metrics.jsonl")).is_ok_and(|t| t.lines().count() >= 2) {
+        assert!(std::time::Instant::now() < deadline, "no epoch within 300 s");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it was stopped");
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success() && said.contains("run the same command again to resume"), "{said}");
+    assert!(run.join("model_best.pth").exists(), "the best so far is kept");
+    let o = train(&ds, &run, &py, &["--epochs", "3"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let epochs: Vec<u64> = metrics(&run).iter().map(|e| e["epoch"].as_u64().unwrap()).collect();
+    assert_eq!(epochs, vec![0, 1, 2, 3]);
+}
+
+#[test]
+fn a_label_id_outside_the_class_set_is_refused_naming_the_file() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = verified_dataset(dir.path(), 4);
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    let victim = d.frames()[1].label_path.clone();
+    let mut labels = rgbt_label::base::raster::read_gray8(&victim).unwrap();
+    let width = labels.width() as usize;
+    labels.pixels_mut()[3 * width + 3] = 7;
+    rgbt_label::base::raster::save_gray8(&victim, &labels).unwrap();
+    let run = dir.path().join("run");
+    let o = train(&ds, &run, &py, &["--epochs", "1", "--frames", "submitted+verified"]);
+    assert!(!o.status.success());
+    let name = victim.file_name().unwrap().to_str().unwrap();
+    assert!(text(&o).contains(name) && text(&o).contains('7'), "{}", text(&o));
+    assert!(!run.join("model_best.pth").exists());
+}
