@@ -593,10 +593,12 @@ impl WorkbenchApp {
         let (w, h) = (data.width as usize, data.height as usize);
         let mask_image = |mask: Option<&Gray8>, color: Color32| {
             let pixels = match mask {
-                Some(m) => m.pixels().iter().map(|&v| if v != 0 { color } else { Color32::TRANSPARENT }).collect(),
-                None => vec![Color32::TRANSPARENT; w * h],
+                Some(m) if m.size() == (w as u32, h as u32) => {
+                    m.pixels().iter().map(|&v| if v != 0 { color } else { Color32::TRANSPARENT }).collect()
+                }
+                _ => vec![Color32::TRANSPARENT; w * h],
             };
-            ColorImage { size: [w, h], source_size: Vec2::new(w as f32, h as f32), pixels }
+            ColorImage::new([w, h], pixels)
         };
         let [r, g, b, a] = HOLE_TINT;
         let hole_color = Color32::from_rgba_unmultiplied(r, g, b, a);

@@ -82,6 +82,8 @@ pub enum Command {
     ExportLabels,
     /// Import labels from another tool's files.
     ImportLabels,
+    /// Train network window (train PSTNet / MFNet on the verified frames, pre-label the rest).
+    TrainNetwork,
     /// Send the frame back for relabel with an issue at the selected error region.
     SendBack,
     /// Training-scribble brush of the pixel classifier.
@@ -110,7 +112,7 @@ pub enum Command {
 
 impl Command {
     /// Every command, in help-table order.
-    pub const ALL: [Command; 50] = [
+    pub const ALL: [Command; 51] = [
         Command::Open,
         Command::Save,
         Command::Quit,
@@ -149,6 +151,7 @@ impl Command {
         Command::ThermalCamera,
         Command::ExportLabels,
         Command::ImportLabels,
+        Command::TrainNetwork,
         Command::SendBack,
         Command::Scribble,
         Command::Wand,
@@ -204,6 +207,7 @@ impl Command {
             Command::ThermalCamera => "Thermal camera…",
             Command::ExportLabels => "Export…",
             Command::ImportLabels => "Import…",
+            Command::TrainNetwork => "Train network…",
             Command::SendBack => "Send back at error region",
             Command::Scribble => "Scribble",
             Command::Wand => "Wand",
@@ -264,6 +268,9 @@ impl Command {
             }
             Command::ImportLabels => {
                 "Read labels from CVAT masks, COCO, labelme or Datumaro into this dataset's frames"
+            }
+            Command::TrainNetwork => {
+                "Train PSTNet or MFNet with PyTorch on the verified frames, then pre-label the rest, least certain first"
             }
             Command::ThermalCamera => {
                 "Camera files: emissivity, distance, reflected and air temperature, humidity; move the thermal over the visible image"
@@ -332,6 +339,7 @@ impl Command {
             Command::Calibration => const { &[plain(Key::F5)] },
             Command::ThermalCamera => const { &[plain(Key::F6)] },
             Command::ExportLabels => const { &[cmd(Key::E)] },
+            Command::TrainNetwork => const { &[plain(Key::F7)] },
             Command::ImportLabels => const { &[cmd(Key::I)] },
             Command::SendBack => const { &[plain(Key::X)] },
             Command::Scribble => const { &[plain(Key::S)] },

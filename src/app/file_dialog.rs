@@ -42,6 +42,10 @@ pub enum PathPurpose {
     SegmentEncoder,
     /// The Segment tool's prompt decoder.
     SegmentDecoder,
+    /// The initial weights of a training run.
+    TrainInit,
+    /// The folder of a training run.
+    TrainRunFolder,
 }
 
 /// What kind of path a purpose needs.
@@ -78,6 +82,8 @@ impl PathPurpose {
             PathPurpose::ExportDestination => "Export into (a new or empty folder)",
             PathPurpose::SegmentEncoder => "Segment Anything image encoder (.onnx)",
             PathPurpose::SegmentDecoder => "Segment Anything prompt decoder (.onnx)",
+            PathPurpose::TrainInit => "Initial weights (.pth, .pt, .safetensors)",
+            PathPurpose::TrainRunFolder => "Run folder (a new or empty folder)",
         }
     }
 
@@ -97,6 +103,8 @@ impl PathPurpose {
             PathPurpose::ImportMap => PathKind::ExistingFile(&["json", "txt"]),
             PathPurpose::ExportDestination => PathKind::NewFolder,
             PathPurpose::SegmentEncoder | PathPurpose::SegmentDecoder => PathKind::ExistingFile(&["onnx"]),
+            PathPurpose::TrainInit => PathKind::ExistingFile(&["pth", "pt", "safetensors"]),
+            PathPurpose::TrainRunFolder => PathKind::NewFolder,
         }
     }
 }

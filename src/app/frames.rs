@@ -31,6 +31,7 @@ impl WorkbenchApp {
                 self.review = review::ReviewState::default();
                 self.eval = model_review::ModelReviewState::default();
                 self.learn = learn::LearnState::default();
+                self.train.forget_dataset();
                 wb.autosave = self.settings.autosave;
                 wb.user = self.user().map(|u| (u.to_owned(), self.settings.role));
                 let index = frame.and_then(|f| wb.dataset().find(f)).unwrap_or(0);
@@ -234,6 +235,7 @@ impl WorkbenchApp {
         self.eval_window_ui(ctx);
         self.stats_window_ui(ctx);
         self.calibration_window_ui(ctx);
+        self.train_window_ui(ctx);
         self.camera_window_ui(ctx);
         self.interchange_ui(ctx);
         if self.show_help {

@@ -59,6 +59,8 @@ impl WorkbenchApp {
                     item(ui, Command::Dashboard);
                     item(ui, Command::ModelReview);
                     item(ui, Command::Statistics);
+                    ui.separator();
+                    item(ui, Command::TrainNetwork);
                 });
                 ui.menu_button("Help", |ui| item(ui, Command::Help));
                 if let Some(c) = fired {

@@ -22,6 +22,7 @@ pub mod review;
 pub mod segment;
 pub mod settings;
 mod tools_panel;
+pub mod train;
 pub mod view;
 pub mod widget_map;
 mod widgets;
@@ -117,6 +118,8 @@ pub struct WorkbenchApp {
     pub camera_window: camera_settings::CameraWindow,
     /// The Export and Import windows.
     pub interchange: interchange::InterchangeWindow,
+    /// The Train network window.
+    train: train::TrainWindow,
     /// The egui context, for background jobs to request a repaint when they finish.
     ctx: Option<egui::Context>,
 }
@@ -167,6 +170,7 @@ impl WorkbenchApp {
             calibration: calibration::CalibrationWindow::default(),
             camera_window: camera_settings::CameraWindow::default(),
             interchange: interchange::InterchangeWindow::default(),
+            train: train::TrainWindow::default(),
             ctx: None,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
@@ -364,6 +368,7 @@ impl WorkbenchApp {
             }
             Command::Statistics => self.toggle_window("Statistics"),
             Command::Calibration => self.toggle_window("Calibrate rig"),
+            Command::TrainNetwork => self.toggle_window("Train network"),
             Command::ThermalCamera => self.toggle_window("Thermal camera"),
             Command::ExportLabels => self.toggle_window("Export labels"),
             Command::ImportLabels => self.toggle_window("Import labels"),
@@ -453,6 +458,8 @@ impl WorkbenchApp {
             P::ExportDestination => self.interchange.destination = path.display().to_string(),
             P::SegmentEncoder => self.segment_file_chosen(true, path),
             P::SegmentDecoder => self.segment_file_chosen(false, path),
+            P::TrainInit => self.train.init = path.display().to_string(),
+            P::TrainRunFolder => self.train.out = path.display().to_string(),
         }
     }
 
@@ -529,6 +536,11 @@ impl WorkbenchApp {
 
     /// Per-frame logic before layout: keys, dropped folders, title, close requests.
     pub fn logic(&mut self, ctx: &egui::Context) {
+        if self.ctx.is_none() {
+            // egui 0.38 spaces rows 4 px apart (0.37: 3): the panels keep the denser spacing, so
+            // that the tools panel and the tool windows show as many rows as before.
+            ctx.all_styles_mut(|style| style.spacing.item_spacing.y = 3.0);
+        }
         self.track_window_focus(ctx);
         self.fit_window_to_screen(ctx);
         // Remembered for the next start (a real window reports it; tests' harnesses do not).
@@ -545,6 +557,7 @@ impl WorkbenchApp {
         self.segment_logic();
         self.align_logic();
         self.calibration_logic();
+        self.train_logic();
         let dropped: Option<PathBuf> =
             ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_owned()).find(|p| !p.as_os_str().is_empty()));
         if let Some(path) = dropped {

@@ -5,7 +5,7 @@
 use super::WorkbenchApp;
 
 /// The tool windows' titles (egui names a window's layer after its title).
-const TOOL_WINDOWS: [&str; 8] = [
+const TOOL_WINDOWS: [&str; 9] = [
     "Hotkeys",
     "Progress",
     "Model review",
@@ -14,6 +14,7 @@ const TOOL_WINDOWS: [&str; 8] = [
     "Thermal camera",
     "Export labels",
     "Import labels",
+    "Train network",
 ];
 
 /// The tool windows' layer ids with their titles, and the path dialog's, for the widget map.
@@ -34,6 +35,7 @@ impl WorkbenchApp {
             "Thermal camera" => &mut self.camera_window.open,
             "Export labels" => &mut self.interchange.export_open,
             "Import labels" => &mut self.interchange.import_open,
+            "Train network" => &mut self.train.open,
             _ => return None,
         })
     }

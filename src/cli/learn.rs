@@ -201,6 +201,10 @@ pub struct PrelabelArgs {
     /// Predict frames that already have a stored prediction again.
     #[arg(long)]
     pub overwrite: bool,
+    /// Predict verified frames too (by default they are left out: their labels are trusted, and
+    /// the queue is the frames still to verify; model review of verified frames needs this).
+    #[arg(long)]
+    pub verified_too: bool,
     /// Name of the prediction set (`<split>/predictions/<NAME>/`); default: the architecture for
     /// pstnet, pstnet-rgb and mfnet, else the weights file's stem.
     #[arg(long)]
@@ -513,7 +517,16 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
         },
     };
     predict::check_model_name(&name).map_err(anyhow::Error::msg)?;
-    let frames = select(&dataset, args.split.as_deref(), &args.frames, args.unlabelled)?;
+    let mut frames = select(&dataset, args.split.as_deref(), &args.frames, args.unlabelled)?;
+    let before = frames.len();
+    if !args.verified_too {
+        frames.retain(|&i| {
+            crate::workflow::ops::status(&dataset.frames()[i]).state.state != crate::workflow::FrameState::Verified
+        });
+    }
+    if frames.len() < before {
+        eprintln!("{} verified frame(s) left out (--verified-too predicts them too)", before - frames.len());
+    }
     let options = BatchOptions { overwrite: args.overwrite, shard: args.shard };
     let cancel = cancel_on_ctrl_c();
     let progress = Progress::default();

@@ -9,6 +9,7 @@ mod align;
 mod calibrate;
 mod interchange;
 mod learn;
+mod rank;
 mod segment;
 mod thermal;
 mod train;
@@ -241,6 +242,9 @@ pub enum Command {
     Learn(LearnArgs),
     /// Predict frames of a dataset with a model and store the predictions (resumable).
     Prelabel(PrelabelArgs),
+    /// List the frames a stored prediction set is least certain about first (the next frames to
+    /// verify).
+    Rank(rank::RankArgs),
     /// Click to segment: one prompt (points, a box, a previous mask) through a Segment-Anything-style
     /// encoder + decoder pair (ONNX files you supply) on RGB, thermal or both; writes the mask PNG.
     Segment(SegmentArgs),
@@ -364,6 +368,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
         Some(Command::Learn(args)) => learn::run_learn(&args).map(|_| Outcome::Done),
         Some(Command::Prelabel(args)) => learn::run_prelabel(&args).map(|_| Outcome::Done),
         Some(Command::Train(args)) => train::run_train(&args).map(|_| Outcome::Done),
+        Some(Command::Rank(args)) => rank::run_rank(&args).map(|_| Outcome::Done),
         Some(Command::Segment(args)) => segment::run_segment(&args).map(|_| Outcome::Done),
         Some(Command::Infer(args)) => learn::run_infer(&args).map(|_| Outcome::Done),
         Some(Command::ExportOnnx(args)) => learn::run_export_onnx(&args).map(|_| Outcome::Done),

@@ -132,23 +132,13 @@ pub(super) fn run_train(args: &TrainArgs) -> Result<()> {
         bail!("give the dataset, --arch and --out (or --check alone)");
     };
     let report = report?;
-    if args.device == "cuda" && report.cuda_devices == 0 {
-        bail!(
-            "--device cuda was asked for, but {} sees no CUDA GPU (torch {}): use --device cpu",
-            report.python.display(),
-            report.torch
-        );
-    }
-    if args.device != "cpu" && args.device != "cuda" {
-        bail!("--device {:?}: expected cpu or cuda", args.device);
-    }
+    report.check_device(&args.device).context("--device")?;
     let dataset = super::open(path)?;
     let stage = match args.stage {
         Some(StageArg::Fusion) => Stage::Fusion,
         Some(StageArg::Rgb) => Stage::Rgb,
         Some(StageArg::Both) => Stage::Both,
-        None if args.device == "cuda" => Stage::Both,
-        None => Stage::Fusion,
+        None => Recipe::default_stage(&args.device),
     };
     let recipe = Recipe {
         arch: arch.architecture(),
@@ -164,7 +154,7 @@ pub(super) fn run_train(args: &TrainArgs) -> Result<()> {
         },
         epochs: args.epochs,
         batch: args.batch.max(1),
-        lr: args.lr.unwrap_or(if args.init.is_some() { 1e-4 } else { 1e-3 }),
+        lr: args.lr.unwrap_or(Recipe::default_lr(args.init.is_some())),
         device: args.device.clone(),
         stage,
         seed: args.seed,

@@ -10,6 +10,7 @@
 //! <split>/review/versions/<name>/<sha>.png         label kept at each submit / resubmit / verify
 //! <split>/predictions/<model>/<name>.png           stored prediction (class ids)
 //! <split>/predictions/<model>/confidence/<name>.png  its top-class confidence
+//! <split>/predictions/<model>/uncertainty/<name>.json  its per-frame uncertainty (ranks frames)
 //! <split>/scribbles/<name>.png                     the GUI's training scribbles
 //! ```
 //!
@@ -84,6 +85,12 @@ impl FrameEntry {
     pub fn prediction_paths(&self, model: &str) -> (PathBuf, PathBuf) {
         let dir = predictions_dir(&self.split_dir()).join(model);
         (dir.join(self.file_png()), dir.join("confidence").join(self.file_png()))
+    }
+
+    /// `<split>/predictions/<model>/uncertainty/<name>.json`: the per-frame uncertainty of
+    /// `model`'s prediction (mean margin and entropy), which ranks frames least certain first.
+    pub fn uncertainty_path(&self, model: &str) -> PathBuf {
+        predictions_dir(&self.split_dir()).join(model).join("uncertainty").join(format!("{}.json", self.name))
     }
 
     /// `<split>/scribbles/<name>.png`: where the GUI keeps this frame's training scribbles.

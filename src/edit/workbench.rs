@@ -625,6 +625,7 @@ mod tests {
             labels: Labels::filled(96, 64, 1),
             confidence: Labels::filled(96, 64, 200),
             margin: Labels::filled(96, 64, 100),
+            uncertainty: None,
         };
         let s = wb.current_mut().unwrap();
         let options = crate::edit::accept::AcceptOptions::default();

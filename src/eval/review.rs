@@ -140,6 +140,27 @@ pub fn largest_region(
     best
 }
 
+/// Which per-frame uncertainty of a prediction set orders the queue (the values are stored with
+/// the predictions, `crate::predict::uncertainty`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum UncertaintyKey {
+    /// Mean `1 - margin` (the gap between the two most probable classes).
+    #[default]
+    Margin,
+    /// Mean normalised entropy.
+    Entropy,
+}
+
+impl UncertaintyKey {
+    /// Lower-case name (`margin`, `entropy`).
+    pub fn name(self) -> &'static str {
+        match self {
+            UncertaintyKey::Margin => "margin",
+            UncertaintyKey::Entropy => "entropy",
+        }
+    }
+}
+
 /// How the frame list is ordered in model review.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum SortKey {
@@ -156,6 +177,9 @@ pub enum SortKey {
     FalseNegatives,
     /// Pixels where prediction sets A and B disagree, most first.
     Disagreement,
+    /// Set A's stored per-frame uncertainty, least certain first (needs no label: the queue of
+    /// frames to verify next).
+    LeastCertain(UncertaintyKey),
 }
 
 /// Errors of each frame of a set (indexed like the dataset's frames; `None`: not evaluated).
@@ -163,10 +187,12 @@ pub type FrameErrorList = Vec<Option<Result<FrameErrors, String>>>;
 
 /// Orders `frames` (dataset indices) for review and, for a confusion-cell filter, keeps only the
 /// frames that have such pixels. Frames without a value for the key go last, in dataset order.
+/// `uncertainty(frame, key)`: set A's stored per-frame uncertainty.
 pub fn order_frames(
     frames: &mut Vec<usize>,
     errors: &FrameErrorList,
     disagreement: Option<&[Option<u64>]>,
+    uncertainty: &dyn Fn(usize, UncertaintyKey) -> Option<f64>,
     sort: SortKey,
     filter: DiffFilter,
 ) {
@@ -191,6 +217,7 @@ pub fn order_frames(
             SortKey::FalsePositives => ok(i).map(|e| -(e.false_positives as f64)),
             SortKey::FalseNegatives => ok(i).map(|e| -(e.false_negatives as f64)),
             SortKey::Disagreement => disagreement.and_then(|d| d.get(i).copied().flatten()).map(|n| -(n as f64)),
+            SortKey::LeastCertain(key) => uncertainty(i, key).map(|u| -u),
         }
     };
     if sort != SortKey::Dataset {
@@ -276,14 +303,46 @@ mod tests {
         let errors: FrameErrorList =
             vec![Some(FrameErrors::compute(&g, &g, 2)), Some(FrameErrors::compute(&g, &miss, 2)), None];
         let mut frames = vec![0, 1, 2];
-        order_frames(&mut frames, &errors, None, SortKey::WorstIou, DiffFilter::All);
+        order_frames(&mut frames, &errors, None, &|_, _| None, SortKey::WorstIou, DiffFilter::All);
         assert_eq!(frames, vec![1, 0, 2], "worst IoU first, unevaluated last");
         let mut frames = vec![0, 1, 2];
-        order_frames(&mut frames, &errors, None, SortKey::Dataset, DiffFilter::Cell(1, 0));
+        order_frames(&mut frames, &errors, None, &|_, _| None, SortKey::Dataset, DiffFilter::Cell(1, 0));
         assert_eq!(frames, vec![1], "only frames with label-1-as-0 pixels");
         let mut frames = vec![0, 1, 2];
-        order_frames(&mut frames, &errors, Some(&[Some(1), Some(9), Some(4)]), SortKey::Disagreement, DiffFilter::All);
+        order_frames(
+            &mut frames,
+            &errors,
+            Some(&[Some(1), Some(9), Some(4)]),
+            &|_, _| None,
+            SortKey::Disagreement,
+            DiffFilter::All,
+        );
         assert_eq!(frames, vec![1, 2, 0]);
+        let margins = [Some(0.1), None, Some(0.3)];
+        let scores = |i: usize, key| {
+            let m: Option<f64> = margins[i];
+            if key == UncertaintyKey::Margin { m } else { m.map(|m| 1.0 - m) }
+        };
+        let mut frames = vec![0, 1, 2];
+        order_frames(
+            &mut frames,
+            &errors,
+            None,
+            &scores,
+            SortKey::LeastCertain(UncertaintyKey::Margin),
+            DiffFilter::All,
+        );
+        assert_eq!(frames, vec![2, 0, 1], "least certain first, unscored last");
+        let mut frames = vec![0, 1, 2];
+        order_frames(
+            &mut frames,
+            &errors,
+            None,
+            &scores,
+            SortKey::LeastCertain(UncertaintyKey::Entropy),
+            DiffFilter::All,
+        );
+        assert_eq!(frames, vec![0, 2, 1]);
         let (total, n, bad) = total_confusion(&errors, 2);
         assert_eq!((n, bad, total.get(1, 0), total.get(1, 1)), (2, 0, 2, 4));
         assert_eq!(default_convention(&ClassSet::mfnet()), Convention::Mfnet);

@@ -8,9 +8,11 @@ pub mod forest;
 pub mod network;
 pub mod segment;
 pub mod store;
+pub mod uncertainty;
 
 pub use batch::{ApplyScope, BatchOptions, BatchReport, run_batch};
 pub use store::{StoredPrediction, check_model_name};
+pub use uncertainty::{Uncertainty, UncertaintyKey};
 
 use crate::base::jobs::Cancel;
 use crate::base::raster::{Gray8, Labels};
@@ -25,6 +27,9 @@ pub struct Prediction {
     pub confidence: Gray8,
     /// Gap between the top two probabilities, 0..=255 for 0..=1.
     pub margin: Gray8,
+    /// The whole frame's uncertainty from the full-precision probabilities (`None` for a
+    /// prediction that has no probabilities, such as a stored set accepted as it is).
+    pub uncertainty: Option<Uncertainty>,
 }
 
 impl Prediction {
@@ -34,7 +39,7 @@ impl Prediction {
         let h = classes.len() as u32 / w;
         let c = crate::base::raster::Plane::from_pixels(w, h, confidence.to_vec()).unwrap();
         let labels = crate::base::raster::Plane::from_pixels(w, h, classes.to_vec()).unwrap();
-        Self { labels, margin: c.clone(), confidence: c }
+        Self { labels, margin: c.clone(), confidence: c, uncertainty: None }
     }
 
     /// Frame size.

@@ -16,8 +16,8 @@ pub fn check_model_name(model: &str) -> Result<(), String> {
     if ok { Ok(()) } else { Err(format!("model name {model:?}: use 1-64 letters, digits, '-', '_' or '.'")) }
 }
 
-/// Writes a prediction atomically: confidence first, then labels, so that a label file present
-/// means the frame is complete (what resuming checks).
+/// Writes a prediction atomically: confidence and uncertainty first, then labels, so that a label
+/// file present means the frame is complete (what resuming checks).
 pub fn save(entry: &FrameEntry, model: &str, prediction: &Prediction) -> Result<(), RasterError> {
     let (labels, confidence) = entry.prediction_paths(model);
     for p in [&labels, &confidence] {
@@ -26,6 +26,8 @@ pub fn save(entry: &FrameEntry, model: &str, prediction: &Prediction) -> Result<
         }
     }
     raster::save_gray8(&confidence, &prediction.confidence)?;
+    super::uncertainty::save(entry, model, prediction.uncertainty.as_ref())
+        .map_err(|source| RasterError::Write { path: entry.uncertainty_path(model), source })?;
     raster::save_labels(&labels, &prediction.labels)
 }
 

@@ -95,9 +95,7 @@ pub fn prepare(
     let input = input_spec(recipe)?;
     let classes = dataset.classes().len();
     let frames = dataset.frames();
-    let picked: Vec<usize> = (0..frames.len())
-        .filter(|&i| frames[i].labelled && recipe.frames.takes(ops::status(&frames[i]).state.state))
-        .collect();
+    let picked = recipe::picked_frames(dataset, recipe.frames, |i| ops::status(&frames[i]).state.state);
     let split = recipe::split_frames(dataset, &picked, &recipe.held_out)?;
     let used: Vec<UsedFrame> = split
         .train

@@ -93,3 +93,19 @@ pub fn check(explicit: Option<&Path>) -> Result<PythonReport, TrainError> {
         cuda_devices: report["cuda"].as_u64().unwrap_or(0) as usize,
     })
 }
+
+impl PythonReport {
+    /// Checks that `device` (`cpu` or `cuda`) can be used with this interpreter.
+    pub fn check_device(&self, device: &str) -> Result<(), TrainError> {
+        match device {
+            "cpu" => Ok(()),
+            "cuda" if self.cuda_devices > 0 => Ok(()),
+            "cuda" => Err(TrainError::Python(format!(
+                "the CUDA device was asked for, but {} sees no CUDA GPU (torch {}): train on the CPU",
+                self.python.display(),
+                self.torch
+            ))),
+            other => Err(TrainError::Recipe(format!("device {other:?}: expected cpu or cuda"))),
+        }
+    }
+}

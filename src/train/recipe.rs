@@ -83,6 +83,25 @@ pub struct Recipe {
     pub seed: u64,
 }
 
+impl Recipe {
+    /// Adam's learning rate when none is given: 1e-3 from random values, 1e-4 fine-tuning.
+    pub fn default_lr(fine_tuning: bool) -> f64 {
+        if fine_tuning { 1e-4 } else { 1e-3 }
+    }
+
+    /// What PSTNet trains when not said: the fusion stream on the CPU (the RGB stream frozen, as
+    /// the authors' second stage), everything on a GPU.
+    pub fn default_stage(device: &str) -> Stage {
+        if device == "cuda" { Stage::Both } else { Stage::Fusion }
+    }
+}
+
+/// The frames whose state `pick` takes and that have a label file, by dataset index; `state_of`
+/// gives a frame's workflow state.
+pub fn picked_frames(dataset: &Dataset, pick: FramePick, state_of: impl Fn(usize) -> FrameState) -> Vec<usize> {
+    (0..dataset.frames().len()).filter(|&i| dataset.frames()[i].labelled && pick.takes(state_of(i))).collect()
+}
+
 fn architecture_name<S: serde::Serializer>(a: &Architecture, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_str(a.name())
 }

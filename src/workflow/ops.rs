@@ -312,13 +312,16 @@ pub fn find_frame(dataset: &Dataset, spec: &str) -> Option<usize> {
 ///
 /// Annotators: frames they labelled that are `needs_relabel` first, then `prelabeled` and
 /// `unlabeled` frames nobody holds. Verifiers: `relabeled` frames they rejected first, then
-/// `submitted` frames, oldest first. Frames leased by someone else are skipped.
+/// `submitted` frames, oldest first. Frames leased by someone else are skipped. With `uncertainty`
+/// (a model's per-frame uncertainty, 0..=1, by dataset index), each tier takes the least certain
+/// frames first, unscored ones after them.
 pub fn next_task(
     dataset: &Dataset,
     statuses: &[FrameStatus],
     user: &str,
     role: Role,
     after: Option<usize>,
+    uncertainty: &[Option<f64>],
 ) -> Option<usize> {
     let free = |i: usize| {
         lease::holder(&dataset.frames()[i].lease_path())
@@ -327,7 +330,12 @@ pub fn next_task(
             .is_none_or(|l| l.user == user || l.is_expired() || l.is_stale())
     };
     let order = |i: usize| (i + after.map_or(0, |a| dataset.frames().len() - a - 1)) % dataset.frames().len().max(1);
-    let mut candidates: Vec<(u8, String, usize, usize)> = statuses
+    let priority = |i: usize| match uncertainty.get(i).copied().flatten() {
+        Some(u) => -((u.clamp(0.0, 1.0) * 1e9).round() as i64),
+        None if uncertainty.is_empty() => 0,
+        None => 1,
+    };
+    let mut candidates: Vec<(u8, i64, String, usize, usize)> = statuses
         .iter()
         .enumerate()
         .filter(|(_, s)| s.damaged.is_none())
@@ -344,11 +352,11 @@ pub fn next_task(
             };
             // Verifiers take the oldest first; annotators go in list order after the current frame.
             let age = if role == Role::Verifier { s.since.clone().unwrap_or_default() } else { String::new() };
-            Some((tier, age, order(i), i))
+            Some((tier, priority(i), age, order(i), i))
         })
         .collect();
     candidates.sort();
-    candidates.into_iter().map(|c| c.3).find(|&i| Some(i) != after && free(i))
+    candidates.into_iter().map(|c| c.4).find(|&i| Some(i) != after && free(i))
 }
 
 /// Progress counts for the dashboard and `rgbt-label status`.
@@ -450,15 +458,15 @@ mod tests {
         act(&d, 2, ActionRequest { issues: vec![issue], ..req(Action::Reject, "ver", Role::Verifier) }).unwrap();
         let statuses = all_status(&d);
         assert_eq!(statuses[2].state.state, FrameState::NeedsRelabel);
-        assert_eq!(next_task(&d, &statuses, "ann", Role::Annotator, None), Some(2), "own rejected frame first");
-        assert_eq!(next_task(&d, &statuses, "other", Role::Annotator, None), Some(3), "unlabeled for others");
+        assert_eq!(next_task(&d, &statuses, "ann", Role::Annotator, None, &[]), Some(2), "own rejected frame first");
+        assert_eq!(next_task(&d, &statuses, "other", Role::Annotator, None, &[]), Some(3), "unlabeled for others");
         act(&d, 2, req(Action::Resubmit, "ann", Role::Annotator)).unwrap();
         let statuses = all_status(&d);
-        assert_eq!(next_task(&d, &statuses, "ver", Role::Verifier, None), Some(2), "the frame I rejected first");
-        assert_eq!(next_task(&d, &statuses, "ver2", Role::Verifier, None), Some(2), "relabeled before submitted");
+        assert_eq!(next_task(&d, &statuses, "ver", Role::Verifier, None, &[]), Some(2), "the frame I rejected first");
+        assert_eq!(next_task(&d, &statuses, "ver2", Role::Verifier, None, &[]), Some(2), "relabeled before submitted");
         act(&d, 2, req(Action::Verify, "ver", Role::Verifier)).unwrap();
         let statuses = all_status(&d);
-        assert_eq!(next_task(&d, &statuses, "ver", Role::Verifier, None), Some(0), "then submitted frames");
+        assert_eq!(next_task(&d, &statuses, "ver", Role::Verifier, None, &[]), Some(0), "then submitted frames");
         // Changing the label after verification makes it count as submitted again.
         crate::base::raster::save_labels(&d.frames()[2].label_path, &crate::base::raster::Plane::filled(48, 32, 2))
             .unwrap();
@@ -474,6 +482,21 @@ mod tests {
         // The label at submit and at verify was kept.
         let versions = std::fs::read_dir(d.frames()[2].version_path("x").parent().unwrap()).unwrap().count();
         assert_eq!(versions, 1, "same hash at submit, resubmit and verify");
+    }
+
+    #[test]
+    fn a_model_uncertainty_puts_the_least_certain_frame_of_a_tier_first() {
+        let (_dir, d) = ds();
+        let statuses = all_status(&d);
+        assert_eq!(next_task(&d, &statuses, "ver", Role::Verifier, None, &[]), Some(0));
+        let scores = [Some(0.1), Some(0.9), Some(1.0), None];
+        assert_eq!(
+            next_task(&d, &statuses, "ver", Role::Verifier, None, &scores),
+            Some(1),
+            "less certain of the submitted"
+        );
+        // Tiers stay first: the unlabeled frames 2 and 3 only for annotators, scored before unscored.
+        assert_eq!(next_task(&d, &statuses, "ann", Role::Annotator, None, &[None, None, None, Some(0.2)]), Some(3));
     }
 
     #[test]

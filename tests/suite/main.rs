@@ -11,6 +11,7 @@ mod interchange;
 mod layers;
 mod learn;
 mod models;
+mod rank;
 mod segment;
 mod thermal_files;
 mod train;
@@ -26,6 +27,8 @@ mod layout;
 mod review_trail;
 #[cfg(feature = "gui")]
 mod session;
+#[cfg(feature = "gui")]
+mod train_window;
 #[cfg(feature = "gui")]
 mod window;
 #[cfg(feature = "gui")]

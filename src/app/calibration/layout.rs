@@ -239,7 +239,7 @@ impl CalibrationWindow {
                     ui.label("Selected thermal, undistorted");
                     match flat {
                         Some(t) => {
-                            let s = t.size_vec2();
+                            let s = t.resolution_vec2();
                             ui.add(egui::Image::new((t.id(), s * (200.0 / s.y.max(1.0)))));
                         }
                         None => {
@@ -251,7 +251,7 @@ impl CalibrationWindow {
                     ui.label("Open frame registered with this calibration");
                     match registered {
                         Ok(t) => {
-                            let s = t.size_vec2();
+                            let s = t.resolution_vec2();
                             ui.add(egui::Image::new((t.id(), s * (200.0 / s.y.max(1.0)))));
                         }
                         Err(e) => {

@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use egui::{Color32, ColorImage, TextureHandle, TextureOptions, Vec2};
+use egui::{Color32, ColorImage, TextureHandle, TextureOptions};
 
 use crate::align::calibrate::preview::undistort;
 use crate::align::calibrate::session::{self, PairImages};
@@ -129,11 +129,7 @@ const TEXTURE_OPTIONS: TextureOptions = TextureOptions::LINEAR;
 fn gray_texture(ctx: &egui::Context, name: &str, image: &Gray8) -> TextureHandle {
     let (w, h) = (image.width() as usize, image.height() as usize);
     let pixels = image.pixels().iter().map(|&g| Color32::from_gray(g)).collect();
-    ctx.load_texture(
-        name,
-        ColorImage { size: [w, h], source_size: Vec2::new(w as f32, h as f32), pixels },
-        TEXTURE_OPTIONS,
-    )
+    ctx.load_texture(name, ColorImage::new([w, h], pixels), TEXTURE_OPTIONS)
 }
 
 /// The colour of a corner with reprojection error `e` pixels.

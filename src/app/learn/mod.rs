@@ -463,7 +463,7 @@ impl WorkbenchApp {
         let (w, h) = labels.size();
         let name = self.eval.a.and_then(|a| self.eval.sets.get(a)).map_or("model".into(), |s| s.name.clone());
         let full = crate::base::raster::Plane::filled(w, h, 255u8);
-        Some((Prediction { labels, confidence: full.clone(), margin: full }, name))
+        Some((Prediction { labels, confidence: full.clone(), margin: full, uncertainty: None }, name))
     }
 
     /// Copies the prediction into the label with the panel's filters; one undo step.

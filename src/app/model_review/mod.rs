@@ -17,9 +17,19 @@ use crate::eval::evaluate::EvalSize;
 use crate::eval::metrics::Convention;
 use crate::eval::predictions::{self, PredictionSet};
 use crate::eval::review::{self, DiffFilter, FrameErrorList, SortKey};
+use crate::predict::Uncertainty;
+use crate::predict::uncertainty;
 use crate::workflow::{FrameState, IssueRegion, Role};
 
-type ErrorsJob = Job<(FrameErrorList, Option<FrameErrorList>, Option<Vec<Option<u64>>>)>;
+/// What the background evaluation of sets A (and B) gives.
+struct Evaluated {
+    errors: FrameErrorList,
+    errors_b: Option<FrameErrorList>,
+    disagreement: Option<Vec<Option<u64>>>,
+    uncertainty: Vec<Option<Uncertainty>>,
+}
+
+type ErrorsJob = Job<Evaluated>;
 
 /// Model-review state.
 #[derive(Default)]
@@ -36,6 +46,8 @@ pub struct ModelReviewState {
     pub errors_b: Option<FrameErrorList>,
     /// Per-frame disagreement of A and B.
     pub disagreement: Option<Vec<Option<u64>>>,
+    /// Set A's stored per-frame uncertainty (`None`: not stored, or not a stored set).
+    pub uncertainty: Vec<Option<Uncertainty>>,
     job: Option<ErrorsJob>,
     /// Frame ordering.
     pub sort: SortKey,
@@ -62,6 +74,13 @@ struct Overlay {
 }
 
 impl ModelReviewState {
+    fn take_evaluated(&mut self, done: Evaluated) {
+        self.errors = done.errors;
+        self.errors_b = done.errors_b;
+        self.disagreement = done.disagreement;
+        self.uncertainty = done.uncertainty;
+    }
+
     /// Per-frame tag for the list in model review (" IoU 0.62").
     pub fn tag(&self, i: usize) -> String {
         match self.errors.get(i).and_then(|e| e.as_ref()) {
@@ -136,7 +155,7 @@ impl WorkbenchApp {
     }
 
     /// Computes per-frame errors (and disagreement) in a background thread.
-    fn start_errors_job(&mut self) {
+    pub(super) fn start_errors_job(&mut self) {
         let Some(wb) = &self.workbench else { return };
         let Some(a) = self.eval.a.and_then(|i| self.eval.sets.get(i)).cloned() else { return };
         let b = self.eval.b.and_then(|i| self.eval.sets.get(i)).cloned();
@@ -147,7 +166,9 @@ impl WorkbenchApp {
             let errors = predictions::evaluate_set(&dataset, &a, size);
             let errors_b = b.as_ref().map(|b| predictions::evaluate_set(&dataset, b, size));
             let disagreement = b.map(|b| predictions::disagreement_counts(&dataset, &a, &b));
-            (errors, errors_b, disagreement)
+            let uncertainty =
+                a.files.iter().map(|f| f.as_deref().and_then(|f| uncertainty::load_beside(f).ok().flatten())).collect();
+            Evaluated { errors, errors_b, disagreement, uncertainty }
         });
         match job {
             // Replacing a running job drops it, which cancels it.
@@ -160,11 +181,9 @@ impl WorkbenchApp {
     /// Blocks until the background evaluation is done (tests).
     pub fn wait_for_model_review(&mut self) {
         if let Some(job) = self.eval.job.take()
-            && let Some((e, eb, d)) = job.wait()
+            && let Some(done) = job.wait()
         {
-            self.eval.errors = e;
-            self.eval.errors_b = eb;
-            self.eval.disagreement = d;
+            self.eval.take_evaluated(done);
         }
     }
 
@@ -175,11 +194,9 @@ impl WorkbenchApp {
             self.rescan_prediction_sets();
         }
         if let Some(job) = &mut self.eval.job
-            && let Some((e, eb, d)) = job.poll()
+            && let Some(done) = job.poll()
         {
-            self.eval.errors = e;
-            self.eval.errors_b = eb;
-            self.eval.disagreement = d;
+            self.eval.take_evaluated(done);
             self.eval.job = None;
         }
     }
@@ -200,6 +217,7 @@ impl WorkbenchApp {
             SortKey::FalsePositives => Some("most false positives first".to_owned()),
             SortKey::FalseNegatives => Some("most false negatives first".to_owned()),
             SortKey::Disagreement => Some("most A vs B disagreement first".to_owned()),
+            SortKey::LeastCertain(key) => Some(format!("least certain first ({} of {set})", key.name())),
         };
         if let Some(order) = order {
             chips.push((Chip::ReviewOrder, order));
@@ -219,7 +237,8 @@ impl WorkbenchApp {
     /// Orders (and, for a selected confusion cell, filters) the visible frames.
     pub(super) fn eval_order(&self, frames: &mut Vec<usize>) {
         let e = &self.eval;
-        review::order_frames(frames, &e.errors, e.disagreement.as_deref(), e.sort, e.filter);
+        let uncertainty = |i: usize, key| e.uncertainty.get(i).copied().flatten().map(|u: Uncertainty| u.get(key));
+        review::order_frames(frames, &e.errors, e.disagreement.as_deref(), &uncertainty, e.sort, e.filter);
     }
 
     /// Rebuilds the prediction overlays of the current frame when anything they show changed.

@@ -7,6 +7,7 @@ use super::ModelReviewState;
 use crate::base::classes::ClassSet;
 use crate::eval::metrics::{self, Confusion, Convention};
 use crate::eval::review::{self, DiffFilter, SortKey};
+use crate::predict::UncertaintyKey;
 
 /// What the model review window asks for.
 #[derive(Clone, Debug, PartialEq)]
@@ -129,6 +130,19 @@ fn summary_ui(
         ui.selectable_value(&mut sort, SortKey::FalseNegatives, "most FN");
         if state.disagreement.is_some() {
             ui.selectable_value(&mut sort, SortKey::Disagreement, "A vs B");
+        }
+        let scored = state.uncertainty.iter().flatten().count();
+        let hint = if scored > 0 {
+            format!("{scored} frame(s) of set A carry their uncertainty: least certain first (no label needed)")
+        } else {
+            "Set A stores no per-frame uncertainty (pre-label with a network or the forest first)".to_owned()
+        };
+        for (key, text) in [(UncertaintyKey::Margin, "least certain"), (UncertaintyKey::Entropy, "highest entropy")] {
+            let chosen = SortKey::LeastCertain(key);
+            let button = ui.add_enabled(scored > 0, egui::Button::selectable(sort == chosen, text));
+            if button.on_hover_text(&hint).on_disabled_hover_text(&hint).clicked() {
+                sort = chosen;
+            }
         }
         egui::ComboBox::new("class-sort", "class IoU")
             .selected_text(match sort {

@@ -326,10 +326,17 @@ impl WorkbenchApp {
             .enumerate()
             .map(|(i, s)| s.clone().unwrap_or_else(|| ops::status(&wb.dataset().frames()[i])))
             .collect();
-        match ops::next_task(wb.dataset(), &statuses, &user, self.settings.role, self.review.index) {
+        // Model review ordering by a model's uncertainty makes the queue take the least certain first.
+        let (uncertainty, by): (Vec<Option<f64>>, _) = match self.eval.sort {
+            crate::eval::review::SortKey::LeastCertain(key) => {
+                (self.eval.uncertainty.iter().map(|u| u.map(|u| u.get(key))).collect(), " least certain first")
+            }
+            _ => (Vec::new(), ""),
+        };
+        match ops::next_task(wb.dataset(), &statuses, &user, self.settings.role, self.review.index, &uncertainty) {
             Some(i) => {
                 self.navigate(i);
-                self.status = format!("Next task for {user} ({})", self.settings.role);
+                self.status = format!("Next task for {user} ({}){by}", self.settings.role);
             }
             None => self.status = format!("No more tasks for {user} as {}", self.settings.role),
         }

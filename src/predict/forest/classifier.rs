@@ -11,6 +11,7 @@ use super::{FeatureConfig, FeatureStack, Forest, ForestParams, LearnError, Quant
 use crate::base::jobs::Cancel;
 use crate::base::raster::{self, Plane};
 use crate::dataset::FrameData;
+use crate::predict::uncertainty::UncertaintySum;
 use crate::predict::{FramePredictor, Prediction};
 
 /// How a model was trained (kept in the model file).
@@ -144,36 +145,45 @@ impl Classifier {
         let mut confidence = vec![0u8; w * h];
         let mut margin = vec![0u8; w * h];
         let block = w * step;
-        labels
+        let sums = labels
             .par_chunks_mut(block)
             .zip(confidence.par_chunks_mut(block))
             .zip(margin.par_chunks_mut(block))
             .enumerate()
-            .try_for_each(|(by, ((l, c), m))| {
+            .map(|(by, ((l, c), m))| {
                 if cancel.is_cancelled() {
                     return Err(LearnError::Cancelled);
                 }
                 let y = (by * step + step / 2).min(h - 1);
                 let rows = l.len() / w;
                 let mut sum = vec![0f32; classes];
+                let mut block_sum = UncertaintySum::default();
                 for bx in (0..w).step_by(step) {
                     let x = (bx + step / 2).min(w - 1);
                     sum.iter_mut().for_each(|v| *v = 0.0);
                     self.forest.accumulate(stack.pixel(y * w + x), &mut sum);
                     sum.iter_mut().for_each(|v| *v /= trees);
                     let (k, p, g) = Forest::decide(&sum);
+                    let end = (bx + step).min(w);
+                    block_sum.add(&sum, g, (rows * (end - bx)) as f64);
                     let (p, g) = ((p * 255.0).round() as u8, (g * 255.0).round() as u8);
                     for r in 0..rows {
-                        let end = (bx + step).min(w);
                         l[r * w + bx..r * w + end].fill(k);
                         c[r * w + bx..r * w + end].fill(p);
                         m[r * w + bx..r * w + end].fill(g);
                     }
                 }
-                Ok(())
-            })?;
+                Ok(block_sum)
+            })
+            .collect::<Result<Vec<_>, LearnError>>()?;
+        let sum = sums.into_iter().fold(UncertaintySum::default(), UncertaintySum::merge);
         let plane = |v: Vec<u8>| Plane::from_pixels(w as u32, h as u32, v).unwrap_or_else(|| Plane::filled(1, 1, 0));
-        Ok(Prediction { labels: plane(labels), confidence: plane(confidence), margin: plane(margin) })
+        Ok(Prediction {
+            labels: plane(labels),
+            confidence: plane(confidence),
+            margin: plane(margin),
+            uncertainty: sum.finish(classes),
+        })
     }
 
     /// Computes the frame's features with this model's quantisation and predicts it.

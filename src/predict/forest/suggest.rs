@@ -100,7 +100,7 @@ mod tests {
     fn prediction(w: u32, h: u32, margin: impl Fn(u32, u32) -> u8) -> Prediction {
         let m: Vec<u8> = (0..w * h).map(|i| margin(i % w, i / w)).collect();
         let margin = Plane::from_pixels(w, h, m).unwrap();
-        Prediction { labels: Plane::filled(w, h, 1), confidence: margin.clone(), margin }
+        Prediction { labels: Plane::filled(w, h, 1), confidence: margin.clone(), margin, uncertainty: None }
     }
 
     #[test]

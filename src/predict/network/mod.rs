@@ -25,6 +25,7 @@ use runtime::{Backend, BackendChoice};
 use crate::base::jobs::Cancel;
 use crate::base::raster::Plane;
 use crate::dataset::FrameData;
+use crate::predict::uncertainty::UncertaintySum;
 use crate::predict::{FramePredictor, Prediction};
 
 /// The networks rgbt-label runs.
@@ -495,22 +496,25 @@ fn bilinear(src: &[f32], sw: usize, (y0, y1, fy): (usize, usize, f32), (x0, x1, 
 
 /// Logits `classes x H x W` (network size) to a prediction at `frame` size: each class plane is
 /// upsampled bilinearly, then per pixel the softmax gives the argmax, its probability and the margin
-/// to the second. Rows run in parallel; the values equal upsampling each plane first.
+/// to the second, and the frame's mean margin and entropy. Rows run in parallel; the values equal
+/// upsampling each plane first.
 pub fn logits_to_prediction(logits: &[f32], classes: usize, net: (usize, usize), frame: (usize, usize)) -> Prediction {
     use rayon::prelude::*;
     let (nh, nw) = net;
     let (fh, fw) = frame;
     let n = fh * fw;
     let (mut labels, mut confidence, mut margin) = (vec![0u8; n], vec![0u8; n], vec![0u8; n]);
+    let mut sum = UncertaintySum::default();
     if n > 0 && nh * nw > 0 && logits.len() >= classes * nh * nw {
         let (xs, ys) = (bilinear_taps(nw, fw), bilinear_taps(nh, fh));
         let planes: Vec<&[f32]> = (0..classes).map(|c| &logits[c * nh * nw..(c + 1) * nh * nw]).collect();
-        labels
+        sum = labels
             .par_chunks_mut(fw)
             .zip(confidence.par_chunks_mut(fw))
             .zip(margin.par_chunks_mut(fw))
             .zip(ys.par_iter())
-            .for_each(|(((labels, confidence), margin), &ty)| {
+            .map(|(((labels, confidence), margin), &ty)| {
+                let mut row = UncertaintySum::default();
                 let mut e = vec![0f32; classes];
                 for (x, &tx) in xs.iter().enumerate() {
                     for (v, plane) in e.iter_mut().zip(&planes) {
@@ -527,11 +531,19 @@ pub fn logits_to_prediction(logits: &[f32], classes: usize, net: (usize, usize),
                     labels[x] = k;
                     confidence[x] = (p1 * 255.0).round() as u8;
                     margin[x] = (gap * 255.0).round() as u8;
+                    row.add(&e, gap, 1.0);
                 }
-            });
+                row
+            })
+            .reduce(UncertaintySum::default, UncertaintySum::merge);
     }
     let plane = |v| Plane::from_pixels(fw as u32, fh as u32, v).unwrap_or_else(|| Plane::filled(1, 1, 0));
-    Prediction { labels: plane(labels), confidence: plane(confidence), margin: plane(margin) }
+    Prediction {
+        labels: plane(labels),
+        confidence: plane(confidence),
+        margin: plane(margin),
+        uncertainty: sum.finish(classes),
+    }
 }
 
 #[cfg(test)]
