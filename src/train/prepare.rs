@@ -200,7 +200,8 @@ pub fn input_spec(recipe: &Recipe) -> Result<InputSpec, TrainError> {
     }
 }
 
-fn cache_paths(dir: &Path, name: &str) -> (PathBuf, PathBuf) {
+/// `cache/<frame>.input.png` and `cache/<frame>.label.png` of a run folder.
+pub(super) fn cache_paths(dir: &Path, name: &str) -> (PathBuf, PathBuf) {
     (dir.join(format!("cache/{name}.input.png")), dir.join(format!("cache/{name}.label.png")))
 }
 

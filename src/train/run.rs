@@ -307,14 +307,19 @@ fn interrupt(pid: u32) {
     }
 }
 
-/// The held-out mIoU of one epoch's predictions, and the per-class IoU, by the project's evaluation.
+/// The held-out mIoU of one epoch's predictions, and the per-class IoU, by the project's evaluation,
+/// against the labels at the network's size as the run cached them (a frame whose shape differs
+/// from the network's, a 16:9 frame for MFNet's 4:3 input, is scored as the network saw it).
 fn score(dataset: &Dataset, prepared: &Prepared, val_dir: &Path) -> Result<(f64, Vec<Option<f64>>), TrainError> {
     let frames = dataset.frames();
     let pairs: Vec<(PathBuf, PathBuf)> = prepared
         .split
         .held_out
         .iter()
-        .map(|&i| (val_dir.join(format!("{}.png", frames[i].name)), frames[i].label_path.clone()))
+        .map(|&i| {
+            let label = super::prepare::cache_paths(&prepared.dir, &frames[i].name).1;
+            (val_dir.join(format!("{}.png", frames[i].name)), label)
+        })
         .collect();
     let options = EvalOptions {
         convention: default_convention(dataset.classes()),

@@ -17,13 +17,13 @@ use rgbt_label::predict::UncertaintyKey;
 use rgbt_label::workflow::ops::{ActionRequest, act};
 use rgbt_label::workflow::{Action, Role};
 
-/// A fixture of `frames` generated frames of which the first `verified` are verified by "vera".
+/// A fixture of `frames` generated 16:9 frames (MFNet's input is 4:3) of which the first `verified` are verified by "vera".
 fn fixture_with_verified(frames: usize, verified: usize) -> Fixture {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("ds");
     rgbt_label::dataset::synth::generate(
         &root,
-        &rgbt_label::dataset::synth::SynthOptions { frames, width: 64, height: 48, seed: 21 },
+        &rgbt_label::dataset::synth::SynthOptions { frames, width: 64, height: 36, seed: 21 },
     )
     .unwrap();
     let d = rgbt_label::dataset::Dataset::open(&root).unwrap();

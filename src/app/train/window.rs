@@ -152,7 +152,7 @@ impl TrainWindow {
                     ));
                 }
                 Some(Err(reason)) => {
-                    ui.colored_label(ui.visuals().error_fg_color, reason.as_str());
+                    ui.add(egui::Label::new(RichText::new(reason).color(ui.visuals().error_fg_color)).wrap());
                 }
                 None => {
                     ui.label("Open a dataset first");
@@ -266,8 +266,8 @@ impl TrainWindow {
                     intents.push(TrainIntent::Start);
                 }
                 match (&self.outcome, &refusal) {
-                    (Some(Err(e)), _) => {
-                        ui.colored_label(ui.visuals().error_fg_color, e.as_str());
+                    (Some(Err(_)), _) => {
+                        ui.colored_label(ui.visuals().error_fg_color, "Training failed:");
                     }
                     (Some(Ok(o)), _) if o.stopped => {
                         ui.label("Stopped: Resume training goes on from there");
@@ -282,6 +282,10 @@ impl TrainWindow {
                 }
             }
         });
+        // Long messages (paths) wrap on their own lines rather than widen the window.
+        if let (Some(Err(e)), false) = (&self.outcome, self.is_training()) {
+            ui.add(egui::Label::new(RichText::new(e).color(ui.visuals().error_fg_color)).wrap());
+        }
     }
 
     /// Why Train cannot start now, if it cannot.
@@ -450,12 +454,15 @@ impl TrainWindow {
                         if r.failed.is_empty() { String::new() } else { format!(", {} failed", r.failed.len()) }
                     ));
                 }
-                Some(Err(e)) => {
-                    ui.colored_label(ui.visuals().error_fg_color, e.as_str());
+                Some(Err(_)) => {
+                    ui.colored_label(ui.visuals().error_fg_color, "Pre-labelling failed:");
                 }
                 None => {}
             }
         });
+        if let Some(Err(e)) = &self.prelabelled {
+            ui.add(egui::Label::new(RichText::new(e).color(ui.visuals().error_fg_color)).wrap());
+        }
     }
 }
 
