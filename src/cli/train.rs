@@ -111,7 +111,9 @@ pub struct TrainArgs {
 }
 
 pub(super) fn run_train(args: &TrainArgs) -> Result<()> {
-    let report = python::check(args.python.as_deref());
+    // Importing torch costs every start 1.5-3 s: only --check and CUDA need it (the GPUs are counted).
+    let probe = if args.check || args.device == "cuda" { python::Probe::Importing } else { python::Probe::Quick };
+    let report = python::check(args.python.as_deref(), probe);
     if args.check {
         let report = report?;
         if args.json {
@@ -123,7 +125,7 @@ pub(super) fn run_train(args: &TrainArgs) -> Result<()> {
                 report.found_by,
                 report.version,
                 report.torch,
-                report.cuda_devices
+                report.cuda_devices.unwrap_or(0)
             );
         }
         return Ok(());
@@ -183,9 +185,9 @@ pub(super) fn run_train(args: &TrainArgs) -> Result<()> {
     }
     let json = args.json;
     let mut on_event = |event: &TrainEvent| match event {
-        TrainEvent::Info(text) => bar.println(text),
+        TrainEvent::Info(text) => log_line(&bar, text),
         TrainEvent::Start { first_epoch, epochs, device, .. } => {
-            bar.println(format!("epochs {first_epoch}..={epochs} on {device}"));
+            log_line(&bar, &format!("epochs {first_epoch}..={epochs} on {device}"));
         }
         TrainEvent::Step { epoch, step, steps, loss } => {
             bar.set_prefix(format!("epoch {epoch}"));
@@ -197,10 +199,10 @@ pub(super) fn run_train(args: &TrainArgs) -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string(m).unwrap_or_default());
             }
-            bar.println(epoch_line(m));
+            log_line(&bar, &epoch_line(m));
         }
         TrainEvent::Stopped(epoch) => {
-            bar.println(format!("stopped during epoch {epoch}: run the same command to resume"))
+            log_line(&bar, &format!("stopped during epoch {epoch}: run the same command to resume"))
         }
     };
     let outcome = train(&prepared, &dataset, &report.python, launcher, &cancel, &mut on_event)
@@ -232,6 +234,12 @@ pub(super) fn run_train(args: &TrainArgs) -> Result<()> {
         bail!("stopped: run the same command again to resume");
     }
     Ok(())
+}
+
+/// A log line above the progress bar; where there is no terminal to draw the bar on (a pipe, a
+/// cluster job's log file, `--json`), indicatif drops `println`, so the line goes to stderr as it is.
+fn log_line(bar: &indicatif::ProgressBar, text: &str) {
+    if bar.is_hidden() { eprintln!("{text}") } else { bar.println(text) }
 }
 
 fn epoch_line(m: &EpochMetrics) -> String {

@@ -13,6 +13,7 @@
 //! | `spec.json` | what the trainer reads: architecture, classes, frames, epochs, ... |
 //! | `run.json` | the recipe, seed, versions, and every frame used with its label hash |
 //! | `cache/<frame>.input.png`, `.label.png` | the inputs (RGBA: R, G, B, thermal) and labels at network size |
+//! | `cache/rgb/<frame>.pt` | PSTNet's fusion stage: the frozen RGB stream's output, computed once by the trainer |
 //! | `init.safetensors` | the initial weights, when given |
 //! | `trainer/rgbt_trainer/` | the trainer's sources this run used |
 //! | `val/epoch_NNN/`, `epochs/epoch_NNN.pth` | each epoch's held-out predictions and weights |

@@ -21,8 +21,19 @@ pub struct PythonReport {
     pub version: String,
     /// torch's version.
     pub torch: String,
-    /// Whether PyTorch sees a CUDA GPU, and how many.
-    pub cuda_devices: usize,
+    /// How many CUDA GPUs PyTorch sees (`None`: not asked, [`Probe::Quick`]).
+    pub cuda_devices: Option<usize>,
+}
+
+/// How thoroughly [`check`] looks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Probe {
+    /// The packages are installed (found, with their versions) without importing them: 0.1 s
+    /// instead of the 1.5-3 s an `import torch` takes, which every training start would pay.
+    Quick,
+    /// torch, numpy and Pillow imported, and the CUDA GPUs counted (`train --check`, `--device
+    /// cuda`, the GUI's check in the background).
+    Importing,
 }
 
 /// The `pip install` line for the pinned requirements.
@@ -44,10 +55,11 @@ pub fn locate(explicit: Option<&Path>) -> (PathBuf, String) {
 }
 
 /// Runs the interpreter once to see whether the trainer can run: Python 3.10 or later with torch,
-/// numpy and Pillow importable. The error says what is missing and how to install it.
-pub fn check(explicit: Option<&Path>) -> Result<PythonReport, TrainError> {
+/// numpy and Pillow installed ([`Probe::Quick`]) or importable ([`Probe::Importing`]). The error
+/// says what is missing and how to install it.
+pub fn check(explicit: Option<&Path>, probe: Probe) -> Result<PythonReport, TrainError> {
     let (python, found_by) = locate(explicit);
-    let probe = "import json, sys\n\
+    let importing = "import json, sys\n\
         out = {'version': sys.version.split()[0], 'missing': []}\n\
         for name in ('torch', 'numpy', 'PIL'):\n    \
             try:\n        __import__(name)\n    \
@@ -56,7 +68,15 @@ pub fn check(explicit: Option<&Path>) -> Result<PythonReport, TrainError> {
             import torch\n    out['torch'] = torch.__version__\n    \
             out['cuda'] = torch.cuda.device_count() if torch.cuda.is_available() else 0\n\
         print(json.dumps(out))\n";
-    let output = Command::new(&python).args(["-c", probe]).output().map_err(|e| {
+    let quick = "import json, sys, importlib.util, importlib.metadata\n\
+        out = {'version': sys.version.split()[0], 'missing': []}\n\
+        for name in ('torch', 'numpy', 'PIL'):\n    \
+            if importlib.util.find_spec(name) is None:\n        out['missing'].append(f'{name} (not installed)')\n\
+        if not out['missing']:\n    \
+            out['torch'] = importlib.metadata.version('torch')\n\
+        print(json.dumps(out))\n";
+    let script = if probe == Probe::Quick { quick } else { importing };
+    let output = Command::new(&python).args(["-c", script]).output().map_err(|e| {
         TrainError::Python(format!(
             "cannot run {} (found by {found_by}): {e}. Install Python 3 and PyTorch, then point rgbt-label at \
              it with --python PATH or RGBT_LABEL_PYTHON; the packages: {}",
@@ -90,7 +110,7 @@ pub fn check(explicit: Option<&Path>) -> Result<PythonReport, TrainError> {
         found_by,
         version: field("version"),
         torch: field("torch"),
-        cuda_devices: report["cuda"].as_u64().unwrap_or(0) as usize,
+        cuda_devices: report["cuda"].as_u64().map(|n| n as usize),
     })
 }
 
@@ -99,7 +119,7 @@ impl PythonReport {
     pub fn check_device(&self, device: &str) -> Result<(), TrainError> {
         match device {
             "cpu" => Ok(()),
-            "cuda" if self.cuda_devices > 0 => Ok(()),
+            "cuda" if self.cuda_devices.unwrap_or(0) > 0 => Ok(()),
             "cuda" => Err(TrainError::Python(format!(
                 "the CUDA device was asked for, but {} sees no CUDA GPU (torch {}): train on the CPU",
                 self.python.display(),

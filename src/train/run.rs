@@ -246,8 +246,7 @@ pub fn train(
                     let is_best = miou > best;
                     if is_best {
                         best = miou;
-                        let bytes = std::fs::read(&weights).map_err(|e| TrainError::file(&weights, e))?;
-                        raster::write_file_atomic(&best_path, &bytes).map_err(|e| TrainError::file(&best_path, e))?;
+                        link_atomically(&weights, &best_path).map_err(|e| TrainError::file(&best_path, e))?;
                     }
                     let m = EpochMetrics {
                         epoch,
@@ -290,9 +289,36 @@ pub fn train(
     }
     if !status.success() && !stopped {
         let tail = stderr_tail.lock().map(|t| t.join("\n")).unwrap_or_default();
-        return Err(TrainError::Trainer(format!("it exited with {status}; its last words:\n{tail}")));
+        return Err(TrainError::Trainer(format!(
+            "it exited with {status} (the finished epochs and model_best.pth are kept: the same command \
+             resumes after the last finished epoch); its last words:\n{tail}"
+        )));
     }
     Ok(Outcome { epochs, stopped: stopped || cancel.is_cancelled(), best_weights: best_path })
+}
+
+/// Makes `target` the file `source` is (which the trainer wrote and synced), atomically: a hard link
+/// under a temporary name renamed over it, so no reader sees half a file and a large checkpoint (82 MB
+/// for PSTNet) is not copied each time it becomes the best; a copy where links are refused.
+fn link_atomically(source: &Path, target: &Path) -> std::io::Result<()> {
+    let dir = target.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.link-{}", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
+    match std::fs::hard_link(source, &tmp) {
+        Ok(()) => {
+            if let Err(e) = std::fs::rename(&tmp, target) {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e);
+            }
+            // The rename is durable once the directory entry is on disk.
+            if let Ok(d) = std::fs::File::open(dir) {
+                let _ = d.sync_all();
+            }
+            Ok(())
+        }
+        Err(_) => raster::write_file_atomic(target, &std::fs::read(source)?),
+    }
 }
 
 /// Asks the trainer to stop after its current step.
@@ -371,5 +397,29 @@ fn prune_epochs(dir: &Path, earlier: &[EpochMetrics], current: usize) {
         if Some(e.epoch) != best && e.epoch != current {
             let _ = std::fs::remove_file(dir.join(format!("epochs/epoch_{:03}.pth", e.epoch)));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_checkpoint_is_replaced_whole_and_outlives_its_epoch_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let (epoch1, epoch2, best) =
+            (dir.path().join("epoch_001.pth"), dir.path().join("epoch_002.pth"), dir.path().join("model_best.pth"));
+        std::fs::write(&epoch1, b"first").unwrap();
+        link_atomically(&epoch1, &best).unwrap();
+        std::fs::write(&epoch2, b"second").unwrap();
+        link_atomically(&epoch2, &best).unwrap();
+        // Pruned epoch files leave the best one whole; no temporary name is left behind.
+        std::fs::remove_file(&epoch1).unwrap();
+        std::fs::remove_file(&epoch2).unwrap();
+        assert_eq!(std::fs::read(&best).unwrap(), b"second");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("model_best.pth")]);
+        assert!(link_atomically(&epoch1, &best).is_err(), "a missing source is an error");
+        assert_eq!(std::fs::read(&best).unwrap(), b"second", "and leaves the best as it was");
     }
 }

@@ -36,10 +36,15 @@ fn python() -> Option<PathBuf> {
 
 /// A generated dataset with every frame verified by "vera" through the workflow command.
 fn verified_dataset(dir: &Path, frames: usize) -> PathBuf {
+    verified_dataset_sized(dir, frames, (160, 120))
+}
+
+/// [`verified_dataset`] with frames of `(width, height)`.
+fn verified_dataset_sized(dir: &Path, frames: usize, (width, height): (u32, u32)) -> PathBuf {
     let ds = dir.join("ds");
     rgbt_label::dataset::synth::generate(
         &ds,
-        &rgbt_label::dataset::synth::SynthOptions { frames, width: 160, height: 120, seed: 4 },
+        &rgbt_label::dataset::synth::SynthOptions { frames, width, height, seed: 4 },
     )
     .unwrap();
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
@@ -194,6 +199,53 @@ fn what_cannot_train_is_refused_with_the_reason_and_leaves_the_dataset_alone() {
         assert!(!o.status.success());
         assert!(text(&o).contains("sees no CUDA GPU"), "{}", text(&o));
     }
+    // A checkpoint of another architecture as the initial weights: the trainer names the mismatch
+    // and no model_best.pth appears.
+    let verified = verified_dataset(&dir.path().join("v"), 3);
+    let mfnet = dir.path().join("mfnet.pth");
+    let script = format!(
+        "import torch\nfrom rgbt_trainer.models import MFNet\ntorch.save(MFNet(5).state_dict(), {:?})\n",
+        mfnet.to_str().unwrap()
+    );
+    let trainer = Path::new(env!("CARGO_MANIFEST_DIR")).join("trainer");
+    let o = Command::new(&py).args(["-c", &script]).env("PYTHONPATH", &trainer).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let run = dir.path().join("run-other");
+    let args = ["train", verified.to_str().unwrap(), "--arch", "pstnet", "--out", run.to_str().unwrap()];
+    let o = rgbt(&[&args[..], &["--init", mfnet.to_str().unwrap(), "--python", py.to_str().unwrap()]].concat());
+    assert!(!o.status.success());
+    assert!(text(&o).contains("is not a pstnet checkpoint"), "{}", text(&o));
+    assert!(!run.join("model_best.pth").exists());
+    // A Python without torch (the system's, where it has none): what is missing and the pip line.
+    let bare = Command::new("python3").args(["-c", "import torch"]).output();
+    if bare.is_ok_and(|o| !o.status.success()) {
+        let o = rgbt(&[&args[..], &["--python", "python3"]].concat());
+        assert!(!o.status.success());
+        assert!(text(&o).contains("lacks torch") && text(&o).contains("pip install"), "{}", text(&o));
+    } else {
+        println!("skipped the no-torch case: python3 here has torch (or there is no python3)");
+    }
+}
+
+/// `train --arch mfnet --epochs 3` in the background, its stderr kept.
+fn spawn_mfnet_run(ds: &Path, run: &Path, py: &Path) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
+        .args(["train", ds.to_str().unwrap(), "--arch", "mfnet", "--out", run.to_str().unwrap(), "--batch", "3"])
+        .args(["--epochs", "3", "--python", py.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits until `metrics.jsonl` holds `lines` scored epochs (epoch 0 included) while `child` runs.
+fn wait_for_scored_epochs(run: &Path, child: &mut std::process::Child, lines: usize) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    while !std::fs::read_to_string(run.join("metrics.jsonl")).is_ok_and(|t| t.lines().count() >= lines) {
+        assert!(std::time::Instant::now() < deadline, "not {lines} scored epochs within 300 s");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it was interrupted");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
 }
 
 #[test]
@@ -202,30 +254,76 @@ fn stopped_with_ctrl_c_it_resumes_where_it_stopped_and_every_epoch_appears_once(
     let dir = tempfile::tempdir().unwrap();
     let ds = verified_dataset(dir.path(), 8);
     let run = dir.path().join("run");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
-        .args(["train", ds.to_str().unwrap(), "--arch", "mfnet", "--out", run.to_str().unwrap(), "--batch", "3"])
-        .args(["--epochs", "3", "--python", py.to_str().unwrap()])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_mfnet_run(&ds, &run, &py);
     // Ctrl+C once the first epoch is scored (as a terminal sends SIGINT).
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
-    while !std::fs::read_to_string(run.join("metrics.jsonl")).is_ok_and(|t| t.lines().count() >= 2) {
-        assert!(std::time::Instant::now() < deadline, "no epoch within 300 s");
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before it was stopped");
-        std::thread::sleep(std::time::Duration::from_millis(200));
-    }
+    wait_for_scored_epochs(&run, &mut child, 2);
     let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
     assert!(status.success());
     let out = child.wait_with_output().unwrap();
     let said = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!out.status.success() && said.contains("run the same command again to resume"), "{said}");
     assert!(run.join("model_best.pth").exists(), "the best so far is kept");
+    // Resumed, then the trainer killed outright (SIGKILL, as the OOM killer or a cluster does) while
+    // epoch 3 runs: a clear error, model_best.pth whole, and the same command resumes again.
+    let mut child = spawn_mfnet_run(&ds, &run, &py);
+    wait_for_scored_epochs(&run, &mut child, 3);
+    let trainer = Command::new("pgrep").args(["-P", &child.id().to_string()]).output().unwrap();
+    let pid = String::from_utf8_lossy(&trainer.stdout).lines().next().map(str::to_owned).expect("the trainer's pid");
+    assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success() && said.contains("SIGKILL") && said.contains("resumes"), "{said}");
+    let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
+    let entry = &d.frames()[0];
+    let o = rgbt(&[
+        "infer",
+        "--arch",
+        "mfnet",
+        "--weights",
+        run.join("model_best.pth").to_str().unwrap(),
+        "--rgb",
+        entry.rgb.as_ref().unwrap().to_str().unwrap(),
+        "--thermal",
+        entry.thermal.as_ref().unwrap().to_str().unwrap(),
+        "--out",
+        dir.path().join("p.png").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "model_best.pth loads after the kill: {}", text(&o));
     let o = train(&ds, &run, &py, &["--epochs", "3"]);
     assert!(o.status.success(), "{}", text(&o));
     let epochs: Vec<u64> = metrics(&run).iter().map(|e| e["epoch"].as_u64().unwrap()).collect();
     assert_eq!(epochs, vec![0, 1, 2, 3]);
+}
+
+#[test]
+fn pstnet_fusion_stage_at_640x360_caches_the_frozen_rgb_stream_and_prelabel_loads_its_checkpoint() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = verified_dataset_sized(dir.path(), 3, (640, 360));
+    let run = dir.path().join("run");
+    let args = ["train", ds.to_str().unwrap(), "--arch", "pstnet", "--out", run.to_str().unwrap()];
+    let o = rgbt(&[&args[..], &["--epochs", "1", "--batch", "2", "--python", py.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", text(&o));
+    let said = text(&o);
+    assert!(said.contains("RGB stream is frozen") && said.contains("computed once and cached"), "{said}");
+    let epochs: Vec<u64> = metrics(&run).iter().map(|e| e["epoch"].as_u64().unwrap()).collect();
+    assert_eq!(epochs, vec![0, 1]);
+    assert_eq!(std::fs::read_dir(run.join("cache/rgb")).unwrap().count(), 4, "3 frames and the fingerprint");
+    let weights = run.join("model_best.pth");
+    let o = rgbt(&["prelabel", ds.to_str().unwrap(), "--arch", "pstnet", "--weights", weights.to_str().unwrap()]);
+    let o2 = rgbt(&[
+        "prelabel",
+        ds.to_str().unwrap(),
+        "--arch",
+        "pstnet",
+        "--weights",
+        weights.to_str().unwrap(),
+        "--verified-too",
+        "--name",
+        "fused",
+    ]);
+    assert!(o.status.success() && text(&o).contains("3 verified frame(s) left out"), "{}", text(&o));
+    assert!(o2.status.success() && text(&o2).contains("3 frames predicted"), "{}", text(&o2));
 }
 
 #[test]

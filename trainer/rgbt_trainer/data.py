@@ -51,9 +51,34 @@ class Frames(torch.utils.data.Dataset):
 
     def __getitem__(self, i):
         x, y = self.inputs[i], self.labels[i]
-        if self.augment:
+        # `{}` means the default augmentation; `None` (held-out frames) none.
+        if self.augment is not None:
             x, y = augmented(x, y, self.augment)
         return x, y
+
+
+class FusionFrames(torch.utils.data.Dataset):
+    """The fusion stage's frames with the frozen RGB stream's output computed once per frame and per
+    horizontal flip (`rgb_cache/<name>.pt`: both as float16), so a step runs only the fusion stream.
+    The augmentation is the horizontal flip alone, which stays exact (the RGB output of the flipped
+    frame is the cached one); crops and shifts would need the RGB stream at every step."""
+
+    def __init__(self, frames: Frames, cache_dir: str, flip: float):
+        self.frames, self.cache_dir, self.flip = frames, cache_dir, flip
+        self.names = frames.names
+
+    def __len__(self):
+        return len(self.frames)
+
+    def path(self, i: int) -> str:
+        return f"{self.cache_dir}/{self.frames.names[i]}.pt"
+
+    def __getitem__(self, i):
+        x, y = self.frames.inputs[i], self.frames.labels[i]
+        both = torch.load(self.path(i), map_location="cpu", weights_only=True)
+        if self.flip > 0 and random.random() < self.flip:
+            return x.flip(-1), both[1].float(), y.flip(-1)
+        return x, both[0].float(), y
 
 
 def augmented(x: torch.Tensor, y: torch.Tensor, options: dict):

@@ -236,11 +236,18 @@ class FusionNet(nn.Module):
             nn.Upsample(scale_factor=2, mode="bilinear", align_corners=True), nn.Conv2d(16, n_class, 3, 1, 1)
         )
 
-    def forward(self, x):
+    def rgb_features(self, x):
+        """What the fusion stream takes from the RGB stream: its logits, min-max normalised per frame."""
         r = self.rgb_net(x[:, 0:3])
         lo = r.amin(dim=(1, 2, 3), keepdim=True)
         hi = r.amax(dim=(1, 2, 3), keepdim=True)
-        r = (r - lo) / (hi - lo)
+        return (r - lo) / (hi - lo)
+
+    def forward(self, x, r=None):
+        """Logits of `x` (R, G, B, thermal); `r`: the RGB stream's normalised logits when they are already
+        known (cached while the RGB stream is frozen), else computed here."""
+        if r is None:
+            r = self.rgb_features(x)
         y = self.initial_block_enc(torch.cat([r, x[:, 3:4], x[:, 0:3]], 1))
         for layer in self.layers_enc:
             y = layer(y)

@@ -40,7 +40,10 @@ def build(arch: str, classes: int) -> torch.nn.Module:
     raise ValueError(f"unknown architecture {arch!r} (pstnet, pstnet-rgb, mfnet)")
 
 
-def forward(model, arch: str, x):
+def forward(model, arch: str, x, r=None):
+    """The network on a batch; `r`: the frozen RGB stream's cached output (PSTNet's fusion stage)."""
+    if r is not None:
+        return model(x, r)
     return model(x[:, :3]) if arch == "pstnet-rgb" else model(x)
 
 
@@ -68,7 +71,7 @@ def class_weights(spec, device):
     return torch.tensor(weights, dtype=torch.float32, device=device) if weights else None
 
 
-def predict_held_out(model, arch: str, frames: data.Frames, out_dir: str, device, batch: int) -> None:
+def predict_held_out(model, arch: str, frames: data.Frames, out_dir: str, device, batch: int, rgb_cache=None) -> None:
     tmp = out_dir + ".partial"
     os.makedirs(tmp, exist_ok=True)
     model.eval()
@@ -76,7 +79,11 @@ def predict_held_out(model, arch: str, frames: data.Frames, out_dir: str, device
         for start in range(0, len(frames), batch):
             names = frames.names[start : start + batch]
             x = torch.stack(frames.inputs[start : start + batch]).to(device)
-            ids = forward(model, arch, x).argmax(1)
+            r = None
+            if rgb_cache is not None:
+                loaded = [torch.load(f"{rgb_cache}/{n}.pt", map_location="cpu", weights_only=True)[0] for n in names]
+                r = torch.stack(loaded).float().to(device)
+            ids = forward(model, arch, x, r).argmax(1)
             for name, one in zip(names, ids):
                 data.write_label(f"{tmp}/{name}.png", one)
     if os.path.isdir(out_dir):
@@ -85,6 +92,41 @@ def predict_held_out(model, arch: str, frames: data.Frames, out_dir: str, device
             os.remove(os.path.join(out_dir, f))
         os.rmdir(out_dir)
     os.replace(tmp, out_dir)
+
+
+def fill_rgb_cache(model, train: data.Frames, held_out: data.Frames, cache_dir: str, device, batch: int, say) -> None:
+    """Computes the frozen RGB stream's output of every frame once, into `cache_dir/<name>.pt`: for a
+    training frame, of the frame and of its mirror image as float16 (what a step learns from); for a
+    held-out frame, of the frame alone in full precision, so that the epoch's scores are those of the
+    network rgbt-label serves. A cache written for other RGB weights (its fingerprint differs) is
+    emptied first; a resumed run reuses its cache."""
+    os.makedirs(cache_dir, exist_ok=True)
+    fingerprint = repr(float(sum(p.detach().double().sum() for p in model.rgb_net.parameters())))
+    stamp = os.path.join(cache_dir, "fingerprint.txt")
+    if not (os.path.exists(stamp) and open(stamp).read() == fingerprint):
+        for f in os.listdir(cache_dir):
+            os.remove(os.path.join(cache_dir, f))
+    todo = [(frames, i, frames is train) for frames in (train, held_out) for i in range(len(frames))]
+    todo = [t for t in todo if not os.path.exists(f"{cache_dir}/{t[0].names[t[1]]}.pt")]
+    if not todo:
+        return
+    started = time.time()
+    model.rgb_net.eval()
+    with torch.no_grad():
+        for start in range(0, len(todo), batch):
+            part = todo[start : start + batch]
+            x = torch.stack([frames.inputs[i] for frames, i, _ in part]).to(device)
+            plain = model.rgb_features(x).cpu()
+            for k, (frames, i, training) in enumerate(part):
+                kept = plain[k : k + 1]
+                if training:
+                    mirrored = model.rgb_features(x[k : k + 1].flip(-1)).cpu()
+                    kept = torch.cat([kept, mirrored]).half()
+                checkpoint.save_atomic(kept, f"{cache_dir}/{frames.names[i]}.pt")
+    with open(stamp + ".tmp", "w") as f:
+        f.write(fingerprint)
+    os.replace(stamp + ".tmp", stamp)
+    say(f"frozen RGB stream: outputs of {len(todo)} frame(s) computed once and cached in {time.time() - started:.1f} s")
 
 
 def freeze_rgb_stream(model) -> None:
@@ -140,6 +182,18 @@ def run(run_dir: str) -> int:
         torch.set_rng_state(state["torch_rng"])
         first_epoch = int(state["epoch"]) + 1
         say(f"resuming after epoch {state['epoch']}")
+    # The fusion stage with the RGB stream frozen (its weights final: the initial or the resumed ones):
+    # its outputs are computed once, cheap enough for a CPU; the flip is the augmentation that stays exact.
+    rgb_cache = None
+    if arch == "pstnet" and stage == "fusion" and spec.get("cache_rgb", True):
+        rgb_cache = os.path.join(cache, "rgb")
+        if lead:
+            fill_rgb_cache(model, train_frames, held_out, rgb_cache, device, max(1, int(spec.get("batch", 2))), say)
+        if world > 1:
+            torch.distributed.barrier()
+        flip = (spec.get("augment") or {}).get("flip", 0.5)
+        train_frames = data.FusionFrames(train_frames, rgb_cache, flip)
+        say("augmentation: horizontal flips (the RGB stream's cached outputs stay exact under them)")
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
@@ -160,7 +214,7 @@ def run(run_dir: str) -> int:
     if first_epoch == 1 and lead:
         # Epoch 0: the initial weights before any step, so the gain shows.
         started = time.time()
-        predict_held_out(model, arch, held_out, os.path.join(val_root, "epoch_000"), device, batch_val)
+        predict_held_out(model, arch, held_out, os.path.join(val_root, "epoch_000"), device, batch_val, rgb_cache)
         checkpoint.save_atomic(checkpoint.authors_keys(arch, model.state_dict()), os.path.join(epoch_root, "epoch_000.pth"))
         emit("epoch", epoch=0, loss=None, lr=lr, seconds=time.time() - started, val="val/epoch_000",
              weights="epochs/epoch_000.pth")
@@ -172,9 +226,10 @@ def run(run_dir: str) -> int:
             model.rgb_net.eval()
         started, total, count = time.time(), 0.0, 0
         steps = len(loader)
-        for step, (x, y) in enumerate(loader, start=1):
-            x, y = x.to(device), y.to(device)
-            loss = F.cross_entropy(forward(net, arch, x), y, weight=weights, ignore_index=data.IGNORE)
+        for step, batch in enumerate(loader, start=1):
+            x, y = batch[0].to(device), batch[-1].to(device)
+            r = batch[1].to(device) if len(batch) == 3 else None
+            loss = F.cross_entropy(forward(net, arch, x, r), y, weight=weights, ignore_index=data.IGNORE)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -192,7 +247,7 @@ def run(run_dir: str) -> int:
             total, count = float(sums[0]), int(sums[1])
         if lead:
             name = f"epoch_{epoch:03d}"
-            predict_held_out(model, arch, held_out, os.path.join(val_root, name), device, batch_val)
+            predict_held_out(model, arch, held_out, os.path.join(val_root, name), device, batch_val, rgb_cache)
             checkpoint.save_atomic(checkpoint.authors_keys(arch, model.state_dict()), os.path.join(epoch_root, name + ".pth"))
             state = {"model": model.state_dict(), "optimiser": optimiser.state_dict(), "epoch": epoch,
                      "torch_rng": torch.get_rng_state()}

@@ -1,5 +1,7 @@
 //! The statistics window: class shares (the paper's Table I), per-class IoU of prediction A and
-//! frames per workflow state, as bar charts drawn by hand (egui_plot has no release for egui 0.37).
+//! frames per workflow state, as rows of name, bar and value. Kept as rows rather than egui_plot
+//! charts (which the Train window's curves use): each row reads as text (screen readers, the widget
+//! map, tests), the names need no rotated axis labels, and the window stays one column wide.
 
 use egui::{Color32, Rect, Sense, Vec2};
 

@@ -221,7 +221,7 @@ impl TrainWindow {
     fn check_python(&mut self, waker: Option<Waker>) {
         let explicit = self.python_path();
         match Job::spawn("train-python", waker, move |_, _| {
-            python::check(explicit.as_deref()).map_err(|e| e.to_string())
+            python::check(explicit.as_deref(), python::Probe::Importing).map_err(|e| e.to_string())
         }) {
             Ok(job) => self.python_job = Some(job),
             Err(e) => self.python_report = Some(Err(e.to_string())),
@@ -346,7 +346,8 @@ impl WorkbenchApp {
                     w();
                 }
             };
-            let report = python::check(explicit.as_deref()).map_err(|e| e.to_string())?;
+            let probe = if recipe.device == "cuda" { python::Probe::Importing } else { python::Probe::Quick };
+            let report = python::check(explicit.as_deref(), probe).map_err(|e| e.to_string())?;
             report.check_device(&recipe.device).map_err(|e| e.to_string())?;
             let prepared = prepare(&dataset, &recipe, &out, progress, cancel).map_err(|e| e.to_string())?;
             send(Message::Prepared {

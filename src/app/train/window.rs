@@ -232,7 +232,9 @@ impl TrainWindow {
                 Some(Ok(r)) => {
                     ui.label(format!(
                         "Python {}, torch {}, {} CUDA device(s): ready",
-                        r.version, r.torch, r.cuda_devices
+                        r.version,
+                        r.torch,
+                        r.cuda_devices.unwrap_or(0)
                     ));
                 }
                 Some(Err(_)) => {
@@ -295,7 +297,7 @@ impl TrainWindow {
             (Some(Preview { split: Err(reason), .. }), _) => Some(reason.clone()),
             (_, None) => Some("Checking the Python interpreter…".into()),
             (_, Some(Err(_))) => Some("The Python interpreter is not ready (see above)".into()),
-            (_, Some(Ok(r))) if self.device == "cuda" && r.cuda_devices == 0 => {
+            (_, Some(Ok(r))) if self.device == "cuda" && r.cuda_devices == Some(0) => {
                 Some(format!("torch {} sees no CUDA GPU: choose the cpu device", r.torch))
             }
             _ => None,
