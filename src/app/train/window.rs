@@ -206,7 +206,10 @@ impl TrainWindow {
                 intents.push(TrainIntent::ChooseRunFolder);
             }
         });
+        // Said before a run starts (during one, the folder is its own).
         if let Some(p) = &facts.preview
+            && !self.is_training()
+            && self.outcome.is_none()
             && p.folder.join("run.json").exists()
         {
             ui.label(RichText::new("This folder holds a run: Train resumes it (its frames must be the same)").weak());
