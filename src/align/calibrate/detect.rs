@@ -55,7 +55,7 @@ pub enum NotFound {
     #[error("no chessboard grid found")]
     NoGrid,
     /// A grid, but not the whole board.
-    #[error("found {found} of the board's {want} corners (a {seen_cols}x{seen_rows} part)")]
+    #[error("found {found} of the board's {want} corners (a {seen_cols}x{seen_rows} part of it)")]
     Partial {
         /// Corners labelled.
         found: usize,
@@ -65,6 +65,25 @@ pub enum NotFound {
         seen_cols: u32,
         /// The part's extent along image y.
         seen_rows: u32,
+    },
+    /// An incomplete grid that spans more than the board: corners beyond its edge (the background,
+    /// a second pattern) joined it, so it cannot be told which part is the board.
+    #[error(
+        "a grid of {found} corners spanning {seen_cols}x{seen_rows} is larger than the {cols}x{rows} board: \
+         corners beyond its edge (background texture, another pattern) joined it; check the board size or \
+         move the board away from patterned background"
+    )]
+    Oversized {
+        /// Corners labelled.
+        found: usize,
+        /// The grid's extent along image x.
+        seen_cols: u32,
+        /// The grid's extent along image y.
+        seen_rows: u32,
+        /// The board's columns.
+        cols: u32,
+        /// The board's rows.
+        rows: u32,
     },
     /// A complete grid of another size: the board given does not match what is seen.
     #[error("a complete {seen_cols}x{seen_rows} grid is seen, but the board is {cols}x{rows}")]
@@ -187,6 +206,7 @@ fn rank(e: &NotFound) -> i64 {
     match e {
         NotFound::NoGrid => 0,
         NotFound::Partial { found, .. } => 1 + *found as i64,
+        NotFound::Oversized { found, .. } => 1 + *found as i64,
         NotFound::NoContrast { .. } => 1_000_000,
         NotFound::WrongSize { .. } => 2_000_000,
     }
@@ -441,6 +461,17 @@ fn label(grid: &[(i32, i32, [f64; 2])], board: &Board, image: &Gray8) -> Result<
         if complete && !(fits || fits_turned) {
             return Err(NotFound::WrongSize { seen_cols, seen_rows, cols: board.cols, rows: board.rows });
         }
+        // A part of the board has at most its corners, in at most its extent (either way round).
+        let (long, short) = (board.cols.max(board.rows), board.cols.min(board.rows));
+        if grid.len() > want || seen_cols.max(seen_rows) > long || seen_cols.min(seen_rows) > short {
+            return Err(NotFound::Oversized {
+                found: grid.len(),
+                seen_cols,
+                seen_rows,
+                cols: board.cols,
+                rows: board.rows,
+            });
+        }
         return Err(NotFound::Partial { found: grid.len(), want, seen_cols, seen_rows });
     }
     let mut at = vec![[f64::NAN; 2]; want];
@@ -536,6 +567,24 @@ mod tests {
     use super::*;
     use crate::align::calibrate::board::BoardSize;
     use crate::align::calibrate::synth::{self, CaptureSet};
+
+    #[test]
+    fn a_grid_larger_than_the_board_is_not_reported_as_part_of_it() {
+        let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
+        let image = Gray8::filled(64, 64, 128);
+        // 10x6 with four corners missing: 56 corners, more than the board's 54.
+        let grid: Vec<(i32, i32, [f64; 2])> = (0..6)
+            .flat_map(|v| (0..10).map(move |u| (u, v, [u as f64 * 5.0, v as f64 * 5.0])))
+            .filter(|&(u, v, _)| !(v == 5 && u >= 6))
+            .collect();
+        let e = label(&grid, &board, &image).unwrap_err();
+        assert!(matches!(e, NotFound::Oversized { found: 56, .. }), "{e:?}");
+        assert!(!e.to_string().contains("of the board's"), "{e}");
+        // A true part: 5x6 of the 9x6 board, four corners missing.
+        let part: Vec<_> = grid.iter().copied().filter(|&(u, v, _)| u < 5 && !(v == 0 && u < 4)).collect();
+        let e = label(&part, &board, &image).unwrap_err();
+        assert_eq!(e.to_string(), "found 26 of the board's 54 corners (a 5x6 part of it)");
+    }
 
     fn rms(found: &[[f64; 2]], truth: &[[f64; 2]]) -> f64 {
         let s: f64 = found.iter().zip(truth).map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sum();
