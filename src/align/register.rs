@@ -65,6 +65,11 @@ pub struct RegisterOptions {
     /// ... or this fraction of its distance, or twice its own surface's distance change per thermal
     /// pixel (a floor seen at a grazing angle), whichever is largest.
     pub tolerance_rel: f64,
+    /// A margin of mixed pixels, in thermal pixels, around every occluder (0: none). A near
+    /// surface then hides what lies within this much of its edge as well, because such thermal
+    /// pixels mix both surfaces' radiance; the plain z-buffer of eq. 1-2 (0) matches the geometric
+    /// occlusion exactly (docs/CALIBRATION.md).
+    pub edge_margin_px: f32,
 }
 
 impl Default for RegisterOptions {
@@ -73,7 +78,7 @@ impl Default for RegisterOptions {
     /// depth noise is about 1 % at 2 m. Real occluders stand tens of centimetres before what they
     /// hide, so 3 % does not merge them.
     fn default() -> Self {
-        Self { tolerance_m: 0.02, tolerance_rel: 0.03 }
+        Self { tolerance_m: 0.02, tolerance_rel: 0.03, edge_margin_px: 0.0 }
     }
 }
 
@@ -275,15 +280,17 @@ impl RegistrationMap {
                 }
             },
         );
-        // Pass B: the nearest distance reaching each thermal pixel, over the four pixels a bilinear
-        // sample reads. Positive floats order like their bit patterns, so an atomic minimum on the
-        // bits is a minimum on the distances, and the result is the same in any thread order.
+        // Pass B: the nearest distance reaching each thermal pixel: the pixel a point lands in,
+        // and with an edge margin the pixels within that margin too. Positive floats order like
+        // their bit patterns, so an atomic minimum on the bits is a minimum on the distances, and
+        // the result is the same in any thread order.
+        let reach = 0.5 + options.edge_margin_px.clamp(0.0, 16.0);
         let zbuf: Vec<AtomicU32> =
             (0..tw as usize * th as usize).map(|_| AtomicU32::new(f32::INFINITY.to_bits())).collect();
         (0..n).into_par_iter().filter(|&i| fate[i] == Fate::Visible).for_each(|i| {
             let [qx, qy] = xy[i];
             let bits = z[i].to_bits();
-            for (cx, cy) in cells(qx, qy, tw, th) {
+            for (cx, cy) in cells(qx, qy, reach, tw, th) {
                 zbuf[cy * tw as usize + cx].fetch_min(bits, Ordering::Relaxed);
             }
         });
@@ -394,11 +401,18 @@ impl RegistrationMap {
 }
 
 /// The (up to four) thermal pixels a bilinear sample at `(x, y)` reads.
-fn cells(x: f32, y: f32, w: u32, h: u32) -> impl Iterator<Item = (usize, usize)> {
-    let (x0, y0) = (x.floor().max(0.0) as usize, y.floor().max(0.0) as usize);
-    let (x0, y0) = (x0.min(w as usize - 1), y0.min(h as usize - 1));
-    let (x1, y1) = ((x0 + 1).min(w as usize - 1), (y0 + 1).min(h as usize - 1));
-    [(x0, y0), (x1, y0), (x0, y1), (x1, y1)].into_iter()
+/// The thermal pixels whose centres lie within `reach` (Chebyshev) of `(x, y)`: 0.5 is the pixel
+/// the point lands in.
+fn cells(x: f32, y: f32, reach: f32, w: u32, h: u32) -> impl Iterator<Item = (usize, usize)> {
+    let span = |c: f32, n: u32| {
+        let lo = (c - reach).ceil().max(0.0) as usize;
+        let hi = ((c + reach).floor().max(0.0) as usize).min(n as usize - 1);
+        // The nearest pixel always counts (a point exactly between two pixels reaches both).
+        let nearest = (c.round().max(0.0) as usize).min(n as usize - 1);
+        lo.min(nearest)..=hi.max(nearest)
+    };
+    let (xs, ys) = (span(x, w), span(y, h));
+    ys.flat_map(move |cy| xs.clone().map(move |cx| (cx, cy)))
 }
 
 /// The files of one `register` run.
@@ -505,6 +519,33 @@ mod tests {
         // The outermost RGB rows and columns look a quarter pixel past the thermal image's edge.
         let outside = map.counts().into_iter().find(|&(f, _)| f == Fate::Outside).unwrap().1;
         assert_eq!(outside, 2 * 96 + 2 * 64 - 4, "{:?}", map.counts());
+    }
+
+    #[test]
+    fn occlusion_holes_match_the_geometric_occlusion_and_a_margin_grows_them() {
+        let s = crate::align::scene::render((640, 360));
+        let iou = |margin: f32| {
+            let options = RegisterOptions { edge_margin_px: margin, ..RegisterOptions::default() };
+            let map = RegistrationMap::for_calibration(&s.calib, &s.depth, "depth", &options).unwrap();
+            let (mut both, mut either) = (0usize, 0usize);
+            for (i, fate) in map.fates().iter().enumerate() {
+                // Holes the depth decides (no depth, out of view) are the same either way.
+                if s.depth.pixels()[i] == 0 {
+                    continue;
+                }
+                let (hole, truth) = (*fate != Fate::Visible, s.truth[i].is_nan());
+                both += usize::from(hole && truth);
+                either += usize::from(hole || truth);
+            }
+            both as f64 / either.max(1) as f64
+        };
+        let (plain, half, margin) = (iou(0.0), iou(0.5), iou(1.0));
+        eprintln!(
+            "hole IoU against the true occlusion: {plain:.3} (no margin), {half:.3} (0.5 px: the four bilinear taps), {margin:.3} (1 px)"
+        );
+        assert!(plain > 0.83, "{plain}");
+        assert!(half < plain, "{half} vs {plain}");
+        assert!(margin < plain, "a margin grows the holes beyond the geometric occlusion: {margin} vs {plain}");
     }
 
     #[test]

@@ -87,6 +87,14 @@ impl PathPurpose {
         }
     }
 
+    /// The file name a new file of this purpose is offered as (without extension).
+    pub fn suggested_stem(self) -> &'static str {
+        match self {
+            PathPurpose::SaveCalibration => "calibration",
+            _ => "forest",
+        }
+    }
+
     /// The kind of path it needs.
     pub fn kind(self) -> PathKind {
         match self {
@@ -260,7 +268,7 @@ impl PathDialog {
             })
             .unwrap_or_default();
         let text = match purpose.kind() {
-            PathKind::NewFile(extension) => format!("{start}forest.{extension}"),
+            PathKind::NewFile(extension) => format!("{start}{}.{extension}", purpose.suggested_stem()),
             _ => start,
         };
         Self { purpose, text, message: None, focus: true, last_entry: None }

@@ -432,6 +432,14 @@ impl WorkbenchApp {
         self.path_dialog = Some(file_dialog::PathDialog::new(purpose, start.as_deref()));
     }
 
+    /// Opens the path dialog for `purpose` in `start` (else where [`Self::ask_path`] starts).
+    pub fn ask_path_in(&mut self, purpose: file_dialog::PathPurpose, start: Option<PathBuf>) {
+        match start {
+            Some(start) => self.path_dialog = Some(file_dialog::PathDialog::new(purpose, Some(&start))),
+            None => self.ask_path(purpose),
+        }
+    }
+
     /// The open path dialog, if any (tests type into it).
     pub fn path_dialog_mut(&mut self) -> Option<&mut file_dialog::PathDialog> {
         self.path_dialog.as_mut()
@@ -450,7 +458,10 @@ impl WorkbenchApp {
             P::NetworkWeights(architecture) => self.load_network_from(architecture, path),
             P::SaveModel => self.save_model_to(path),
             P::LoadModel => self.load_model_from(path),
-            P::CalibrationFolder => self.calibration.folder = path.display().to_string(),
+            P::CalibrationFolder => {
+                self.calibration.folder = path.display().to_string();
+                self.calibration.clear_results();
+            }
             P::SaveCalibration => self.save_calibration_to(path),
             P::CameraCalibration => self.camera_window.calibration_path = path.display().to_string(),
             P::ImportSource => self.interchange.source = path.display().to_string(),

@@ -256,6 +256,10 @@ impl Default for SegmentSettings {
 pub struct CalibrationSettings {
     /// Folder of capture pairs.
     pub folder: String,
+    /// The RGB camera's folder, when given apart.
+    pub rgb_folder: String,
+    /// The thermal camera's folder, when given apart.
+    pub thermal_folder: String,
     /// Inner corners, `COLSxROWS`.
     pub board: String,
     /// Square side, metres.
@@ -272,6 +276,8 @@ impl Default for CalibrationSettings {
     fn default() -> Self {
         Self {
             folder: String::new(),
+            rgb_folder: String::new(),
+            thermal_folder: String::new(),
             board: "9x6".into(),
             square: 0.05,
             rgb_model: crate::align::calibrate::ModelKind::PlumbBob,

@@ -30,6 +30,18 @@ pub struct RegisterDatasetArgs {
     /// Ignore the per-frame corrections saved in the review records.
     #[arg(long)]
     pub no_nudges: bool,
+    /// Also hide what lies within this many thermal pixels of an occluder's edge (mixed pixels;
+    /// default 0: exactly the geometric occlusion).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_edge_margin)]
+    pub edge_margin: f32,
+}
+
+/// An edge margin in thermal pixels: 0 to 16.
+pub(super) fn parse_edge_margin(s: &str) -> Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=16.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?}: the edge margin is 0 to 16 thermal pixels")),
+    }
 }
 
 /// `align-check` arguments.
@@ -99,7 +111,8 @@ pub(super) fn run_register_dataset(args: &RegisterDatasetArgs) -> Result<()> {
     let dataset = super::open(&args.path)?;
     let calib = calibration_for(&args.path, args.calib.as_deref())?;
     let nudges = if args.no_nudges { Vec::new() } else { saved_nudges(&dataset) };
-    let options = DatasetRunOptions { overwrite: args.overwrite, shard: args.shard, ..DatasetRunOptions::default() };
+    let register = crate::align::RegisterOptions { edge_margin_px: args.edge_margin, ..Default::default() };
+    let options = DatasetRunOptions { overwrite: args.overwrite, shard: args.shard, register };
     let (jobs, _) = batch::frame_jobs(&dataset);
     if jobs.is_empty() {
         bail!(

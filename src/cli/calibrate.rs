@@ -8,16 +8,25 @@ use anyhow::{Context, Result, bail};
 
 use crate::align::calibrate::synth::CaptureSet;
 use crate::align::calibrate::{
-    Board, BoardSize, CalibrateOptions, ModelKind, detect_all, scan_captures, solve_detections,
+    Board, BoardSize, CalibrateOptions, CaptureFolders, ModelKind, Polarity, detect_all, scan_folders, solve_detections,
 };
 use crate::base::jobs::Progress;
 
 /// `calibrate` arguments.
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
-    /// Folder of capture pairs: rgb/<name>.png and thermal/<name>.png (thermal 8-bit or raw 16-bit,
-    /// at its native size).
-    pub dir: PathBuf,
+    /// Folder of capture pairs: rgb/ and thermal/, or the two folders inside it that hold captures
+    /// (told apart by name or image kind). PNG, TIFF or PGM/PPM; RGB, RGBA or grey; thermal 8-bit,
+    /// raw 16-bit or false colour, at its native size. Paired by equal names, else by the numbers
+    /// in the names.
+    #[arg(required_unless_present_all = ["rgb", "thermal"])]
+    pub dir: Option<PathBuf>,
+    /// The RGB camera's capture folder (with --thermal, instead of DIR).
+    #[arg(long, requires = "thermal")]
+    pub rgb: Option<PathBuf>,
+    /// The thermal camera's capture folder (with --rgb).
+    #[arg(long, requires = "rgb")]
+    pub thermal: Option<PathBuf>,
     /// The board's inner corners, COLSxROWS (e.g. 9x6; an odd sum lets the square colours fix the
     /// board's orientation).
     #[arg(long)]
@@ -58,12 +67,22 @@ pub(super) fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
     if !(args.depth_scale.is_finite() && args.depth_scale > 0.0) {
         bail!("--depth-scale must be a positive number of depth units per metre");
     }
-    let pairs = scan_captures(&args.dir)?;
+    let folders = match (&args.rgb, &args.thermal, &args.dir) {
+        (Some(rgb), Some(thermal), _) => CaptureFolders { rgb: rgb.clone(), thermal: thermal.clone() },
+        (_, _, Some(dir)) => CaptureFolders::find(dir)?,
+        _ => bail!("give a capture folder, or --rgb DIR and --thermal DIR"),
+    };
+    let shown = args.dir.clone().unwrap_or_else(|| folders.rgb.clone());
+    let scan = scan_folders(&folders)?;
+    for (file, why) in &scan.skipped {
+        eprintln!("skipped {}: {why}", file.display());
+    }
+    let pairs = scan.pairs;
     let mut excluded = Vec::new();
     for name in &args.exclude {
         match pairs.iter().position(|p| &p.name == name) {
             Some(i) => excluded.push(i),
-            None => bail!("--exclude {name}: {} has no capture pair of that name", args.dir.display()),
+            None => bail!("--exclude {name}: {} has no capture pair of that name", shown.display()),
         }
     }
     let cancel = super::learn::cancel_on_ctrl_c();
@@ -84,12 +103,14 @@ pub(super) fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
     let report = match solve_detections(&detections, &options) {
         Ok(report) => report,
         Err(e) => {
-            if !args.json {
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&detections.failure_json(&e.to_string()))?);
+            } else {
                 for v in &detections.views {
                     eprintln!("  {:<16} rgb: {:<40} thermal: {}", v.name, found(&v.rgb), found(&v.thermal));
                 }
             }
-            return Err(e).with_context(|| format!("cannot calibrate from {}: nothing written", args.dir.display()));
+            return Err(e).with_context(|| format!("cannot calibrate from {}: nothing written", shown.display()));
         }
     };
     report.write(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
@@ -119,6 +140,14 @@ pub(super) fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
     }
     let c = &report.calibration;
     println!(
+        "captures: RGB {}, thermal {} ({}); RGB read as {}, thermal as {}",
+        folders.rgb.display(),
+        folders.thermal.display(),
+        scan.pairing.rule(),
+        detections.rgb_read_as,
+        detections.thermal_read_as
+    );
+    println!(
         "{} pairs: board found in {} RGB and {} thermal images, {} pairs used (detection {:.1} s, total {:.1} s)",
         report.views.len(),
         report.rgb_detected,
@@ -128,13 +157,23 @@ pub(super) fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
         started.elapsed().as_secs_f64()
     );
     println!(
-        "RMS reprojection error: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; {:.3} px with each camera's own intrinsics)",
+        "RMS reprojection error over the {} pairs used: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; pair {:.3} px with each camera's own intrinsics); each camera alone over its views: RGB {:.3} px, thermal {:.3} px",
+        report.used,
         report.rms_rgb_px,
         report.rms_thermal_px,
         report.rms_stereo_px,
         if report.joint { "joint refinement" } else { "intrinsics fixed" },
-        report.rms_stereo_fixed_px
+        report.rms_stereo_fixed_px,
+        report.rms_rgb_alone_px,
+        report.rms_thermal_alone_px,
     );
+    match report.thermal_polarity {
+        Polarity::Inverted => println!(
+            "thermal polarity: inverted (the squares dark in RGB are the bright, warm ones); settled by the pairs' agreement"
+        ),
+        Polarity::AsRgb => println!("thermal polarity: as RGB (the squares bright in RGB are bright in thermal)"),
+        Polarity::NotSeen => {}
+    }
     println!(
         "RGB {} fx {:.2} fy {:.2} cx {:.2} cy {:.2}; thermal {} fx {:.2} fy {:.2} cx {:.2} cy {:.2}; baseline {:.1} mm",
         c.rgb.model.name(),

@@ -598,6 +598,10 @@ pub struct RegisterArgs {
     /// Where the registered raw 16-bit thermal goes.
     #[arg(long, requires = "thermal_raw")]
     out_raw: Option<PathBuf>,
+    /// Also hide what lies within this many thermal pixels of an occluder's edge (mixed pixels;
+    /// default 0: exactly the geometric occlusion).
+    #[arg(long, default_value_t = 0.0, value_parser = align::parse_edge_margin)]
+    edge_margin: f32,
 }
 
 fn run_register(args: &RegisterArgs) -> Result<()> {
@@ -611,8 +615,9 @@ fn run_register(args: &RegisterArgs) -> Result<()> {
         raw: args.thermal_raw.clone().zip(args.out_raw.clone()),
     };
     let started = std::time::Instant::now();
-    let map = crate::align::register_files(&calib, &files, &crate::align::RegisterOptions::default())
-        .context("registration failed; nothing was written")?;
+    let options = crate::align::RegisterOptions { edge_margin_px: args.edge_margin, ..Default::default() };
+    let map =
+        crate::align::register_files(&calib, &files, &options).context("registration failed; nothing was written")?;
     let total = map.fates().len().max(1);
     let counts: Vec<String> = map
         .counts()

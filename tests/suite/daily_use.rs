@@ -557,25 +557,54 @@ fn a_rig_is_calibrated_in_the_calibration_window_and_saved_as_the_datasets_calib
     h.state_mut().wait_for_calibration();
     h.run_steps(2);
     assert_eq!(h.state().calibration.excluded, vec![untick]);
-    assert_eq!(h.state().calibration.report.as_ref().unwrap().used, used - 1);
+    let resolved = h.state().calibration.report.clone();
+    assert_eq!(resolved.unwrap_or_else(|| panic!("{}", h.state().calibration.status)).used, used - 1);
     assert!(h.query_by_label_contains(&format!("{} pairs used", used - 1)).is_some());
     // Selecting another pair shows it.
     h.get_by_label_contains("view_04").click();
     h.run_steps(2);
     assert_eq!(h.state().calibration.selected, 4);
-    // Saved where register-dataset and the alignment check read it.
+    // "Save calibration…" offers calibration.json in the dataset's folder.
+    h.get_by_label("Save calibration…").click();
+    h.run_steps(2);
+    let offered = h.state_mut().path_dialog_mut().map(|d| d.text.clone()).unwrap_or_default();
+    assert_eq!(std::path::PathBuf::from(&offered), f.root.join("calibration.json"), "{offered}");
+    h.key_press(Key::Escape);
+    h.run_steps(2);
+    // Saved where register-dataset and the alignment check read it; the dataset's calibration.json
+    // is replaced only when the user says so, and the old one is kept.
     let path = f.root.join("calibration.json");
     let before = std::fs::read_to_string(&path).unwrap();
     h.get_by_label("Save as the dataset's calibration.json").click();
     h.run_steps(2);
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), before, "not replaced without asking");
+    assert!(h.query_by_label_contains("Replace it?").is_some());
+    h.get_by_label_contains("Replace (keep the old one").click();
+    h.run_steps(2);
     let after = std::fs::read_to_string(&path).unwrap();
     assert_ne!(before, after);
+    assert_eq!(std::fs::read_to_string(f.root.join("calibration.previous.json")).unwrap(), before);
     let saved = rgbt_label::align::Calibration::read(&path).unwrap();
     let truth = rgbt_label::align::scene::rig((640, 360));
     let landing = rgbt_label::align::calibrate::solve::landing_difference(&truth, &saved, &[1.0, 3.0], 8);
     assert!(landing.rms < 0.5, "{landing:?}");
     let file: serde_json::Value = serde_json::from_str(&after).unwrap();
     assert_eq!(file["quality"]["used"], used - 1);
+    // Another folder clears what was found in this one; a folder that cannot be read says so in
+    // the error colour.
+    h.get_by_label("or RGB folder:").click();
+    h.run_steps(1);
+    h.get_by_label("or RGB folder:").type_text("/nonexistent/rgb");
+    h.run_steps(2);
+    assert!(h.state().calibration.detections.is_none() && h.state().calibration.report.is_none());
+    h.state_mut().calibration.thermal_folder = "/nonexistent/thermal".into();
+    h.run_steps(1);
+    h.get_by_label("Find corners").click();
+    h.run_steps(1);
+    h.state_mut().wait_for_calibration();
+    h.run_steps(2);
+    let window = &h.state().calibration;
+    assert!(window.status_is_error && window.status.contains("/nonexistent/rgb"), "{}", window.status);
 }
 
 /// A folder of the real FLIR files (copied), opened in the app.

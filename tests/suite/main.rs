@@ -12,6 +12,7 @@ mod layers;
 mod learn;
 mod models;
 mod rank;
+mod real_rigs;
 mod segment;
 mod thermal_files;
 mod train;

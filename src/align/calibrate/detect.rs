@@ -52,8 +52,23 @@ pub struct BoardCorners {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum NotFound {
     /// No corner grid at all.
-    #[error("no chessboard grid found")]
+    #[error("no chessboard grid found (out of view, blurred, or too little contrast between the squares)")]
     NoGrid,
+    /// A part of the board up to the image's edge: the rest is outside the picture.
+    #[error(
+        "the board is cut by the image edge: {found} of its {want} corners are in the picture (a \
+         {seen_cols}x{seen_rows} part reaching the edge); keep the whole board in view"
+    )]
+    CutByEdge {
+        /// Corners in the picture.
+        found: usize,
+        /// Corners on the board.
+        want: usize,
+        /// The part's extent along image x.
+        seen_cols: u32,
+        /// The part's extent along image y.
+        seen_rows: u32,
+    },
     /// A grid, but not the whole board.
     #[error("found {found} of the board's {want} corners (a {seen_cols}x{seen_rows} part of it)")]
     Partial {
@@ -151,9 +166,40 @@ impl CornerFinder {
                 Setting { smooth: 0.0, config: chess },
                 Setting { smooth: 1.0, config: chess },
                 Setting { smooth: 1.0, config: radon },
+                // Crinkled foil and glare put X-corners inside the squares; a wider blur leaves
+                // only the squares' own corners.
+                Setting { smooth: 2.5, config: chess },
+                Setting { smooth: 2.5, config: radon },
             ]
         };
         Self { settings, grid }
+    }
+
+    /// Finds `board` in a capture's values (any range: levels, raw counts, palette positions): on
+    /// the image stretched to its 0.5-99.5 % range first, then, where that fails, on the image with
+    /// its low frequencies removed ([`local_contrast`]: a hot spot, uneven warmth or lighting). X-corners
+    /// do not depend on which squares are bright, so neither polarity needs its own pass; the
+    /// pair step settles a thermal camera's polarity for the whole set
+    /// ([`crate::align::calibrate::solve::calibrate_pair`]).
+    pub fn find_in(&self, values: &Plane<f32>, board: &Board) -> Result<BoardCorners, NotFound> {
+        let plain = stretch_plane(values, 0.005, 0.995);
+        let mut best = match self.find(&plain, board) {
+            Ok(found) => return Ok(found),
+            Err(e) => e,
+        };
+        let longest = values.width().max(values.height()) as f32;
+        for (variant, divisor) in [16.0, 40.0].into_iter().enumerate() {
+            let flat = local_contrast(values, (longest / divisor).max(3.0));
+            match self.find(&flat, board) {
+                Ok(mut found) => {
+                    found.setting += (variant + 1) * self.settings.len();
+                    return Ok(found);
+                }
+                Err(e) if rank(&e) > rank(&best) => best = e,
+                Err(_) => {}
+            }
+        }
+        Err(best)
     }
 
     /// Finds `board` in an 8-bit image. Stretches it to its 0.5-99.5 % range first.
@@ -207,6 +253,7 @@ fn rank(e: &NotFound) -> i64 {
         NotFound::NoGrid => 0,
         NotFound::Partial { found, .. } => 1 + *found as i64,
         NotFound::Oversized { found, .. } => 1 + *found as i64,
+        NotFound::CutByEdge { seen_cols, seen_rows, .. } => 500_000 + (*seen_cols * *seen_rows) as i64,
         NotFound::NoContrast { .. } => 1_000_000,
         NotFound::WrongSize { .. } => 2_000_000,
     }
@@ -322,6 +369,14 @@ fn complete_grid(
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(q, _)| q)
     };
+    // Inside the grid, a corner the X-corner detector missed (glare on foil, a finger's shadow)
+    // is refined from the image itself where it is predicted, and kept when it is an X-corner.
+    let refined = |prediction: ([f64; 2], [f64; 2], [f64; 2])| -> Option<[f64; 2]> {
+        let (p, eu, ev) = prediction;
+        let step = eu[0].hypot(eu[1]).min(ev[0].hypot(ev[1]));
+        let q = refine_corner(image, p, (0.3 * step).clamp(2.0, 12.0))?;
+        ((q[0] - p[0]).hypot(q[1] - p[1]) < 0.3 * step && is_x(q, eu, ev)).then_some(q)
+    };
     let bounds = |at: &HashMap<(i32, i32), [f64; 2]>| {
         at.keys().fold((i32::MAX, i32::MAX, i32::MIN, i32::MIN), |(a, b, c, d), &(u, v)| {
             (a.min(u), b.min(v), c.max(u), d.max(v))
@@ -336,7 +391,7 @@ fn complete_grid(
                     if at.contains_key(&(u, v)) {
                         continue;
                     }
-                    if let Some(q) = predict(at, u, v).and_then(nearest) {
+                    if let Some(q) = predict(at, u, v).and_then(|p| nearest(p).or_else(|| refined(p))) {
                         at.insert((u, v), q);
                         added = true;
                     }
@@ -418,9 +473,96 @@ fn complete_grid(
     at.into_iter().map(|((u, v), p)| (u - u0, v - v0, p)).collect()
 }
 
+/// Förstner's corner refinement (OpenCV's `cornerSubPix`): the point where the image gradients
+/// in a window around `start` point to best, iterated. `None` where the window has no corner
+/// structure.
+fn refine_corner(image: &Gray8, start: [f64; 2], half: f64) -> Option<[f64; 2]> {
+    let mut q = start;
+    let r = half.ceil() as i64;
+    for _ in 0..8 {
+        let (cx, cy) = (q[0].round() as i64, q[1].round() as i64);
+        let (mut a, mut b, mut c, mut bx, mut by) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for y in cy - r..=cy + r {
+            for x in cx - r..=cx + r {
+                let at = |x: i64, y: i64| image.get(x, y).map(f64::from);
+                let (Some(l), Some(rr), Some(u), Some(d)) = (at(x - 1, y), at(x + 1, y), at(x, y - 1), at(x, y + 1))
+                else {
+                    return None;
+                };
+                let (gx, gy) = ((rr - l) / 2.0, (d - u) / 2.0);
+                // A Gaussian weight keeps the neighbouring corners out of the window's edge.
+                let (dx, dy) = (x as f64 - q[0], y as f64 - q[1]);
+                let w = (-(dx * dx + dy * dy) / (2.0 * half * half)).exp();
+                let (gxx, gxy, gyy) = (w * gx * gx, w * gx * gy, w * gy * gy);
+                a += gxx;
+                b += gxy;
+                c += gyy;
+                bx += gxx * x as f64 + gxy * y as f64;
+                by += gxy * x as f64 + gyy * y as f64;
+            }
+        }
+        let det = a * c - b * b;
+        if det.abs() < 1e-9 * (a + c).powi(2).max(1e-12) {
+            return None;
+        }
+        let next = [(c * bx - b * by) / det, (a * by - b * bx) / det];
+        let moved = (next[0] - q[0]).hypot(next[1] - q[1]);
+        q = next;
+        if moved < 0.01 {
+            break;
+        }
+    }
+    q.iter().all(|v| v.is_finite()).then_some(q)
+}
+
 /// A raw 16-bit thermal image as 8-bit for detection: its 0.5-99.5 % range stretched to 0-255.
 pub fn thermal_to_gray8(image: &Gray16) -> Gray8 {
     stretch(image.pixels().iter().map(|&v| v as u32), 65536, image.size())
+}
+
+/// `values` stretched so that the `low` quantile maps to 0 and the `high` one to 255.
+pub fn stretch_plane(values: &Plane<f32>, low: f64, high: f64) -> Gray8 {
+    let (w, h) = values.size();
+    let mut finite: Vec<f32> = values.pixels().iter().copied().filter(|v| v.is_finite()).collect();
+    if finite.is_empty() {
+        return Plane::filled(w, h, 0);
+    }
+    let mut at = |q: f64| {
+        let k = ((q * (finite.len() - 1) as f64).round() as usize).min(finite.len() - 1);
+        *finite.select_nth_unstable_by(k, f32::total_cmp).1
+    };
+    let (lo, hi) = (at(low), at(high));
+    let scale = 255.0 / (hi - lo).max(1e-6);
+    let pixels = values.pixels().iter().map(|&v| ((v - lo) * scale).round().clamp(0.0, 255.0) as u8).collect();
+    Plane::from_pixels(w, h, pixels).unwrap_or_else(|| Plane::filled(w, h, 0))
+}
+
+/// Local contrast normalisation: the image minus its Gaussian blur of `sigma` pixels, divided by
+/// the local standard deviation over the same window, stretched to 8 bits (1-99 %). A passively
+/// warmed board under a central hot spot, or a board in uneven light, keeps its squares while the
+/// slow background goes; it is what OpenCV needs CLAHE or background removal for.
+pub fn local_contrast(values: &Plane<f32>, sigma: f32) -> Gray8 {
+    use crate::base::filter::gaussian_blur;
+    let (w, h) = values.size();
+    let clean =
+        Plane::from_pixels(w, h, values.pixels().iter().map(|v| if v.is_finite() { *v } else { 0.0 }).collect())
+            .unwrap_or_else(|| Plane::filled(w, h, 0.0));
+    let mean = gaussian_blur(&clean, sigma);
+    let detail: Vec<f32> = clean.pixels().iter().zip(mean.pixels()).map(|(v, m)| v - m).collect();
+    let power =
+        Plane::from_pixels(w, h, detail.iter().map(|d| d * d).collect()).unwrap_or_else(|| Plane::filled(w, h, 0.0));
+    let power = gaussian_blur(&power, sigma);
+    let mut deviations: Vec<f32> = power.pixels().iter().map(|p| p.max(0.0).sqrt()).collect();
+    let floor = {
+        let k = deviations.len() / 2;
+        let mut sorted = deviations.clone();
+        (*sorted.select_nth_unstable_by(k, f32::total_cmp).1 * 0.2).max(1e-6)
+    };
+    for (d, &x) in deviations.iter_mut().zip(&detail) {
+        *d = x / d.max(floor);
+    }
+    let normalised = Plane::from_pixels(w, h, deviations).unwrap_or_else(|| Plane::filled(w, h, 0.0));
+    stretch_plane(&normalised, 0.01, 0.99)
 }
 
 /// Stretches values in `0..levels` so that the 0.5th percentile maps to 0 and the 99.5th to 255.
@@ -458,11 +600,15 @@ fn label(grid: &[(i32, i32, [f64; 2])], board: &Board, image: &Gray8) -> Result<
     let fits = (seen_cols, seen_rows) == (board.cols, board.rows);
     let fits_turned = (seen_cols, seen_rows) == (board.rows, board.cols);
     if !(complete && (fits || fits_turned)) {
+        let (long, short) = (board.cols.max(board.rows), board.cols.min(board.rows));
+        let smaller = grid.len() < want && seen_cols.max(seen_rows) <= long && seen_cols.min(seen_rows) <= short;
+        if smaller && reaches_edge(grid, image.size()) {
+            return Err(NotFound::CutByEdge { found: grid.len(), want, seen_cols, seen_rows });
+        }
         if complete && !(fits || fits_turned) {
             return Err(NotFound::WrongSize { seen_cols, seen_rows, cols: board.cols, rows: board.rows });
         }
         // A part of the board has at most its corners, in at most its extent (either way round).
-        let (long, short) = (board.cols.max(board.rows), board.cols.min(board.rows));
         if grid.len() > want || seen_cols.max(seen_rows) > long || seen_cols.min(seen_rows) > short {
             return Err(NotFound::Oversized {
                 found: grid.len(),
@@ -517,6 +663,25 @@ fn label(grid: &[(i32, i32, [f64; 2])], board: &Board, image: &Gray8) -> Result<
         (at, Orientation::Axes, contrast.abs())
     };
     Ok(BoardCorners { points, orientation, contrast, setting: 0 })
+}
+
+/// Whether a grid's outer corners come within a square of the image's border (the next line of
+/// corners would lie outside it).
+fn reaches_edge(grid: &[(i32, i32, [f64; 2])], size: (u32, u32)) -> bool {
+    use std::collections::HashMap;
+    let at: HashMap<(i32, i32), [f64; 2]> = grid.iter().map(|&(u, v, p)| ((u, v), p)).collect();
+    let steps: Vec<f64> = grid
+        .iter()
+        .filter_map(|&(u, v, p)| {
+            at.get(&(u + 1, v)).or_else(|| at.get(&(u, v + 1))).map(|q| (q[0] - p[0]).hypot(q[1] - p[1]))
+        })
+        .collect();
+    if steps.is_empty() {
+        return false;
+    }
+    let step = steps.iter().sum::<f64>() / steps.len() as f64;
+    let (w, h) = (size.0 as f64, size.1 as f64);
+    grid.iter().any(|&(_, _, p)| p[0] < step || p[1] < step || w - 1.0 - p[0] < step || h - 1.0 - p[1] < step)
 }
 
 fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {

@@ -5,6 +5,7 @@
 //! image ([`preview`]) and captures rendered with known geometry ([`synth`]). The result is the registration's calibration file.
 
 pub mod board;
+pub mod capture;
 pub mod detect;
 pub mod pose;
 pub mod preview;
@@ -16,7 +17,7 @@ pub use board::{Board, BoardError, BoardSize};
 pub use detect::{BoardCorners, CornerFinder, NotFound, Orientation, find_board};
 pub use pose::Pose;
 pub use session::{
-    CalibrateError, CalibrateOptions, CalibrationReport, CapturePair, Detections, ViewDetection, calibrate_folder,
-    detect_all, scan_captures, solve_detections,
+    CalibrateError, CalibrateOptions, CalibrationReport, CaptureFolders, CapturePair, CaptureScan, Detections, Pairing,
+    Polarity, ViewDetection, calibrate_folder, detect_all, scan_captures, scan_folders, solve_detections,
 };
 pub use solve::{CameraSolution, ModelKind, PairSolution, SolveError, SolveOptions, calibrate_camera, calibrate_pair};

@@ -10,13 +10,16 @@ use serde_json::{Value, json};
 
 use crate::align::calib::{Calibration, Extrinsics};
 use crate::align::calibrate::board::Board;
-use crate::align::calibrate::detect::{BoardCorners, CornerFinder, NotFound, thermal_to_gray8};
+use crate::align::calibrate::capture::{self, CaptureImage, ReadAs, Role};
+use crate::align::calibrate::detect::{BoardCorners, CornerFinder, NotFound};
 use crate::align::calibrate::solve::{
     self, CameraSolution, ModelKind, PairSolution, SolveError, SolveOptions, calibrate_camera, calibrate_pair,
 };
 use crate::align::camera::Camera;
 use crate::base::jobs::{Cancel, Progress};
-use crate::base::raster::{self, Gray8, Plane, RasterError};
+#[cfg(test)]
+use crate::base::raster::Plane;
+use crate::base::raster::{self, RasterError};
 
 /// Most capture pairs a folder may hold.
 pub const MAX_VIEWS: usize = 500;
@@ -24,13 +27,15 @@ pub const MAX_VIEWS: usize = 500;
 /// Why a capture folder cannot be calibrated. Each names the files or the reason.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrateError {
-    /// The folder lacks `rgb/` or `thermal/`.
-    #[error("{dir} must hold rgb/ and thermal/ folders of capture pairs ({missing} is missing)")]
+    /// The folder's camera folders cannot be told apart or found.
+    #[error(
+        "{dir}: {reason}; name the two folders with --rgb DIR --thermal DIR (the Calibration window's RGB and thermal folder fields)"
+    )]
     Layout {
         /// The folder.
         dir: PathBuf,
-        /// The missing sub-folder.
-        missing: &'static str,
+        /// What was found instead.
+        reason: String,
     },
     /// A folder cannot be listed.
     #[error("cannot list {dir}: {source}")]
@@ -40,17 +45,33 @@ pub enum CalibrateError {
         /// OS error.
         source: std::io::Error,
     },
+    /// Two files of one folder pair with the same partner.
+    #[error("{first} and {second} have the same pairing key {key:?} ({rule}): rename one")]
+    Ambiguous {
+        /// One file.
+        first: PathBuf,
+        /// The other.
+        second: PathBuf,
+        /// The key they share.
+        key: String,
+        /// How files are paired.
+        rule: &'static str,
+    },
     /// Files without a partner.
-    #[error("unpaired captures (each rgb/<name>.png needs thermal/<name>.png and back): {}", .files.join(", "))]
+    #[error("unpaired captures ({rule}): {}", .files.join(", "))]
     Unpaired {
+        /// How files were paired.
+        rule: &'static str,
         /// The unpaired files, relative to the folder.
         files: Vec<String>,
     },
     /// No pairs at all.
-    #[error("{dir} holds no capture pairs (rgb/<name>.png with thermal/<name>.png)")]
+    #[error("{dir} holds no capture pairs ({detail})")]
     Empty {
         /// The folder.
         dir: PathBuf,
+        /// What it holds instead.
+        detail: String,
     },
     /// Too many pairs.
     #[error("{dir} holds {count} capture pairs; at most {MAX_VIEWS} are read")]
@@ -102,96 +123,311 @@ pub enum CalibrateError {
 /// One capture pair on disk.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CapturePair {
-    /// The common file stem.
+    /// The pair's name: the common file stem, or the number both names share.
     pub name: String,
-    /// `rgb/<name>.png`.
+    /// The RGB capture.
     pub rgb: PathBuf,
-    /// `thermal/<name>.png`.
+    /// The thermal capture.
     pub thermal: PathBuf,
 }
 
-/// Lists the capture pairs of `dir`, sorted by name. Unpaired files are an error naming them all.
-pub fn scan_captures(dir: &Path) -> Result<Vec<CapturePair>, CalibrateError> {
-    let list = |sub: &'static str| -> Result<BTreeMap<String, PathBuf>, CalibrateError> {
-        let folder = dir.join(sub);
-        if !folder.is_dir() {
-            return Err(CalibrateError::Layout { dir: dir.to_owned(), missing: sub });
+/// The two cameras' capture folders.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CaptureFolders {
+    /// The RGB camera's folder.
+    pub rgb: PathBuf,
+    /// The thermal camera's folder.
+    pub thermal: PathBuf,
+}
+
+/// How the files of the two folders were paired.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pairing {
+    /// Equal file stems (`rgb/view_03.png` with `thermal/view_03.tif`).
+    SameName,
+    /// The numbers in the names, leading zeros ignored (`zed_20251006_103617.png` with
+    /// `thermal_20251006_103617.png`, `13020556/000029.ppm` with `5003/29.pgm`).
+    SameNumbers,
+}
+
+impl Pairing {
+    /// The rule in words, for messages.
+    pub fn rule(self) -> &'static str {
+        match self {
+            Pairing::SameName => "paired by equal file names",
+            Pairing::SameNumbers => "paired by the numbers in their names",
         }
+    }
+}
+
+/// A capture folder's pairs, how they were paired, and the files passed over.
+#[derive(Clone, Debug)]
+pub struct CaptureScan {
+    /// The folders read.
+    pub folders: CaptureFolders,
+    /// The pairs, sorted by name.
+    pub pairs: Vec<CapturePair>,
+    /// The rule that paired them.
+    pub pairing: Pairing,
+    /// Image files of kinds captures are not read from, with why.
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+/// Words of folder names that say which camera a folder holds.
+const THERMAL_WORDS: &[&str] = &["thermal", "therm", "ir", "lwir", "nir", "infrared", "flir", "lepton", "tir"];
+const RGB_WORDS: &[&str] = &["rgb", "visible", "vis", "color", "colour", "zed", "realsense", "eo", "bgr"];
+
+impl CaptureFolders {
+    /// The capture folders of `dir`: `dir/rgb` and `dir/thermal` when both are there; else the two
+    /// folders at most two levels down that hold captures, told apart by their names' words
+    /// (`thermal`, `ir`, `lepton` ... against `rgb`, `visible`, `zed` ...) or, failing that, by
+    /// their images (grey or 16-bit is the thermal camera's).
+    pub fn find(dir: &Path) -> Result<Self, CalibrateError> {
+        let (rgb, thermal) = (dir.join("rgb"), dir.join("thermal"));
+        if rgb.is_dir() && thermal.is_dir() {
+            return Ok(Self { rgb, thermal });
+        }
+        if !dir.is_dir() {
+            return Err(CalibrateError::Layout { dir: dir.to_owned(), reason: "not a folder".into() });
+        }
+        let mut candidates = Vec::new();
+        collect_capture_folders(dir, 2, &mut candidates)?;
+        candidates.sort();
+        let names = |list: &[PathBuf]| {
+            list.iter().map(|p| p.strip_prefix(dir).unwrap_or(p).display().to_string()).collect::<Vec<_>>().join(", ")
+        };
+        if candidates.len() != 2 {
+            let reason = match candidates.len() {
+                0 => "holds neither rgb/ and thermal/ folders nor any other folder of captures (.png, .tif, .tiff, .pgm, .ppm)".to_owned(),
+                1 => format!("holds one folder of captures ({}), and calibration needs one per camera", names(&candidates)),
+                n => format!("holds {n} folders of captures ({}), so which two are the RGB and thermal camera is not clear", names(&candidates)),
+            };
+            return Err(CalibrateError::Layout { dir: dir.to_owned(), reason });
+        }
+        let says = |path: &Path, words: &[&str]| {
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_ascii_lowercase();
+            name.split(|c: char| !c.is_ascii_alphanumeric()).any(|token| words.contains(&token))
+        };
+        let (a, b) = (candidates[0].clone(), candidates[1].clone());
+        let by_name = |x: &Path, y: &Path| {
+            says(x, THERMAL_WORDS) && !says(y, THERMAL_WORDS) || says(y, RGB_WORDS) && !says(x, RGB_WORDS)
+        };
+        if by_name(&a, &b) && !by_name(&b, &a) {
+            return Ok(Self { rgb: b, thermal: a });
+        }
+        if by_name(&b, &a) && !by_name(&a, &b) {
+            return Ok(Self { rgb: a, thermal: b });
+        }
+        match (looks_thermal(&a), looks_thermal(&b)) {
+            (Some(true), Some(false)) => Ok(Self { rgb: b, thermal: a }),
+            (Some(false), Some(true)) => Ok(Self { rgb: a, thermal: b }),
+            _ => Err(CalibrateError::Layout {
+                dir: dir.to_owned(),
+                reason: format!(
+                    "holds two folders of captures ({}), and neither their names nor their images say which is the thermal camera's",
+                    names(&candidates)
+                ),
+            }),
+        }
+    }
+}
+
+fn collect_capture_folders(dir: &Path, depth: u32, out: &mut Vec<PathBuf>) -> Result<(), CalibrateError> {
+    let entries = std::fs::read_dir(dir).map_err(|source| CalibrateError::List { dir: dir.to_owned(), source })?;
+    for entry in entries.flatten() {
+        let path = entry.path();
+        // Symlinked folders are followed only one level: never out of a loop.
+        if !entry.file_type().is_ok_and(|t| t.is_dir()) {
+            continue;
+        }
+        let holds = std::fs::read_dir(&path)
+            .map(|list| list.flatten().any(|e| capture::is_capture_file(&e.path()) && e.path().is_file()))
+            .unwrap_or(false);
+        if holds {
+            out.push(path);
+        } else if depth > 1 {
+            collect_capture_folders(&path, depth - 1, out)?;
+        }
+    }
+    Ok(())
+}
+
+/// Whether a folder's first capture is grey (a thermal camera's), from its header only.
+fn looks_thermal(dir: &Path) -> Option<bool> {
+    let first =
+        std::fs::read_dir(dir).ok()?.flatten().map(|e| e.path()).filter(|p| capture::is_capture_file(p)).min()?;
+    let ext = first.extension()?.to_str()?.to_ascii_lowercase();
+    match ext.as_str() {
+        "pgm" => Some(true),
+        "ppm" => Some(false),
+        "png" => raster::read_png_header(&first)
+            .ok()
+            .map(|(_, _, c)| matches!(c, image::ColorType::L8 | image::ColorType::L16)),
+        _ => None,
+    }
+}
+
+/// The numbers in a stem, leading zeros dropped: `cam0_0012` -> `["0", "12"]`.
+fn numbers_of(stem: &str) -> Vec<String> {
+    stem.split(|c: char| !c.is_ascii_digit())
+        .filter(|g| !g.is_empty())
+        .map(|g| {
+            let trimmed = g.trim_start_matches('0');
+            if trimmed.is_empty() { "0".to_owned() } else { trimmed.to_owned() }
+        })
+        .collect()
+}
+
+/// Each file's pairing key under `pairing`. By numbers, a number that is the same in every file
+/// of the folder (a camera id: `cam0_0012`) is not part of the key.
+fn pairing_keys(stems: &[&str], pairing: Pairing) -> Vec<Option<String>> {
+    match pairing {
+        Pairing::SameName => stems.iter().map(|s| Some((*s).to_owned())).collect(),
+        Pairing::SameNumbers => {
+            let numbers: Vec<Vec<String>> = stems.iter().map(|s| numbers_of(s)).collect();
+            let len = numbers.first().map_or(0, Vec::len);
+            let same_shape = stems.len() > 1 && numbers.iter().all(|n| n.len() == len);
+            let mut constant: Vec<bool> =
+                (0..len).map(|i| same_shape && numbers.iter().all(|n| n[i] == numbers[0][i])).collect();
+            // Never drop every number (one file, or a folder of equal numbers).
+            if constant.iter().all(|c| *c) {
+                constant.fill(false);
+            }
+            numbers
+                .iter()
+                .map(|n| {
+                    let kept: Vec<&str> = n
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, _)| !constant.get(*i).copied().unwrap_or(false))
+                        .map(|(_, g)| g.as_str())
+                        .collect();
+                    (!kept.is_empty()).then(|| kept.join("_"))
+                })
+                .collect()
+        }
+    }
+}
+
+/// Lists the capture pairs of `dir` (see [`CaptureFolders::find`]), sorted by name.
+pub fn scan_captures(dir: &Path) -> Result<CaptureScan, CalibrateError> {
+    scan_folders(&CaptureFolders::find(dir)?)
+}
+
+/// Lists the capture pairs of two folders: files of equal stems, or, when no stem is shared, of
+/// equal numbers in their names. Unpaired files and two files with one key are errors naming
+/// them; image files of kinds not read (JPEG, BMP ...) are listed in [`CaptureScan::skipped`].
+pub fn scan_folders(folders: &CaptureFolders) -> Result<CaptureScan, CalibrateError> {
+    let mut skipped = Vec::new();
+    let mut list = |folder: &Path| -> Result<Vec<(String, PathBuf)>, CalibrateError> {
         let entries =
-            std::fs::read_dir(&folder).map_err(|source| CalibrateError::List { dir: folder.clone(), source })?;
-        let mut files = BTreeMap::new();
+            std::fs::read_dir(folder).map_err(|source| CalibrateError::List { dir: folder.to_owned(), source })?;
+        let mut files = Vec::new();
         for entry in entries {
-            let entry = entry.map_err(|source| CalibrateError::List { dir: folder.clone(), source })?;
+            let entry = entry.map_err(|source| CalibrateError::List { dir: folder.to_owned(), source })?;
             let path = entry.path();
-            let is_png = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
-            if is_png && let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
-                files.insert(stem.to_owned(), path);
+            if !path.is_file() {
+                continue;
+            }
+            if capture::is_capture_file(&path) {
+                if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
+                    files.push((stem.to_owned(), path));
+                }
+            } else if capture::is_other_image_file(&path) {
+                skipped.push((path, "not read as a capture: captures are .png, .tif, .tiff, .pgm or .ppm".to_owned()));
             }
         }
+        files.sort();
         Ok(files)
     };
-    let rgb = list("rgb")?;
-    let thermal = list("thermal")?;
+    let rgb = list(&folders.rgb)?;
+    let thermal = list(&folders.thermal)?;
+    skipped.sort();
+    let mut keyless = Vec::new();
+    let mut keyed =
+        |files: &[(String, PathBuf)], pairing: Pairing| -> Result<BTreeMap<String, PathBuf>, CalibrateError> {
+            let mut map: BTreeMap<String, PathBuf> = BTreeMap::new();
+            let stems: Vec<&str> = files.iter().map(|(stem, _)| stem.as_str()).collect();
+            for ((_, path), key) in files.iter().zip(pairing_keys(&stems, pairing)) {
+                let Some(key) = key else {
+                    keyless.push(path.clone());
+                    continue;
+                };
+                if let Some(first) = map.insert(key.clone(), path.clone()) {
+                    return Err(CalibrateError::Ambiguous { first, second: path.clone(), key, rule: pairing.rule() });
+                }
+            }
+            Ok(map)
+        };
+    let shares_a_stem = rgb.iter().any(|(stem, _)| thermal.iter().any(|(other, _)| other == stem));
+    let pairing =
+        if shares_a_stem || rgb.is_empty() || thermal.is_empty() { Pairing::SameName } else { Pairing::SameNumbers };
+    let (rgb_keys, thermal_keys) = (keyed(&rgb, pairing)?, keyed(&thermal, pairing)?);
+    let relative = |path: &Path| {
+        let parent =
+            path.parent().and_then(|p| p.file_name()).map(|p| p.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        format!("{parent}/{name}")
+    };
     let mut unpaired: Vec<String> =
-        rgb.keys().filter(|k| !thermal.contains_key(*k)).map(|k| format!("rgb/{k}.png")).collect();
-    unpaired.extend(thermal.keys().filter(|k| !rgb.contains_key(*k)).map(|k| format!("thermal/{k}.png")));
+        rgb_keys.iter().filter(|(k, _)| !thermal_keys.contains_key(*k)).map(|(_, p)| relative(p)).collect();
+    unpaired.extend(thermal_keys.iter().filter(|(k, _)| !rgb_keys.contains_key(*k)).map(|(_, p)| relative(p)));
+    // Files without a key (no digits) cannot pair by numbers.
+    unpaired.extend(keyless.iter().map(|p| relative(p)));
     if !unpaired.is_empty() {
-        return Err(CalibrateError::Unpaired { files: unpaired });
+        return Err(CalibrateError::Unpaired { rule: pairing.rule(), files: unpaired });
     }
-    if rgb.is_empty() {
-        return Err(CalibrateError::Empty { dir: dir.to_owned() });
+    if rgb_keys.is_empty() {
+        let detail = if skipped.is_empty() {
+            format!(
+                "no .png, .tif, .tiff, .pgm or .ppm files in {} and {}",
+                folders.rgb.display(),
+                folders.thermal.display()
+            )
+        } else {
+            format!(
+                "{} image file(s) of kinds not read, e.g. {}: captures are .png, .tif, .tiff, .pgm or .ppm",
+                skipped.len(),
+                skipped[0].0.display()
+            )
+        };
+        let dir = folders.rgb.parent().unwrap_or(&folders.rgb).to_owned();
+        return Err(CalibrateError::Empty { dir, detail });
     }
-    if rgb.len() > MAX_VIEWS {
-        return Err(CalibrateError::TooMany { dir: dir.to_owned(), count: rgb.len() });
+    if rgb_keys.len() > MAX_VIEWS {
+        let dir = folders.rgb.parent().unwrap_or(&folders.rgb).to_owned();
+        return Err(CalibrateError::TooMany { dir, count: rgb_keys.len() });
     }
-    Ok(rgb
+    let pairs = rgb_keys
         .into_iter()
-        .map(|(name, rgb_path)| {
-            let thermal_path = thermal[&name].clone();
-            CapturePair { name, rgb: rgb_path, thermal: thermal_path }
+        .filter_map(|(key, rgb_path)| {
+            let thermal_path = thermal_keys.get(&key)?.clone();
+            let name = match pairing {
+                Pairing::SameName => key,
+                Pairing::SameNumbers => rgb_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or(key),
+            };
+            Some(CapturePair { name, rgb: rgb_path, thermal: thermal_path })
         })
-        .collect())
+        .collect();
+    Ok(CaptureScan { folders: folders.clone(), pairs, pairing, skipped })
 }
 
-/// The images of one pair as the detector reads them: RGB as grey, thermal as 8-bit (raw 16-bit
-/// stretched to its own range).
+/// The images of one pair as the detector reads them ([`capture::read_capture`]).
 #[derive(Clone, Debug)]
 pub struct PairImages {
-    /// RGB as 8-bit grey.
-    pub rgb: Gray8,
-    /// Thermal as 8-bit grey.
-    pub thermal: Gray8,
+    /// The RGB capture.
+    pub rgb: CaptureImage,
+    /// The thermal capture.
+    pub thermal: CaptureImage,
 }
 
-/// Reads one pair: RGB must be 8-bit RGB, RGBA or grey; thermal 8-bit or 16-bit grey.
+/// Reads one pair: 8-bit or 16-bit grey, RGB, RGBA, or (thermal) false colour, from PNG, TIFF or
+/// PGM/PPM.
 pub fn read_pair(pair: &CapturePair) -> Result<PairImages, CalibrateError> {
-    let (_, _, color) = raster::read_png_header(&pair.rgb)?;
-    let rgb = match color {
-        image::ColorType::L8 => raster::read_gray8(&pair.rgb)?,
-        _ => {
-            let colour = raster::read_rgb8(&pair.rgb)?;
-            let pixels = colour
-                .pixels()
-                .iter()
-                .map(|p| ((p[0] as u32 * 77 + p[1] as u32 * 150 + p[2] as u32 * 29 + 128) >> 8) as u8)
-                .collect();
-            Plane::from_pixels(colour.width(), colour.height(), pixels).unwrap_or_else(|| Plane::filled(1, 1, 0))
-        }
-    };
-    let (_, _, color) = raster::read_png_header(&pair.thermal)?;
-    let thermal = match color {
-        image::ColorType::L16 => thermal_to_gray8(&raster::read_gray16(&pair.thermal)?),
-        image::ColorType::L8 => raster::read_gray8(&pair.thermal)?,
-        other => {
-            return Err(RasterError::Format {
-                path: pair.thermal.clone(),
-                found: raster::describe_color(other),
-                expected: "8-bit or 16-bit grey (thermal)",
-            }
-            .into());
-        }
-    };
-    Ok(PairImages { rgb, thermal })
+    Ok(PairImages {
+        rgb: capture::read_capture(&pair.rgb, Role::Rgb)?,
+        thermal: capture::read_capture(&pair.thermal, Role::Thermal)?,
+    })
 }
 
 /// What was found in one pair.
@@ -216,6 +452,10 @@ pub struct Detections {
     pub rgb_size: (u32, u32),
     /// Thermal image size.
     pub thermal_size: (u32, u32),
+    /// How the RGB captures were read (`"colour with alpha, as luminance"`).
+    pub rgb_read_as: String,
+    /// How the thermal captures were read (`"ironbow false colour, as temperature order"`).
+    pub thermal_read_as: String,
 }
 
 impl Detections {
@@ -227,6 +467,28 @@ impl Detections {
     /// Pairs whose thermal image showed the whole board.
     pub fn thermal_detected(&self) -> usize {
         self.views.iter().filter(|v| v.thermal.is_ok()).count()
+    }
+
+    /// What `calibrate --json` prints when the solve fails: `"error"`, the counts, how each camera's
+    /// captures were read, and per view `"rgb"` / `"thermal"` (`"found"` or why not).
+    pub fn failure_json(&self, error: &str) -> Value {
+        let said =
+            |r: &Result<BoardCorners, NotFound>| r.as_ref().map_or_else(|e| e.to_string(), |_| "found".to_owned());
+        let per_view: Vec<Value> = self
+            .views
+            .iter()
+            .map(|v| json!({"name": v.name, "rgb": said(&v.rgb), "thermal": said(&v.thermal), "used": false}))
+            .collect();
+        json!({
+            "error": error,
+            "views": self.views.len(),
+            "rgb_detected": self.rgb_detected(),
+            "thermal_detected": self.thermal_detected(),
+            "used": 0,
+            "rgb_read_as": self.rgb_read_as,
+            "thermal_read_as": self.thermal_read_as,
+            "per_view": per_view,
+        })
     }
 }
 
@@ -240,7 +502,7 @@ pub fn detect_all(
     progress: &Progress,
 ) -> Result<Detections, CalibrateError> {
     progress.set_total(pairs.len() as u64);
-    type Found = (ViewDetection, (u32, u32), (u32, u32));
+    type Found = (ViewDetection, (u32, u32), (u32, u32), (ReadAs, ReadAs));
     let found: Vec<Result<Found, CalibrateError>> = pairs
         .par_iter()
         .map(|pair| {
@@ -248,16 +510,28 @@ pub fn detect_all(
                 return Err(CalibrateError::Cancelled);
             }
             let images = read_pair(pair)?;
-            let rgb = CornerFinder::for_size(images.rgb.size()).find(&images.rgb, board);
-            let thermal = CornerFinder::for_size(images.thermal.size()).find(&images.thermal, board);
+            let rgb = CornerFinder::for_size(images.rgb.size()).find_in(&images.rgb.values, board);
+            let thermal = CornerFinder::for_size(images.thermal.size()).find_in(&images.thermal.values, board);
             progress.add(1);
-            Ok((ViewDetection { name: pair.name.clone(), rgb, thermal }, images.rgb.size(), images.thermal.size()))
+            let read_as = (images.rgb.read_as.clone(), images.thermal.read_as.clone());
+            Ok((
+                ViewDetection { name: pair.name.clone(), rgb, thermal },
+                images.rgb.size(),
+                images.thermal.size(),
+                read_as,
+            ))
         })
         .collect();
     let mut views = Vec::with_capacity(pairs.len());
     let (mut rgb_size, mut thermal_size) = (None, None);
+    let (mut rgb_read_as, mut thermal_read_as): (Vec<ReadAs>, Vec<ReadAs>) = (Vec::new(), Vec::new());
     for (pair, result) in pairs.iter().zip(found) {
-        let (view, rs, ts) = result?;
+        let (view, rs, ts, (rr, tr)) = result?;
+        for (list, read) in [(&mut rgb_read_as, rr), (&mut thermal_read_as, tr)] {
+            if !list.contains(&read) {
+                list.push(read);
+            }
+        }
         for (camera, size, seen, file) in
             [("rgb", &mut rgb_size, rs, &pair.rgb), ("thermal", &mut thermal_size, ts, &pair.thermal)]
         {
@@ -283,7 +557,14 @@ pub fn detect_all(
         views,
         rgb_size: rgb_size.unwrap_or((0, 0)),
         thermal_size: thermal_size.unwrap_or((0, 0)),
+        rgb_read_as: describe_reads(&rgb_read_as),
+        thermal_read_as: describe_reads(&thermal_read_as),
     })
+}
+
+/// The ways a camera's captures were read, in words (one, or several joined by "; ").
+fn describe_reads(reads: &[ReadAs]) -> String {
+    reads.iter().map(ReadAs::describe).collect::<Vec<_>>().join("; ")
 }
 
 /// How to solve.
@@ -345,6 +626,30 @@ pub struct ViewReport {
     pub thermal_errors: CornerErrors,
 }
 
+/// Whether the thermal camera shows the board's squares the way the RGB camera does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Polarity {
+    /// The squares bright in RGB are bright in thermal (a heated aluminium board).
+    AsRgb,
+    /// Inverted: the squares dark in RGB are the warm, bright ones (a printed board warmed
+    /// before capture). Settled for the whole set by the pairs' agreement.
+    Inverted,
+    /// Not seen: a board whose half turn looks the same (even `cols + rows`) has no colour
+    /// convention to settle.
+    NotSeen,
+}
+
+impl Polarity {
+    /// The JSON and report word.
+    pub fn name(self) -> &'static str {
+        match self {
+            Polarity::AsRgb => "as_rgb",
+            Polarity::Inverted => "inverted",
+            Polarity::NotSeen => "not_seen",
+        }
+    }
+}
+
 /// The result of a calibration.
 #[derive(Clone, Debug)]
 pub struct CalibrationReport {
@@ -358,16 +663,27 @@ pub struct CalibrationReport {
     pub thermal_detected: usize,
     /// Pairs used for the extrinsics.
     pub used: usize,
-    /// RMS reprojection error of the RGB camera's own solve, pixels.
+    /// RMS reprojection error of the RGB corners of the pairs used, under the final solution
+    /// (the per-view figures' definition: `sqrt(Σ|e|² / N)` over those corners), pixels.
     pub rms_rgb_px: f64,
-    /// RMS reprojection error of the thermal camera's own solve, pixels.
+    /// The same for the thermal corners of the pairs used, pixels.
     pub rms_thermal_px: f64,
+    /// RMS of the RGB camera calibrated alone, over every view it used, pixels.
+    pub rms_rgb_alone_px: f64,
+    /// RMS of the thermal camera calibrated alone, over every view it used, pixels.
+    pub rms_thermal_alone_px: f64,
     /// RMS over both cameras in the final pair solve, pixels.
     pub rms_stereo_px: f64,
     /// RMS of the pair solve with both intrinsics fixed (the paper's procedure), pixels.
     pub rms_stereo_fixed_px: f64,
     /// Whether the final solve was joint.
     pub joint: bool,
+    /// Which squares the thermal camera shows bright, as the pairs settled it.
+    pub thermal_polarity: Polarity,
+    /// How the RGB captures were read ([`Detections::rgb_read_as`]).
+    pub rgb_read_as: String,
+    /// How the thermal captures were read.
+    pub thermal_read_as: String,
     /// The options used.
     pub options: CalibrateOptions,
 }
@@ -447,20 +763,43 @@ pub fn solve_detections(
         },
         depth_scale: options.depth_scale,
     };
+    // Most pairs turned: the camera's polarity, not a misjudged view.
+    let thermal_polarity = if !board.half_turn_is_visible() {
+        Polarity::NotSeen
+    } else if pair.relabelled.len() * 2 > pair.poses.len() {
+        Polarity::Inverted
+    } else {
+        Polarity::AsRgb
+    };
     let views = view_reports(detections, options, &rgb, &thermal, &pair, &rgb_pair_views, &thermal_pair_views);
     Ok(CalibrationReport {
         calibration,
         rgb_detected: detections.rgb_detected(),
         thermal_detected: detections.thermal_detected(),
         used: pair.poses.len(),
-        rms_rgb_px: rgb.rms,
-        rms_thermal_px: thermal.rms,
+        rms_rgb_px: pooled_rms(views.iter().filter(|v| v.used).map(|v| &v.rgb_errors)),
+        rms_thermal_px: pooled_rms(views.iter().filter(|v| v.used).map(|v| &v.thermal_errors)),
+        rms_rgb_alone_px: rgb.rms,
+        rms_thermal_alone_px: thermal.rms,
         rms_stereo_px: pair.rms,
         rms_stereo_fixed_px: fixed.rms,
         joint: options.joint,
+        thermal_polarity,
+        rgb_read_as: detections.rgb_read_as.clone(),
+        thermal_read_as: detections.thermal_read_as.clone(),
         views,
         options: options.clone(),
     })
+}
+
+/// RMS over the corners of several views' errors.
+fn pooled_rms<'a>(views: impl Iterator<Item = &'a CornerErrors>) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for errors in views.flatten() {
+        sum += errors.iter().map(|e| e * e).sum::<f64>();
+        n += errors.len();
+    }
+    (sum / n.max(1) as f64).sqrt()
 }
 
 fn camera_of(kind: ModelKind, p: &[f64], size: (u32, u32)) -> Camera {
@@ -586,7 +925,12 @@ impl CalibrationReport {
             "rms_thermal_px": round(self.rms_thermal_px),
             "rms_stereo_px": round(self.rms_stereo_px),
             "rms_stereo_fixed_intrinsics_px": round(self.rms_stereo_fixed_px),
+            "rms_rgb_alone_px": round(self.rms_rgb_alone_px),
+            "rms_thermal_alone_px": round(self.rms_thermal_alone_px),
             "joint": self.joint,
+            "thermal_polarity": self.thermal_polarity.name(),
+            "rgb_read_as": self.rgb_read_as,
+            "thermal_read_as": self.thermal_read_as,
             "rgb_model": self.options.rgb_model.name(),
             "thermal_model": self.options.thermal_model.name(),
             "per_view": per_view,
@@ -617,7 +961,7 @@ pub fn calibrate_folder(
     cancel: &Cancel,
     progress: &Progress,
 ) -> Result<(Detections, CalibrationReport), CalibrateError> {
-    let pairs = scan_captures(dir)?;
+    let pairs = scan_captures(dir)?.pairs;
     let detections = detect_all(&pairs, board, cancel, progress)?;
     let report = solve_detections(&detections, options)?;
     Ok((detections, report))
@@ -688,6 +1032,101 @@ mod tests {
         assert_eq!(quality["quality"]["per_view"].as_array().unwrap().len(), 18);
     }
 
+    /// Captures as a real rig saves them: folders named by the cameras (`visible/`, `lwir/`),
+    /// names that share only their numbers, RGBA PNG and 16-bit PGM thermal with the board
+    /// inverted (dark squares hot) under a hot spot many times the board's contrast. Every view
+    /// is found (the plain stretch alone finds few), the polarity is settled as inverted for the
+    /// set, and the rig comes out as rendered.
+    #[test]
+    fn rgba_and_inverted_16_bit_pgm_under_a_hot_spot_calibrate_from_camera_named_folders() {
+        let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
+        let set = CaptureSet::session(board, 10, 5);
+        let dir = tempfile::tempdir().unwrap();
+        let (vis, lwir) = (dir.path().join("visible"), dir.path().join("lwir"));
+        std::fs::create_dir_all(&vis).unwrap();
+        std::fs::create_dir_all(&lwir).unwrap();
+        let mut plain_found = 0;
+        for (k, (rgb, thermal)) in set.render_all().iter().enumerate() {
+            let rgb8 = crate::align::calibrate::synth::to_rgb8(rgb);
+            let rgba: Vec<u8> = rgb8.pixels().iter().flat_map(|p| [p[0], p[1], p[2], 255]).collect();
+            raster::save_rgba8(&vis.join(format!("cam0_{k:04}.png")), rgb8.width(), rgb8.height(), &rgba).unwrap();
+            let (w, h) = thermal.size();
+            let counts: Vec<u16> = thermal
+                .pixels()
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| {
+                    let (x, y) = ((i as u32 % w) as f64 - w as f64 / 2.0, (i as u32 / w) as f64 - h as f64 / 2.0);
+                    let hot = 12000.0 * (-(x * x + y * y) / (2.0 * (0.25 * w as f64).powi(2))).exp();
+                    (3000.0 + 25.0 * (255.0 - v as f64) + hot).round() as u16
+                })
+                .collect();
+            let mut pgm = format!("P5\n{w} {h}\n65535\n").into_bytes();
+            pgm.extend(counts.iter().flat_map(|c| c.to_be_bytes()));
+            let path = lwir.join(format!("{k}.pgm"));
+            std::fs::write(&path, pgm).unwrap();
+            let read = capture::read_capture(&path, Role::Thermal).unwrap();
+            plain_found += usize::from(CornerFinder::for_size((w, h)).find(&read.to_gray8(), &board).is_ok());
+        }
+        let scan = scan_captures(dir.path()).unwrap();
+        assert_eq!((scan.folders.rgb.clone(), scan.folders.thermal.clone()), (vis, lwir));
+        assert_eq!((scan.pairing, scan.pairs.len()), (Pairing::SameNumbers, 10));
+        let detections = detect_all(&scan.pairs, &board, &Cancel::new(), &Progress::default()).unwrap();
+        assert_eq!(detections.rgb_read_as, "colour with alpha, as luminance");
+        assert_eq!(detections.thermal_read_as, "16-bit grey");
+        let reasons: Vec<String> =
+            detections.views.iter().filter_map(|v| v.thermal.as_ref().err().map(|e| e.to_string())).collect();
+        assert_eq!((detections.rgb_detected(), detections.thermal_detected()), (10, 10), "{reasons:?}");
+        eprintln!("plain stretch alone found {plain_found} of 10 thermal boards");
+        assert!(plain_found < 10);
+        let report = solve_detections(&detections, &CalibrateOptions::default()).unwrap();
+        assert_eq!((report.used, report.thermal_polarity), (10, Polarity::Inverted));
+        let landing = solve::landing_difference(&set.rig, &report.calibration, &[0.7, 1.5, 3.0, 6.0], 16);
+        assert!(landing.rms < 0.3, "{landing:?}");
+        // The summary's RMS is the per-view figures' definition, pooled.
+        let per_view: Vec<f64> = report.views.iter().filter_map(|v| v.rms_thermal_px).collect();
+        let pooled = (per_view.iter().map(|e| e * e).sum::<f64>() / per_view.len() as f64).sqrt();
+        assert!((pooled - report.rms_thermal_px).abs() < 1e-9, "{pooled} vs {}", report.rms_thermal_px);
+    }
+
+    #[test]
+    fn folders_that_cannot_be_told_apart_or_paired_say_so() {
+        let dir = tempfile::tempdir().unwrap();
+        for sub in ["cam_a", "cam_b", "cam_c"] {
+            std::fs::create_dir_all(dir.path().join(sub)).unwrap();
+            raster::save_gray8(&dir.path().join(sub).join("1.png"), &Plane::filled(8, 8, 1)).unwrap();
+        }
+        let e = scan_captures(dir.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("3 folders of captures (cam_a, cam_b, cam_c)") && e.contains("--rgb DIR --thermal DIR"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(dir.path().join("cam_c")).unwrap();
+        let e = scan_captures(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("neither their names nor their images say which"), "{e}");
+        // Named folders: JPEGs are named, numbers pair, a file of no number is unpaired.
+        let folders = CaptureFolders { rgb: dir.path().join("cam_a"), thermal: dir.path().join("cam_b") };
+        std::fs::write(dir.path().join("cam_a/2.jpg"), b"\xff\xd8").unwrap();
+        let scan = scan_folders(&folders).unwrap();
+        assert_eq!((scan.pairs.len(), scan.pairing), (1, Pairing::SameName));
+        assert!(scan.skipped[0].0.ends_with("cam_a/2.jpg"), "{:?}", scan.skipped);
+        std::fs::rename(dir.path().join("cam_b/1.png"), dir.path().join("cam_b/ir_0001.png")).unwrap();
+        raster::save_gray8(&dir.path().join("cam_b/ir_0002.png"), &Plane::filled(8, 8, 1)).unwrap();
+        let e = scan_folders(&folders).unwrap_err().to_string();
+        assert!(e.contains("paired by the numbers in their names") && e.contains("cam_b/ir_0002.png"), "{e}");
+        raster::save_gray8(&dir.path().join("cam_a/01.png"), &Plane::filled(8, 8, 1)).unwrap();
+        let e = scan_folders(&folders).unwrap_err().to_string();
+        assert!(e.contains("same pairing key \"1\""), "{e}");
+        // Only JPEGs: the folder says what it holds.
+        let only = tempfile::tempdir().unwrap();
+        for sub in ["rgb", "thermal"] {
+            std::fs::create_dir_all(only.path().join(sub)).unwrap();
+            std::fs::write(only.path().join(sub).join("a.jpg"), b"\xff\xd8").unwrap();
+        }
+        let e = scan_captures(only.path()).unwrap_err().to_string();
+        assert!(e.contains("2 image file(s) of kinds not read") && e.contains("a.jpg"), "{e}");
+    }
+
     #[test]
     fn bad_folders_are_refused_with_the_files_named() {
         let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
@@ -696,7 +1135,7 @@ mod tests {
         set.thermal_16bit = true;
         set.write(dir.path()).unwrap();
         // 16-bit raw thermal is read and stretched.
-        let pairs = scan_captures(dir.path()).unwrap();
+        let pairs = scan_captures(dir.path()).unwrap().pairs;
         assert_eq!(pairs.len(), 4);
         let found = detect_all(&pairs, &board, &Cancel::new(), &Progress::default()).unwrap();
         assert_eq!(

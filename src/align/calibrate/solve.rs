@@ -691,14 +691,11 @@ pub fn calibrate_pair(
     if pairs.len() < 3 {
         return Err(SolveError::TooFewViews { camera: "pair", usable: pairs.len() });
     }
-    // The symmetries a view's labels may be off by: none when colour fixed them.
-    let turns: Vec<u8> = if board.half_turn_is_visible() {
-        vec![0]
-    } else if board.is_square() {
-        vec![0, 1, 2, 3]
-    } else {
-        vec![0, 2]
-    };
+    // The symmetries a view's labels may be off by. Where colour fixed them (odd-sum boards), a
+    // half turn is still tried: a thermal camera that shows the board inverted (dark squares hot,
+    // a printed board warmed from behind) labels every view half-turned, and the pairs then agree
+    // only as turned; one view whose colour was misjudged is turned back the same way.
+    let turns: Vec<u8> = if board.is_square() { vec![0, 1, 2, 3] } else { vec![0, 2] };
     // Per pair and per relabelling of its thermal view, the relative pose it implies.
     let candidates: Vec<Vec<Pose>> = pairs
         .iter()
@@ -708,8 +705,23 @@ pub fn calibrate_pair(
         .collect();
     // Consensus: the candidate that most pairs agree with (within 3°), then their median.
     let agree = 3f64.to_radians();
-    let support = |c: &Pose| candidates.iter().filter(|alts| alts.iter().any(|a| a.angle_to(c) < agree)).count();
-    let seed = candidates.iter().flatten().max_by_key(|c| support(c)).copied().unwrap_or_else(Pose::identity);
+    let support_within = |c: &Pose, tolerance: f64| {
+        candidates.iter().filter(|alts| alts.iter().any(|a| a.angle_to(c) < tolerance)).count()
+    };
+    let support = |c: &Pose| support_within(c, agree);
+    // The best-supported candidate among the pairs' labelling `q`.
+    let best_of = |q: usize| candidates.iter().filter_map(|alts| alts.get(q)).max_by_key(|c| support(c)).copied();
+    let seed = if board.half_turn_is_visible() {
+        // The colours' own labelling unless the turned one is plainly what the pairs agree on
+        // (more pairs within the acceptance angle): two views with nearly the same board normal
+        // agree by chance when turned, a whole inverted camera's views all do.
+        let (own, turned) = (best_of(0), best_of(1));
+        let accepted = |c: &Option<Pose>| c.map_or(0, |c| support_within(&c, 10f64.to_radians()));
+        if accepted(&turned) > accepted(&own) { turned } else { own }
+    } else {
+        candidates.iter().flatten().max_by_key(|c| support(c)).copied()
+    }
+    .unwrap_or_else(Pose::identity);
     let mut relabelled = Vec::new();
     let mut inconsistent = Vec::new();
     let mut chosen: Vec<(usize, u8, Pose)> = Vec::new();
@@ -1130,6 +1142,33 @@ mod tests {
                 .unwrap();
         let pair = calibrate_pair(&board, &rgb, &thermal, &rgb_views, &thermal_views, false).unwrap();
         assert_eq!(pair.relabelled, vec![(3, 2)]);
+        assert!(pair.rms < 0.08, "{}", pair.rms);
+    }
+
+    /// An odd board's colour fixes each view's labels, but an inverted thermal camera turns them
+    /// all, and a misjudged view turns one: the pairs' agreement turns them back.
+    #[test]
+    fn an_odd_board_turned_in_every_thermal_view_or_in_one_is_relabelled_by_pose_consistency() {
+        let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
+        let set = CaptureSet::session(board, 8, 6);
+        let (rgb_views, thermal_views) = corners(&set, 0.03, 4);
+        let options = SolveOptions::default();
+        let rgb = calibrate_camera("rgb", &board, &rgb_views, ModelKind::PlumbBob, set.rig.rgb.size, &options).unwrap();
+        let solve = |thermal_views: &[Option<Corners>]| {
+            let thermal =
+                calibrate_camera("thermal", &board, thermal_views, ModelKind::Fisheye, set.rig.thermal.size, &options)
+                    .unwrap();
+            calibrate_pair(&board, &rgb, &thermal, &rgb_views, thermal_views, false).unwrap()
+        };
+        let mut one = thermal_views.clone();
+        one[5] = one[5].as_ref().map(|p| relabel(p, &board, 2));
+        let pair = solve(&one);
+        assert_eq!(pair.relabelled, vec![(5, 2)]);
+        assert!(pair.rms < 0.08, "{}", pair.rms);
+        let all: Vec<Option<Corners>> =
+            thermal_views.iter().map(|v| v.as_ref().map(|p| relabel(p, &board, 2))).collect();
+        let pair = solve(&all);
+        assert_eq!(pair.relabelled.len(), set.poses.len(), "{:?}", pair.relabelled);
         assert!(pair.rms < 0.08, "{}", pair.rms);
     }
 

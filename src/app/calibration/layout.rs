@@ -22,17 +22,44 @@ impl CalibrationWindow {
     }
 
     fn contents(&mut self, ui: &mut egui::Ui, dataset_open: bool, intents: &mut Vec<CalibrationIntent>) {
+        let mut changed = false;
         ui.horizontal(|ui| {
-            ui.label("Captures:");
-            ui.add(
-                egui::TextEdit::singleline(&mut self.folder)
-                    .desired_width(360.0)
-                    .hint_text("folder with rgb/ and thermal/"),
-            );
+            let label = ui.label("Captures:");
+            changed |= ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.folder)
+                        .desired_width(360.0)
+                        .hint_text("rgb/ and thermal/, or two camera folders inside"),
+                )
+                .labelled_by(label.id)
+                .changed();
             if ui.button("Choose…").clicked() {
                 intents.push(CalibrationIntent::ChooseFolder);
             }
+            ui.separator();
+            let label = ui.label("or RGB folder:");
+            changed |= ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.rgb_folder)
+                        .desired_width(180.0)
+                        .hint_text("found in Captures"),
+                )
+                .labelled_by(label.id)
+                .changed();
+            let label = ui.label("thermal folder:");
+            changed |= ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.thermal_folder)
+                        .desired_width(180.0)
+                        .hint_text("found in Captures"),
+                )
+                .labelled_by(label.id)
+                .changed();
         });
+        if changed {
+            // Another folder: nothing found in the previous one stays on screen.
+            self.clear_results();
+        }
         ui.horizontal(|ui| {
             let board = ui.label("Board (inner corners):");
             ui.add(egui::TextEdit::singleline(&mut self.board).desired_width(50.0)).labelled_by(board.id);
@@ -46,7 +73,8 @@ impl CalibrationWindow {
                 .on_hover_text("After the extrinsics with each camera's own intrinsics, refine everything together");
         });
         ui.horizontal(|ui| {
-            let can = !self.folder.trim().is_empty() && !self.busy();
+            let given = !self.folder.trim().is_empty() || !self.rgb_folder.trim().is_empty();
+            let can = given && !self.busy();
             if ui.add_enabled(can, egui::Button::new("Find corners")).clicked() {
                 intents.push(CalibrationIntent::FindCorners);
             }
@@ -65,12 +93,22 @@ impl CalibrationWindow {
                 ui.spinner();
                 ui.label("solving…");
             }
-            ui.label(&self.status);
+            if self.status_is_error {
+                ui.add(egui::Label::new(egui::RichText::new(&self.status).color(ui.visuals().error_fg_color)).wrap());
+            } else {
+                ui.label(&self.status);
+            }
         });
         let Some((pairs, detections)) = &self.detections else {
-            ui.label("Choose the folder of capture pairs (rgb/<name>.png and thermal/<name>.png) and the board, then Find corners.");
+            ui.label(
+                "Choose the folder of capture pairs (rgb/ and thermal/, or the two cameras' folders) and the board, \
+                 then Find corners. PNG, TIFF and PGM/PPM are read; RGBA, 16-bit and false-colour thermal too.",
+            );
             return;
         };
+        if !self.captures_note.is_empty() {
+            ui.add(egui::Label::new(egui::RichText::new(&self.captures_note).weak()).truncate());
+        }
         let (pairs, detections) = (pairs.clone(), detections.clone());
         ui.separator();
         self.summary(ui, dataset_open, intents);
@@ -274,13 +312,19 @@ impl CalibrationWindow {
                 let c = &report.calibration;
                 (
                     format!(
-                        "{} pairs used · RMS reprojection error: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; {:.3} px with each camera's own intrinsics)",
+                        "{} pairs used · RMS reprojection error over them: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; {:.3} px with each camera's own intrinsics) · each camera alone: RGB {:.3} px, thermal {:.3} px{}",
                         report.used,
                         report.rms_rgb_px,
                         report.rms_thermal_px,
                         report.rms_stereo_px,
                         if report.joint { "joint" } else { "intrinsics fixed" },
-                        report.rms_stereo_fixed_px
+                        report.rms_stereo_fixed_px,
+                        report.rms_rgb_alone_px,
+                        report.rms_thermal_alone_px,
+                        match report.thermal_polarity {
+                            crate::align::calibrate::Polarity::Inverted => " · thermal polarity inverted",
+                            _ => "",
+                        }
                     ),
                     format!(
                         "RGB {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · thermal {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · baseline {:.1} mm",
@@ -321,6 +365,20 @@ impl CalibrationWindow {
                 intents.push(CalibrationIntent::SaveToDataset);
             }
         });
+        if self.confirm_replace {
+            ui.horizontal(|ui| {
+                ui.colored_label(
+                    ui.visuals().warn_fg_color,
+                    "The dataset has a calibration.json, and its registered thermal was made with it. Replace it?",
+                );
+                if ui.button("Replace (keep the old one as calibration.previous.json)").clicked() {
+                    intents.push(CalibrationIntent::ConfirmReplace);
+                }
+                if ui.button("Cancel").clicked() {
+                    intents.push(CalibrationIntent::CancelReplace);
+                }
+            });
+        }
     }
 }
 

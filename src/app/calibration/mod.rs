@@ -13,8 +13,8 @@ use egui::{Color32, ColorImage, TextureHandle, TextureOptions};
 use crate::align::calibrate::preview::undistort;
 use crate::align::calibrate::session::{self, PairImages};
 use crate::align::calibrate::{
-    Board, BoardSize, CalibrateOptions, CalibrationReport, CapturePair, Detections, ModelKind, detect_all,
-    scan_captures, solve_detections,
+    Board, BoardSize, CalibrateOptions, CalibrationReport, CaptureFolders, CapturePair, CaptureScan, Detections,
+    ModelKind, Polarity, detect_all, scan_folders, solve_detections,
 };
 use crate::align::{RegisterOptions, RegistrationMap};
 use crate::base::jobs::{Job, Waker};
@@ -30,7 +30,7 @@ pub const ERROR_GOOD_PX: f64 = 0.3;
 /// See [`ERROR_GOOD_PX`].
 pub const ERROR_BAD_PX: f64 = 1.0;
 
-type DetectResult = Result<(Vec<CapturePair>, Detections), String>;
+type DetectResult = Result<(CaptureScan, Detections), String>;
 type SolveResult = Result<CalibrationReport, String>;
 type ViewResult = Result<(usize, PairImages), String>;
 /// The undistorted thermal of the selected pair, and the open frame registered (RGB with the
@@ -46,8 +46,12 @@ pub enum CalibrationIntent {
     ChooseFolder,
     /// Ask where to save the calibration file.
     ChooseSavePath,
-    /// Save it as the open dataset's calibration.json.
+    /// Save it as the open dataset's calibration.json (asks first when one is there).
     SaveToDataset,
+    /// Replace the dataset's calibration.json, keeping the old one beside it.
+    ConfirmReplace,
+    /// Keep the dataset's calibration.json.
+    CancelReplace,
 }
 
 /// The selected pair's images on the GPU.
@@ -65,6 +69,16 @@ pub struct CalibrationWindow {
     pub open: bool,
     /// The capture folder.
     pub folder: String,
+    /// The RGB camera's folder, when given (else found in `folder`).
+    pub rgb_folder: String,
+    /// The thermal camera's folder, when given.
+    pub thermal_folder: String,
+    /// The folders, pairing and pixel formats the last detection read, in words.
+    pub captures_note: String,
+    /// Whether `status` reports a failure (shown in the error colour).
+    pub status_is_error: bool,
+    /// A dataset calibration.json waits for the user's word before it is replaced.
+    pub confirm_replace: bool,
     /// The board, `COLSxROWS`.
     pub board: String,
     /// Square side, metres.
@@ -102,6 +116,11 @@ impl Default for CalibrationWindow {
         Self {
             open: false,
             folder: String::new(),
+            rgb_folder: String::new(),
+            thermal_folder: String::new(),
+            captures_note: String::new(),
+            status_is_error: false,
+            confirm_replace: false,
             board: "9x6".into(),
             square: 0.05,
             rgb_model: ModelKind::PlumbBob,
@@ -148,6 +167,8 @@ impl CalibrationWindow {
     pub fn from_settings(s: &super::settings::CalibrationSettings) -> Self {
         Self {
             folder: s.folder.clone(),
+            rgb_folder: s.rgb_folder.clone(),
+            thermal_folder: s.thermal_folder.clone(),
             board: s.board.clone(),
             square: s.square,
             rgb_model: s.rgb_model,
@@ -161,6 +182,8 @@ impl CalibrationWindow {
     pub fn settings(&self) -> super::settings::CalibrationSettings {
         super::settings::CalibrationSettings {
             folder: self.folder.clone(),
+            rgb_folder: self.rgb_folder.clone(),
+            thermal_folder: self.thermal_folder.clone(),
             board: self.board.clone(),
             square: self.square,
             rgb_model: self.rgb_model,
@@ -196,33 +219,73 @@ impl CalibrationWindow {
         self.busy() || self.view_job.is_some() || self.preview_job.is_some()
     }
 
-    /// Starts finding the board in every pair of the folder.
-    pub fn start_detection(&mut self, waker: Option<Waker>) {
-        let board = match self.parsed_board() {
-            Ok(b) => b,
-            Err(e) => {
-                self.status = e;
-                return;
-            }
-        };
-        let dir = PathBuf::from(self.folder.trim());
+    /// Sets the status line; `error` shows it in the error colour.
+    pub fn set_status(&mut self, text: impl Into<String>, error: bool) {
+        self.status = text.into();
+        self.status_is_error = error;
+    }
+
+    /// Forgets the detections and the solution (another folder, another board): nothing of a
+    /// previous folder is shown against the new one.
+    pub fn clear_results(&mut self) {
+        if let Some(job) = self.detect_job.take() {
+            job.cancel();
+        }
+        self.solve_job = None;
         self.detections = None;
         self.report = None;
         self.solved_with = None;
         self.excluded.clear();
         self.view = None;
+        self.view_job = None;
         self.preview = None;
+        self.preview_job = None;
         self.selected = 0;
+        self.captures_note.clear();
+        self.confirm_replace = false;
+        self.set_status("", false);
+    }
+
+    /// The folders to read: the two given, or those found in the captures folder.
+    pub fn capture_folders(&self) -> Result<CaptureFolders, String> {
+        let (rgb, thermal) = (self.rgb_folder.trim(), self.thermal_folder.trim());
+        match (rgb.is_empty(), thermal.is_empty()) {
+            (false, false) => Ok(CaptureFolders { rgb: rgb.into(), thermal: thermal.into() }),
+            (true, true) => CaptureFolders::find(&PathBuf::from(self.folder.trim())).map_err(|e| e.to_string()),
+            _ => {
+                Err("Give both the RGB and the thermal folder, or neither (they are then found in the captures folder)"
+                    .into())
+            }
+        }
+    }
+
+    /// Starts finding the board in every pair of the folder.
+    pub fn start_detection(&mut self, waker: Option<Waker>) {
+        let board = match self.parsed_board() {
+            Ok(b) => b,
+            Err(e) => {
+                self.set_status(e, true);
+                return;
+            }
+        };
+        self.clear_results();
+        let folders = match self.capture_folders() {
+            Ok(f) => f,
+            Err(e) => {
+                self.set_status(e, true);
+                return;
+            }
+        };
         match Job::spawn("calibration-detect", waker, move |cancel, progress| -> DetectResult {
-            let pairs = scan_captures(&dir).map_err(|e| e.to_string())?;
-            let detections = detect_all(&pairs, &board, cancel, progress).map_err(|e| e.to_string())?;
-            Ok((pairs, detections))
+            let scan = scan_folders(&folders).map_err(|e| e.to_string())?;
+            let detections = detect_all(&scan.pairs, &board, cancel, progress).map_err(|e| e.to_string())?;
+            Ok((scan, detections))
         }) {
             Ok(job) => {
                 self.detect_job = Some(job);
-                self.status = "Finding the board…".into();
+                self.set_status("Finding the board…", false);
             }
-            Err(e) => self.status = e.to_string(),
+            Err(e) => self.set_status(e.to_string(), true),
         }
     }
 
@@ -237,7 +300,7 @@ impl CalibrationWindow {
             solve_detections(&detections, &options).map_err(|e| e.to_string())
         }) {
             Ok(job) => self.solve_job = Some(job),
-            Err(e) => self.status = e.to_string(),
+            Err(e) => self.set_status(e.to_string(), true),
         }
     }
 
@@ -249,17 +312,33 @@ impl CalibrationWindow {
         {
             self.detect_job = None;
             match result {
-                Ok((pairs, detections)) => {
-                    self.status = format!(
+                Ok((scan, detections)) => {
+                    let status = format!(
                         "{} pairs: the board is found in {} RGB and {} thermal images",
-                        pairs.len(),
+                        scan.pairs.len(),
                         detections.rgb_detected(),
                         detections.thermal_detected()
                     );
-                    self.detections = Some((pairs, detections));
+                    self.set_status(status, false);
+                    let skipped = match scan.skipped.len() {
+                        0 => String::new(),
+                        n => format!(
+                            " · {n} image file(s) of other kinds skipped (e.g. {})",
+                            scan.skipped[0].0.display()
+                        ),
+                    };
+                    self.captures_note = format!(
+                        "RGB {} · thermal {} · {} · RGB read as {}, thermal as {}{skipped}",
+                        scan.folders.rgb.display(),
+                        scan.folders.thermal.display(),
+                        scan.pairing.rule(),
+                        detections.rgb_read_as,
+                        detections.thermal_read_as
+                    );
+                    self.detections = Some((scan.pairs, detections));
                     self.start_solve(waker.clone());
                 }
-                Err(e) => self.status = e,
+                Err(e) => self.set_status(e, true),
             }
         }
         if let Some(job) = &mut self.solve_job
@@ -268,15 +347,20 @@ impl CalibrationWindow {
             self.solve_job = None;
             match result {
                 Ok(report) => {
-                    self.status = format!(
-                        "Solved from {} pairs: RMS RGB {:.3} px, thermal {:.3} px, pair {:.3} px",
+                    let polarity = match report.thermal_polarity {
+                        Polarity::Inverted => " · thermal polarity inverted (dark squares warm)",
+                        _ => "",
+                    };
+                    let status = format!(
+                        "Solved from {} pairs: RMS RGB {:.3} px, thermal {:.3} px, pair {:.3} px{polarity}",
                         report.used, report.rms_rgb_px, report.rms_thermal_px, report.rms_stereo_px
                     );
+                    self.set_status(status, false);
                     self.report = Some(report);
                     self.preview = None;
                 }
                 Err(e) => {
-                    self.status = format!("Not solved: {e}");
+                    self.set_status(format!("Not solved: {e}"), true);
                     self.report = None;
                 }
             }
@@ -297,8 +381,8 @@ impl CalibrationWindow {
             self.view_job = None;
             match result {
                 Ok((_, images)) => {
-                    let rgb = gray_texture(ctx, "calibration-rgb", &images.rgb);
-                    let thermal = gray_texture(ctx, "calibration-thermal", &images.thermal);
+                    let rgb = gray_texture(ctx, "calibration-rgb", &images.rgb.to_gray8());
+                    let thermal = gray_texture(ctx, "calibration-thermal", &images.thermal.to_gray8());
                     self.view = Some(ShownPair {
                         index: k,
                         rgb,
@@ -307,7 +391,7 @@ impl CalibrationWindow {
                         thermal_size: images.thermal.size(),
                     });
                 }
-                Err(e) => self.status = e,
+                Err(e) => self.set_status(e, true),
             }
         }
         let Some((pairs, _)) = &self.detections else { return };
@@ -349,7 +433,7 @@ impl CalibrationWindow {
         if let Ok(job) = Job::spawn("calibration-preview", waker, move |_, _| -> PreviewResult {
             let flat = pair
                 .and_then(|p| session::read_pair(&p).ok())
-                .map(|images| undistort(&calibration.thermal, &images.thermal));
+                .map(|images| undistort(&calibration.thermal, &images.thermal.to_gray8()));
             let registered = match frame {
                 None => Err("open a dataset frame with depth and thermal_native/ to see it registered".to_owned()),
                 Some(f) => register_preview(&calibration, &f).map(|rgba| (rgba, f.size)),
@@ -444,13 +528,52 @@ impl WorkbenchApp {
                     self.calibration.start_detection(waker);
                 }
                 CalibrationIntent::ChooseFolder => self.ask_path(PathPurpose::CalibrationFolder),
-                CalibrationIntent::ChooseSavePath => self.ask_path(PathPurpose::SaveCalibration),
+                CalibrationIntent::ChooseSavePath => {
+                    // The dataset the calibration is for, else the captures it came from.
+                    let start = self.workbench.as_ref().map(|w| w.dataset().root().to_owned()).or_else(|| {
+                        let folder = PathBuf::from(self.calibration.folder.trim());
+                        folder.is_dir().then_some(folder)
+                    });
+                    self.ask_path_in(PathPurpose::SaveCalibration, start);
+                }
                 CalibrationIntent::SaveToDataset => {
-                    if let Some(root) = self.workbench.as_ref().map(|w| w.dataset().root().to_owned()) {
-                        self.save_calibration_to(root.join(crate::align::batch::DATASET_CALIBRATION_FILE));
+                    if let Some(path) = self.dataset_calibration_path() {
+                        if path.exists() {
+                            self.calibration.confirm_replace = true;
+                        } else {
+                            self.save_calibration_to(path);
+                        }
                     }
                 }
+                CalibrationIntent::ConfirmReplace => {
+                    self.calibration.confirm_replace = false;
+                    if let Some(path) = self.dataset_calibration_path() {
+                        self.replace_dataset_calibration(path);
+                    }
+                }
+                CalibrationIntent::CancelReplace => self.calibration.confirm_replace = false,
             }
+        }
+    }
+
+    fn dataset_calibration_path(&self) -> Option<PathBuf> {
+        self.workbench.as_ref().map(|w| w.dataset().root().join(crate::align::batch::DATASET_CALIBRATION_FILE))
+    }
+
+    /// Replaces the dataset's calibration.json, first keeping the old one as
+    /// `calibration.previous.json` (the registered thermal was made with it).
+    pub fn replace_dataset_calibration(&mut self, path: PathBuf) {
+        let previous = path.with_file_name(PREVIOUS_CALIBRATION_FILE);
+        let kept = std::fs::read(&path).and_then(|bytes| raster::write_file_atomic(&previous, &bytes));
+        if let Err(e) = kept {
+            self.set_error(format!("Calibration not saved: cannot keep the old one as {}: {e}", previous.display()));
+            return;
+        }
+        self.save_calibration_to(path);
+        if !self.calibration.status_is_error {
+            let status = format!("{} (the previous one is kept as {})", self.calibration.status, previous.display());
+            self.calibration.set_status(status, false);
+            self.status = self.calibration.status.clone();
         }
     }
 
@@ -462,12 +585,18 @@ impl WorkbenchApp {
         };
         match report.write(&path) {
             Ok(()) => {
-                self.calibration.status = format!("Saved {}", path.display());
+                self.calibration.set_status(format!("Saved {}", path.display()), false);
                 self.status = self.calibration.status.clone();
                 // The alignment tools read the dataset's calibration again.
                 self.align.forget_calibration();
             }
-            Err(e) => self.set_error(format!("Calibration not saved: {e}")),
+            Err(e) => {
+                self.calibration.set_status(format!("Calibration not saved: {e}"), true);
+                self.set_error(format!("Calibration not saved: {e}"));
+            }
         }
     }
 }
+
+/// Where "Save as the dataset's calibration.json" keeps the file it replaces.
+pub const PREVIOUS_CALIBRATION_FILE: &str = "calibration.previous.json";

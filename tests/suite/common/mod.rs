@@ -16,7 +16,12 @@ use rgbt_label::predict::network::checkpoint::{DType, StateDict, Tensor};
 /// `../shared/realdata/<sub>`, or `None` (with the reason printed) where it is absent. Under CI
 /// (`CI` set) absent real data is a failure, never a silent skip.
 pub fn realdata(sub: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata").join(sub);
+    shared(&Path::new("realdata").join(sub))
+}
+
+/// `../shared/<sub>` (e.g. `realcalib/zed2i-lepton35`), or `None` as [`realdata`].
+pub fn shared(sub: &Path) -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared").join(sub);
     if dir.exists() {
         Some(dir)
     } else if std::env::var_os("CI").is_some() {
