@@ -9,6 +9,15 @@ camera, fisheye.calibrate (RECOMPUTE_EXTRINSIC | FIX_SKEW) for the thermal camer
 and time; with --truth truth.json also how far the thermal camera's focal length is from the truth.
 
     python3 benches/calibrate_opencv.py DIR --board 9x6 --square 0.05 [--classic] [--json]
+    python3 benches/calibrate_opencv.py --rgb RGB_DIR --thermal THERMAL_DIR --board 4x6 --square 0.035 \
+        [--rgb-prep plain,clahe] [--thermal-prep plain,background] [--thermal-model fisheye|plumb_bob]
+
+Real captures (issue #33): any .png/.tif/.pgm/.ppm, paired by equal stems or else by the numbers in
+their names (a number every file of a folder shares is ignored), as rgbt-label pairs them. Colour is
+read as OpenCV users do (cvtColor BGR->GRAY, also for false-colour thermal), 16-bit by a 0.5-99.5 %
+stretch. --*-prep lists preprocessings tried in turn until the board is found: plain, clahe
+(CLAHE clip 2, 8x8 tiles), background (the image minus a Gaussian blur of sigma 15 px, a 5-95 %
+stretch, a 1 px blur and CLAHE: what the VIMS thermal set needs).
 """
 
 import argparse
@@ -26,11 +35,54 @@ def load(path):
     if image is None:
         sys.exit(f"cannot read {path}")
     if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
     if image.dtype == np.uint16:
         lo, hi = np.percentile(image, [0.5, 99.5])
         image = np.clip((image.astype(np.float64) - lo) * 255.0 / max(hi - lo, 1.0), 0, 255).astype(np.uint8)
     return image
+
+
+EXTENSIONS = (".png", ".tif", ".tiff", ".pgm", ".ppm")
+
+
+def prepare(image, prep):
+    if prep == "plain":
+        return image
+    if prep == "clahe":
+        return cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(image)
+    if prep == "background":
+        f = image.astype(np.float32)
+        high = f - cv2.GaussianBlur(f, (0, 0), 15)
+        lo, hi = np.percentile(high, [5, 95])
+        out = np.clip((high - lo) * 255.0 / max(hi - lo, 1e-6), 0, 255).astype(np.uint8)
+        out = cv2.GaussianBlur(out, (0, 0), 1)
+        return cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(out)
+    sys.exit(f"unknown preprocessing {prep!r} (plain, clahe, background)")
+
+
+def numbers(stem):
+    import re
+    return [str(int(g)) for g in re.findall(r"\d+", stem)]
+
+
+def keys(stems):
+    """Each stem's pairing key by numbers, dropping a number every stem shares."""
+    groups = [numbers(s) for s in stems]
+    same_shape = len(stems) > 1 and len({len(g) for g in groups}) == 1
+    constant = [same_shape and all(g[i] == groups[0][i] for g in groups) for i in range(len(groups[0]) if groups else 0)]
+    if constant and all(constant):
+        constant = [False] * len(constant)
+    return ["_".join(v for i, v in enumerate(g) if not (i < len(constant) and constant[i])) for g in groups]
+
+
+def pairs_of(rgb_dir, thermal_dir):
+    list_of = lambda d: sorted(p for p in pathlib.Path(d).iterdir() if p.suffix.lower() in EXTENSIONS)
+    rgb, thermal = list_of(rgb_dir), list_of(thermal_dir)
+    if {p.stem for p in rgb} & {p.stem for p in thermal}:
+        t = {p.stem: p for p in thermal}
+        return [(p.stem, p, t[p.stem]) for p in rgb if p.stem in t]
+    t = dict(zip(keys([p.stem for p in thermal]), thermal))
+    return [(p.stem, p, t[k]) for p, k in zip(rgb, keys([p.stem for p in rgb])) if k in t]
 
 
 def find(image, size, classic):
@@ -44,7 +96,12 @@ def find(image, size, classic):
 
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("dir")
+    parser.add_argument("dir", nargs="?")
+    parser.add_argument("--rgb", help="the RGB camera's folder (with --thermal, instead of DIR)")
+    parser.add_argument("--thermal", help="the thermal camera's folder")
+    parser.add_argument("--rgb-prep", default="plain")
+    parser.add_argument("--thermal-prep", default="plain")
+    parser.add_argument("--thermal-model", default="fisheye", choices=["fisheye", "plumb_bob"])
     parser.add_argument("--board", required=True)
     parser.add_argument("--square", type=float, required=True)
     parser.add_argument("--classic", action="store_true")
@@ -56,18 +113,25 @@ def main():
     size = (cols, rows)
     obj = np.zeros((cols * rows, 1, 3), np.float64)
     obj[:, 0, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * args.square
-    root = pathlib.Path(args.dir)
-    names = sorted(p.stem for p in (root / "rgb").glob("*.png"))
+    if args.rgb and args.thermal:
+        listed = pairs_of(args.rgb, args.thermal)
+    else:
+        root = pathlib.Path(args.dir)
+        listed = pairs_of(root / "rgb", root / "thermal")
+    names = [name for name, _, _ in listed]
+    preps = {"rgb": args.rgb_prep.split(","), "thermal": args.thermal_prep.split(",")}
     started = time.perf_counter()
     found = {"rgb": {}, "thermal": {}}
     shapes = {}
-    for name in names:
-        for camera in ("rgb", "thermal"):
-            image = load(root / camera / f"{name}.png")
+    for name, rgb_path, thermal_path in listed:
+        for camera, path in (("rgb", rgb_path), ("thermal", thermal_path)):
+            image = load(path)
             shapes[camera] = image.shape[::-1]
-            ok, corners = find(image, size, args.classic)
-            if ok:
-                found[camera][name] = corners.reshape(-1, 1, 2).astype(np.float64)
+            for prep in preps[camera]:
+                ok, corners = find(prepare(image, prep), size, args.classic)
+                if ok:
+                    found[camera][name] = corners.reshape(-1, 1, 2).astype(np.float64)
+                    break
     detected = time.perf_counter() - started
     result = {
         "views": len(names),
@@ -83,7 +147,10 @@ def main():
         views = list(found["thermal"].values())
         flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
         try:
-            rms, k2, d2, _, _ = cv2.fisheye.calibrate([obj] * len(views), views, shapes["thermal"], None, None, flags=flags)
+            if args.thermal_model == "plumb_bob":
+                rms, k2, d2, _, _ = cv2.calibrateCamera([obj.astype(np.float32)] * len(views), [v.astype(np.float32) for v in views], shapes["thermal"], None, None)
+            else:
+                rms, k2, d2, _, _ = cv2.fisheye.calibrate([obj] * len(views), views, shapes["thermal"], None, None, flags=flags)
             result["rms_thermal_px"] = rms
             if args.truth:
                 truth = json.loads(pathlib.Path(args.truth).read_text())
@@ -96,13 +163,14 @@ def main():
             out = cv2.registerCameras(
                 [obj] * len(both), [obj] * len(both),
                 [found["rgb"][n] for n in both], [found["thermal"][n] for n in both],
-                k1, d1, cv2.CALIB_MODEL_PINHOLE, k2, d2, cv2.CALIB_MODEL_FISHEYE, None, None)
+                k1, d1, cv2.CALIB_MODEL_PINHOLE, k2, d2,
+                cv2.CALIB_MODEL_PINHOLE if args.thermal_model == "plumb_bob" else cv2.CALIB_MODEL_FISHEYE, None, None)
             result["rms_stereo_px"] = out[0]
             if args.out:
                 camera = lambda k, d, size, model: {"K": k.tolist(), "distortion_model": model, "D": d.ravel().tolist(), "size": list(size)}
                 calib = {
                     "rgb": camera(k1, d1, shapes["rgb"], "plumb_bob"),
-                    "thermal": camera(k2, d2, shapes["thermal"], "fisheye"),
+                    "thermal": camera(k2, d2, shapes["thermal"], args.thermal_model),
                     "thermal_from_rgb": {"R": out[1].tolist(), "t": out[2].ravel().tolist()},
                     "depth_scale": 2560,
                     "pixel_convention": "opencv",

@@ -113,6 +113,18 @@ pub fn frame_jobs(dataset: &Dataset) -> (Vec<FrameJob>, usize) {
     (jobs, without)
 }
 
+/// The latest modification time of the folders registration writes into (each split's
+/// `thermal/` and `thermal_raw/`): it changes when a file is added or replaced there (an atomic
+/// save renames into the folder), so the GUI can see what a `register-dataset` run wrote.
+pub fn outputs_stamp(dataset: &Dataset) -> Option<std::time::SystemTime> {
+    dataset
+        .splits()
+        .iter()
+        .flat_map(|split| ["thermal", "thermal_raw"].map(|sub| dataset.root().join(split).join(sub)))
+        .filter_map(|dir| std::fs::metadata(dir).and_then(|m| m.modified()).ok())
+        .max()
+}
+
 /// Registers every frame of `dataset` with native thermal (see the module). `nudge_for` gives the
 /// per-frame nudge saved with a frame's review (identity where none). Frames run in parallel;
 /// `progress` counts frames.

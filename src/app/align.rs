@@ -75,6 +75,27 @@ pub struct AlignState {
 }
 
 impl AlignState {
+    /// Drops every score (and the jobs computing them): the files they were computed from
+    /// changed, or another dataset is open. Frames are scored again as they are shown.
+    pub fn forget_scores(&mut self) {
+        self.scores.iter_mut().for_each(|s| *s = None);
+        self.all_job = None;
+        self.current_job = None;
+        self.preview = None;
+        self.preview_job = None;
+        self.textures = None;
+        self.masks_job = None;
+        self.status.clear();
+    }
+
+    /// Forgets everything of the dataset that was open (its scores, calibration and shown frame).
+    pub fn forget_dataset(&mut self) {
+        self.forget_scores();
+        self.scores.clear();
+        self.calibration = None;
+        self.nudge_frame = None;
+    }
+
     /// Drops the cached calibration so that the next use reads the dataset's file again (after a
     /// new one was saved there).
     pub fn forget_calibration(&mut self) {

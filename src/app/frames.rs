@@ -32,6 +32,10 @@ impl WorkbenchApp {
                 self.eval = model_review::ModelReviewState::default();
                 self.learn = learn::LearnState::default();
                 self.train.forget_dataset();
+                // Scores belong to the files they were computed from: a dataset opened again
+                // (after register-dataset wrote new thermal) is scored again.
+                self.align.forget_dataset();
+                self.watched_root = None;
                 wb.autosave = self.settings.autosave;
                 wb.user = self.user().map(|u| (u.to_owned(), self.settings.role));
                 let index = frame.and_then(|f| wb.dataset().find(f)).unwrap_or(0);

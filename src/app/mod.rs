@@ -71,6 +71,13 @@ pub struct WorkbenchApp {
     settings: Settings,
     settings_path: PathBuf,
     workbench: Option<Workbench>,
+    /// The open dataset's registration outputs as last seen ([`align::batch::outputs_stamp`]), to
+    /// see what a `register-dataset` run beside the GUI wrote.
+    watched_outputs: Option<std::time::SystemTime>,
+    /// When the outputs were last looked at.
+    watched_at: Option<std::time::Instant>,
+    /// The dataset they were looked at for.
+    watched_root: Option<PathBuf>,
     /// Message for the status bar (last action, or an error).
     status: String,
     error: Option<errors::ErrorLine>,
@@ -162,6 +169,9 @@ impl WorkbenchApp {
             review: review::ReviewState::default(),
             user_prompt: dialogs::UserPrompt::default(),
             path_dialog: None,
+            watched_outputs: None,
+            watched_at: None,
+            watched_root: None,
             widget_map: widget_map::WidgetMap::from_env(),
             eval: model_review::ModelReviewState::default(),
             learn: learn::LearnState::default(),
@@ -567,6 +577,8 @@ impl WorkbenchApp {
         self.learn_logic();
         self.segment_logic();
         self.align_logic();
+        self.poll_dataset_registration();
+        self.watch_dataset_files();
         self.calibration_logic();
         self.train_logic();
         let dropped: Option<PathBuf> =

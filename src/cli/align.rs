@@ -98,19 +98,10 @@ fn calibration_for(dataset_root: &Path, given: Option<&Path>) -> Result<Calibrat
     Ok(Calibration::read(&path)?)
 }
 
-/// The saved per-frame corrections of a dataset (identity where none or unreadable).
-fn saved_nudges(dataset: &crate::dataset::Dataset) -> Vec<Nudge> {
-    dataset
-        .frames()
-        .iter()
-        .map(|f| ops::load(f).ok().and_then(|r| r.alignment).filter(Nudge::is_valid).unwrap_or_default())
-        .collect()
-}
-
 pub(super) fn run_register_dataset(args: &RegisterDatasetArgs) -> Result<()> {
     let dataset = super::open(&args.path)?;
     let calib = calibration_for(&args.path, args.calib.as_deref())?;
-    let nudges = if args.no_nudges { Vec::new() } else { saved_nudges(&dataset) };
+    let nudges = if args.no_nudges { Vec::new() } else { ops::saved_nudges(&dataset) };
     let register = crate::align::RegisterOptions { edge_margin_px: args.edge_margin, ..Default::default() };
     let options = DatasetRunOptions { overwrite: args.overwrite, shard: args.shard, register };
     let (jobs, _) = batch::frame_jobs(&dataset);

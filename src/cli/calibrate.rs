@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 
 use crate::align::calibrate::synth::CaptureSet;
 use crate::align::calibrate::{
-    Board, BoardSize, CalibrateOptions, CaptureFolders, ModelKind, Polarity, detect_all, scan_folders, solve_detections,
+    Board, BoardSize, CalibrateOptions, CaptureFolders, ModelKind, detect_all, scan_folders, solve_detections,
 };
 use crate::base::jobs::Progress;
 
@@ -138,7 +138,6 @@ pub(super) fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
             px(v.rms_stereo_px)
         );
     }
-    let c = &report.calibration;
     println!(
         "captures: RGB {}, thermal {} ({}); RGB read as {}, thermal as {}",
         folders.rgb.display(),
@@ -156,38 +155,8 @@ pub(super) fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
         detected_in.as_secs_f64(),
         started.elapsed().as_secs_f64()
     );
-    println!(
-        "RMS reprojection error over the {} pairs used: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; pair {:.3} px with each camera's own intrinsics); each camera alone over its views: RGB {:.3} px, thermal {:.3} px",
-        report.used,
-        report.rms_rgb_px,
-        report.rms_thermal_px,
-        report.rms_stereo_px,
-        if report.joint { "joint refinement" } else { "intrinsics fixed" },
-        report.rms_stereo_fixed_px,
-        report.rms_rgb_alone_px,
-        report.rms_thermal_alone_px,
-    );
-    match report.thermal_polarity {
-        Polarity::Inverted => println!(
-            "thermal polarity: inverted (the squares dark in RGB are the bright, warm ones); settled by the pairs' agreement"
-        ),
-        Polarity::AsRgb => println!("thermal polarity: as RGB (the squares bright in RGB are bright in thermal)"),
-        Polarity::NotSeen => {}
-    }
-    println!(
-        "RGB {} fx {:.2} fy {:.2} cx {:.2} cy {:.2}; thermal {} fx {:.2} fy {:.2} cx {:.2} cy {:.2}; baseline {:.1} mm",
-        c.rgb.model.name(),
-        c.rgb.fx,
-        c.rgb.fy,
-        c.rgb.cx,
-        c.rgb.cy,
-        c.thermal.model.name(),
-        c.thermal.fx,
-        c.thermal.fy,
-        c.thermal.cx,
-        c.thermal.cy,
-        c.thermal_from_rgb.translation.norm() * 1000.0
-    );
+    println!("{}", report.errors_line());
+    println!("{}", report.cameras_line());
     println!("wrote {}", args.out.display());
     Ok(())
 }

@@ -365,6 +365,26 @@ impl Workbench {
         }
     }
 
+    /// Lists the dataset's files again (another program registered thermal into it, say) and
+    /// re-reads the current frame's images, keeping its labels, edits and undo history. Refused,
+    /// with nothing changed, when the frames themselves changed (then the dataset is reopened).
+    pub fn rescan_files(&mut self) -> Result<(), WorkbenchError> {
+        let fresh = Dataset::open(self.dataset.root())?;
+        let same = fresh.frames().len() == self.dataset.frames().len()
+            && fresh.frames().iter().zip(self.dataset.frames()).all(|(a, b)| a.name == b.name && a.split == b.split);
+        if !same {
+            return Err(WorkbenchError::Reload(format!(
+                "{}'s frames changed on disk ({} now, {} open): open it again",
+                self.dataset.root().display(),
+                fresh.frames().len(),
+                self.dataset.frames().len()
+            )));
+        }
+        self.dataset = fresh;
+        self.cache = FrameCache::new(&self.dataset, CACHE_FRAMES);
+        self.reload_current_images()
+    }
+
     /// Re-reads the current frame's images from disk (its thermal was re-registered, say), keeping
     /// its labels, edits and undo history; the stale decode is dropped from the cache.
     pub fn reload_current_images(&mut self) -> Result<(), WorkbenchError> {

@@ -70,6 +70,17 @@ pub enum ReviewError {
     },
 }
 
+/// The per-frame alignment corrections saved in the review records, in frame order (identity
+/// where a frame has none or its record cannot be read): what `register-dataset` and the GUI's
+/// dataset registration apply.
+pub fn saved_nudges(dataset: &Dataset) -> Vec<crate::align::Nudge> {
+    dataset
+        .frames()
+        .par_iter()
+        .map(|f| load(f).ok().and_then(|r| r.alignment).filter(crate::align::Nudge::is_valid).unwrap_or_default())
+        .collect()
+}
+
 /// Reads a frame's review record (a fresh one when it has no sidecar yet).
 pub fn load(entry: &FrameEntry) -> Result<ReviewRecord, SidecarError> {
     Ok(workflow::read_sidecar(&entry.sidecar_path())?

@@ -607,6 +607,51 @@ fn a_rig_is_calibrated_in_the_calibration_window_and_saved_as_the_datasets_calib
     assert!(window.status_is_error && window.status.contains("/nonexistent/rgb"), "{}", window.status);
 }
 
+#[test]
+fn a_dataset_is_registered_from_the_calibration_window_and_files_written_beside_the_app_show() {
+    let f = rig_fixture((320, 180));
+    let thermal_of =
+        |h: &Harness<'_, WorkbenchApp>, k: usize| h.state().workbench().unwrap().dataset().frames()[k].thermal.clone();
+    // Frame 2's registered thermal is missing when the dataset opens.
+    let dataset = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
+    let missing = dataset.frames()[2].thermal.clone().unwrap();
+    std::fs::remove_file(&missing).unwrap();
+    let mut h = harness_sized(&f, "vera", Role::Verifier, egui::Vec2::new(1500.0, 1200.0));
+    assert_eq!(thermal_of(&h, 2), None);
+    h.key_press(Key::F5);
+    h.run_steps(2);
+    h.get_by_label("Register the dataset").click();
+    h.run_steps(1);
+    h.state_mut().wait_for_dataset_registration();
+    h.run_steps(2);
+    let status = h.state().calibration.registration.status.clone();
+    assert!(status.starts_with("1 frames registered") && status.contains("2 already done"), "{status}");
+    assert!(!h.state().calibration.registration.status_is_error, "{status}");
+    assert_eq!(thermal_of(&h, 2), Some(missing.clone()), "the new file shows without reopening");
+    // A register-dataset run beside the app: what it wrote shows within a few seconds.
+    let first = thermal_of(&h, 0).unwrap();
+    std::fs::remove_file(&first).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(2100));
+    h.run_steps(2);
+    assert_eq!(thermal_of(&h, 0), None, "a removed file is seen");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rgbt-label"))
+        .args(["register-dataset", f.root.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    std::thread::sleep(std::time::Duration::from_millis(2100));
+    h.run_steps(2);
+    assert_eq!(thermal_of(&h, 0), Some(first));
+    // Scores were dropped with the old files: none is shown for a file it was not computed from.
+    let scores = &h.state().alignment().scores;
+    assert!(
+        scores
+            .iter()
+            .enumerate()
+            .all(|(k, s)| s.is_none() || Some(k) == h.state().workbench().unwrap().current_index())
+    );
+}
+
 /// A folder of the real FLIR files (copied), opened in the app.
 fn camera_fixture() -> Option<Fixture> {
     let real = common::realdata("thermal16")?;

@@ -736,10 +736,10 @@ mod tests {
     #[test]
     fn a_grid_larger_than_the_board_is_not_reported_as_part_of_it() {
         let board = Board::new(BoardSize { cols: 9, rows: 6 }, 0.05).unwrap();
-        let image = Gray8::filled(64, 64, 128);
+        let image = Gray8::filled(200, 200, 128);
         // 10x6 with four corners missing: 56 corners, more than the board's 54.
         let grid: Vec<(i32, i32, [f64; 2])> = (0..6)
-            .flat_map(|v| (0..10).map(move |u| (u, v, [u as f64 * 5.0, v as f64 * 5.0])))
+            .flat_map(|v| (0..10).map(move |u| (u, v, [50.0 + u as f64 * 5.0, 50.0 + v as f64 * 5.0])))
             .filter(|&(u, v, _)| !(v == 5 && u >= 6))
             .collect();
         let e = label(&grid, &board, &image).unwrap_err();
@@ -749,6 +749,11 @@ mod tests {
         let part: Vec<_> = grid.iter().copied().filter(|&(u, v, _)| u < 5 && !(v == 0 && u < 4)).collect();
         let e = label(&part, &board, &image).unwrap_err();
         assert_eq!(e.to_string(), "found 26 of the board's 54 corners (a 5x6 part of it)");
+        // The same part against the image's edge: the rest of the board is outside the picture.
+        let at_edge: Vec<_> = part.iter().map(|&(u, v, p)| (u, v, [p[0] - 48.0, p[1]])).collect();
+        let e = label(&at_edge, &board, &image).unwrap_err();
+        assert!(matches!(e, NotFound::CutByEdge { found: 26, want: 54, .. }), "{e}");
+        assert!(e.to_string().starts_with("the board is cut by the image edge"), "{e}");
     }
 
     fn rms(found: &[[f64; 2]], truth: &[[f64; 2]]) -> f64 {

@@ -19,5 +19,6 @@ pub use pose::Pose;
 pub use session::{
     CalibrateError, CalibrateOptions, CalibrationReport, CaptureFolders, CapturePair, CaptureScan, Detections, Pairing,
     Polarity, ViewDetection, calibrate_folder, detect_all, scan_captures, scan_folders, solve_detections,
+    solve_detections_with,
 };
 pub use solve::{CameraSolution, ModelKind, PairSolution, SolveError, SolveOptions, calibrate_camera, calibrate_pair};

@@ -693,6 +693,17 @@ pub fn solve_detections(
     detections: &Detections,
     options: &CalibrateOptions,
 ) -> Result<CalibrationReport, CalibrateError> {
+    solve_detections_with(detections, options, &Progress::default())
+}
+
+/// [`solve_detections`], counting its four solves in `progress` (the RGB camera, the thermal
+/// camera, the pair with fixed intrinsics, the joint refinement).
+pub fn solve_detections_with(
+    detections: &Detections,
+    options: &CalibrateOptions,
+    progress: &Progress,
+) -> Result<CalibrationReport, CalibrateError> {
+    progress.set_total(4);
     let board = &detections.board;
     let pick = |f: &dyn Fn(&ViewDetection) -> &Result<BoardCorners, NotFound>| -> Vec<Option<Vec<[f64; 2]>>> {
         detections
@@ -734,6 +745,7 @@ pub fn solve_detections(
     };
     let rgb = calibrate_camera("rgb", board, &rgb_views, options.rgb_model, detections.rgb_size, &options.solve)
         .map_err(too_few)?;
+    progress.add(1);
     let thermal = calibrate_camera(
         "thermal",
         board,
@@ -748,12 +760,15 @@ pub fn solve_detections(
         views.iter().enumerate().map(|(k, v)| v.clone().filter(|_| solution.poses.iter().any(|p| p.0 == k))).collect()
     };
     let (rgb_pair_views, thermal_pair_views) = (keep(&rgb_views, &rgb), keep(&thermal_views, &thermal));
+    progress.add(1);
     let fixed = calibrate_pair(board, &rgb, &thermal, &rgb_pair_views, &thermal_pair_views, false).map_err(too_few)?;
+    progress.add(1);
     let pair = if options.joint {
         calibrate_pair(board, &rgb, &thermal, &rgb_pair_views, &thermal_pair_views, true).map_err(too_few)?
     } else {
         fixed.clone()
     };
+    progress.add(1);
     let calibration = Calibration {
         rgb: camera_of(options.rgb_model, &pair.rgb, detections.rgb_size),
         thermal: camera_of(options.thermal_model, &pair.thermal, detections.thermal_size),
@@ -895,6 +910,46 @@ fn mono_errors(
 }
 
 impl CalibrationReport {
+    /// The errors in one line (the CLI's summary and the Calibration window's): RMS over the pairs
+    /// used, each camera alone, and an inverted thermal polarity.
+    pub fn errors_line(&self) -> String {
+        let polarity = match self.thermal_polarity {
+            Polarity::Inverted => "; thermal polarity inverted (the squares dark in RGB are the warm ones)",
+            Polarity::AsRgb | Polarity::NotSeen => "",
+        };
+        format!(
+            "{} pairs used · RMS reprojection error over them: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; \
+             {:.3} px with each camera's own intrinsics) · each camera alone: RGB {:.3} px, thermal {:.3} px{polarity}",
+            self.used,
+            self.rms_rgb_px,
+            self.rms_thermal_px,
+            self.rms_stereo_px,
+            if self.joint { "joint refinement" } else { "intrinsics fixed" },
+            self.rms_stereo_fixed_px,
+            self.rms_rgb_alone_px,
+            self.rms_thermal_alone_px,
+        )
+    }
+
+    /// The cameras in one line: models, focal lengths, principal points and the baseline.
+    pub fn cameras_line(&self) -> String {
+        let c = &self.calibration;
+        format!(
+            "RGB {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · thermal {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · baseline {:.1} mm",
+            c.rgb.model.name(),
+            c.rgb.fx,
+            c.rgb.fy,
+            c.rgb.cx,
+            c.rgb.cy,
+            c.thermal.model.name(),
+            c.thermal.fx,
+            c.thermal.fy,
+            c.thermal.cx,
+            c.thermal.cy,
+            c.thermal_from_rgb.translation.norm() * 1000.0
+        )
+    }
+
     /// The figures as JSON (`calibrate --json` and the file's `"quality"`): `views`,
     /// `rgb_detected`, `thermal_detected`, `used`, `rms_rgb_px`, `rms_thermal_px`,
     /// `rms_stereo_px`, `per_view`.

@@ -9,14 +9,20 @@ use super::{CalibrationIntent, CalibrationWindow, ERROR_BAD_PX, ERROR_GOOD_PX, S
 
 impl CalibrationWindow {
     /// Lays the window out; returns what it asks the app to do.
-    pub fn ui(&mut self, ctx: &egui::Context, dataset_open: bool) -> Vec<CalibrationIntent> {
+    pub fn ui(&mut self, ctx: &egui::Context, dataset_open: bool, has_calibration: bool) -> Vec<CalibrationIntent> {
         let mut intents = Vec::new();
         let mut open = self.open;
         crate::app::dialogs::placed_window("Calibrate rig", ctx, egui::Align2::CENTER_TOP)
             .open(&mut open)
             .default_width(1100.0)
             .resizable(true)
-            .show(ctx, |ui| self.contents(ui, dataset_open, &mut intents));
+            .show(ctx, |ui| {
+                self.contents(ui, dataset_open, &mut intents);
+                if dataset_open {
+                    ui.separator();
+                    self.registration_row(ui, has_calibration, &mut intents);
+                }
+            });
         self.open = open;
         intents
     }
@@ -89,9 +95,13 @@ impl CalibrationWindow {
                     job.cancel();
                 }
             }
-            if self.solve_job.is_some() {
-                ui.spinner();
-                ui.label("solving…");
+            if let Some(job) = &self.solve_job {
+                // A bar, not a spinner: a spinner repaints the window every frame, and on two cores
+                // that painting took the solver's time.
+                let (done, total) = job.progress().get();
+                let stage = ["the RGB camera", "the thermal camera", "the pair", "the joint refinement"];
+                let text = format!("solving {}…", stage.get(done as usize).unwrap_or(&"the pair"));
+                ui.add(egui::ProgressBar::new(done as f32 / total.max(1) as f32).desired_width(200.0).text(text));
             }
             if self.status_is_error {
                 ui.add(egui::Label::new(egui::RichText::new(&self.status).color(ui.visuals().error_fg_color)).wrap());
@@ -308,40 +318,7 @@ impl CalibrationWindow {
     /// truncated in a narrow window, whole on hover.
     fn summary(&mut self, ui: &mut egui::Ui, dataset_open: bool, intents: &mut Vec<CalibrationIntent>) {
         let (errors, cameras) = match &self.report {
-            Some(report) => {
-                let c = &report.calibration;
-                (
-                    format!(
-                        "{} pairs used · RMS reprojection error over them: RGB {:.3} px, thermal {:.3} px, pair {:.3} px ({}; {:.3} px with each camera's own intrinsics) · each camera alone: RGB {:.3} px, thermal {:.3} px{}",
-                        report.used,
-                        report.rms_rgb_px,
-                        report.rms_thermal_px,
-                        report.rms_stereo_px,
-                        if report.joint { "joint" } else { "intrinsics fixed" },
-                        report.rms_stereo_fixed_px,
-                        report.rms_rgb_alone_px,
-                        report.rms_thermal_alone_px,
-                        match report.thermal_polarity {
-                            crate::align::calibrate::Polarity::Inverted => " · thermal polarity inverted",
-                            _ => "",
-                        }
-                    ),
-                    format!(
-                        "RGB {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · thermal {} f = ({:.1}, {:.1}) c = ({:.1}, {:.1}) · baseline {:.1} mm",
-                        c.rgb.model.name(),
-                        c.rgb.fx,
-                        c.rgb.fy,
-                        c.rgb.cx,
-                        c.rgb.cy,
-                        c.thermal.model.name(),
-                        c.thermal.fx,
-                        c.thermal.fy,
-                        c.thermal.cx,
-                        c.thermal.cy,
-                        c.thermal_from_rgb.translation.norm() * 1000.0
-                    ),
-                )
-            }
+            Some(report) => (report.errors_line(), report.cameras_line()),
             None => {
                 ("Not solved yet: the solution's errors show here.".to_owned(), "Cameras and baseline: —".to_owned())
             }
@@ -379,6 +356,43 @@ impl CalibrationWindow {
                 }
             });
         }
+    }
+}
+
+impl CalibrationWindow {
+    /// Registering the open dataset with its calibration.json, as `register-dataset`.
+    fn registration_row(&mut self, ui: &mut egui::Ui, has_calibration: bool, intents: &mut Vec<CalibrationIntent>) {
+        let run = &mut self.registration;
+        ui.horizontal_wrapped(|ui| {
+            let why_not =
+                "The dataset has no calibration.json: save one with \"Save as the dataset's calibration.json\"";
+            let button = ui
+                .add_enabled(has_calibration && !run.running(), egui::Button::new("Register the dataset"))
+                .on_hover_text(
+                    "Register every frame's native thermal into its RGB frame with the dataset's calibration.json \
+                     and saved corrections, as register-dataset does",
+                )
+                .on_disabled_hover_text(why_not);
+            if button.clicked() {
+                intents.push(CalibrationIntent::RegisterDataset);
+            }
+            ui.checkbox(&mut run.overwrite, "replace registered thermal that exists");
+            let label = ui.label("edge margin");
+            ui.add(egui::DragValue::new(&mut run.edge_margin).range(0.0..=16.0).speed(0.1).suffix(" px"))
+                .labelled_by(label.id)
+                .on_hover_text("Also hide what lies this close to an occluder's edge (mixed thermal pixels); 0: none");
+            if let Some(((done, total), fraction)) = run.progress() {
+                ui.add(egui::ProgressBar::new(fraction).desired_width(200.0).text(format!("{done}/{total} frames")));
+                if ui.button("Stop").clicked() {
+                    intents.push(CalibrationIntent::CancelRegistration);
+                }
+            }
+            if run.status_is_error {
+                ui.add(egui::Label::new(egui::RichText::new(&run.status).color(ui.visuals().error_fg_color)).wrap());
+            } else if !run.status.is_empty() {
+                ui.add(egui::Label::new(&run.status).wrap());
+            }
+        });
     }
 }
 

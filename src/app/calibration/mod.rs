@@ -14,7 +14,7 @@ use crate::align::calibrate::preview::undistort;
 use crate::align::calibrate::session::{self, PairImages};
 use crate::align::calibrate::{
     Board, BoardSize, CalibrateOptions, CalibrationReport, CaptureFolders, CapturePair, CaptureScan, Detections,
-    ModelKind, Polarity, detect_all, scan_folders, solve_detections,
+    ModelKind, Polarity, detect_all, scan_folders, solve_detections_with,
 };
 use crate::align::{RegisterOptions, RegistrationMap};
 use crate::base::jobs::{Job, Waker};
@@ -24,6 +24,7 @@ use super::WorkbenchApp;
 use super::file_dialog::PathPurpose;
 
 mod layout;
+pub mod register;
 
 /// Corners whose error is below this are drawn green, below [`ERROR_BAD_PX`] yellow, else red.
 pub const ERROR_GOOD_PX: f64 = 0.3;
@@ -52,6 +53,10 @@ pub enum CalibrationIntent {
     ConfirmReplace,
     /// Keep the dataset's calibration.json.
     CancelReplace,
+    /// Register the open dataset with its calibration.json.
+    RegisterDataset,
+    /// Stop the dataset registration.
+    CancelRegistration,
 }
 
 /// The selected pair's images on the GPU.
@@ -79,6 +84,8 @@ pub struct CalibrationWindow {
     pub status_is_error: bool,
     /// A dataset calibration.json waits for the user's word before it is replaced.
     pub confirm_replace: bool,
+    /// Registering the open dataset with its calibration.json.
+    pub registration: register::DatasetRegistration,
     /// The board, `COLSxROWS`.
     pub board: String,
     /// Square side, metres.
@@ -121,6 +128,7 @@ impl Default for CalibrationWindow {
             captures_note: String::new(),
             status_is_error: false,
             confirm_replace: false,
+            registration: register::DatasetRegistration::default(),
             board: "9x6".into(),
             square: 0.05,
             rgb_model: ModelKind::PlumbBob,
@@ -296,8 +304,8 @@ impl CalibrationWindow {
         let detections = detections.clone();
         let options = self.options();
         self.solved_with = Some(options.clone());
-        match Job::spawn("calibration-solve", waker, move |_, _| -> SolveResult {
-            solve_detections(&detections, &options).map_err(|e| e.to_string())
+        match Job::spawn("calibration-solve", waker, move |_, progress| -> SolveResult {
+            solve_detections_with(&detections, &options, progress).map_err(|e| e.to_string())
         }) {
             Ok(job) => self.solve_job = Some(job),
             Err(e) => self.set_status(e.to_string(), true),
@@ -500,6 +508,10 @@ impl WorkbenchApp {
         let waker = self.waker();
         let mut window = std::mem::take(&mut self.calibration);
         window.poll(&ctx, waker, &|| self.preview_frame());
+        if window.busy_with_anything() || window.registration.running() {
+            // Progress a few times a second; painting every frame would take the workers' cores.
+            ctx.request_repaint_after(std::time::Duration::from_millis(250));
+        }
         self.calibration = window;
     }
 
@@ -521,7 +533,8 @@ impl WorkbenchApp {
         if !self.calibration.open {
             return;
         }
-        for intent in self.calibration.ui(ctx, self.workbench.is_some()) {
+        let has_calibration = self.dataset_calibration_file().is_some();
+        for intent in self.calibration.ui(ctx, self.workbench.is_some(), has_calibration) {
             match intent {
                 CalibrationIntent::FindCorners => {
                     let waker = self.waker();
@@ -552,6 +565,8 @@ impl WorkbenchApp {
                     }
                 }
                 CalibrationIntent::CancelReplace => self.calibration.confirm_replace = false,
+                CalibrationIntent::RegisterDataset => self.start_dataset_registration(),
+                CalibrationIntent::CancelRegistration => self.calibration.registration.cancel(),
             }
         }
     }
