@@ -259,7 +259,7 @@ fn tour(width: u32, height: u32) {
     let calibration = ds.join("calibration.json");
     let calibration_before = std::fs::read(&calibration).ok();
     s.keys(&["F5"]);
-    s.fill("Calibrate rig/folder with rgb/ and thermal/", captures.to_str().unwrap());
+    s.fill("Calibrate rig/Captures:", captures.to_str().unwrap());
     s.click_widget("Calibrate rig/Find corners");
     s.click_when_enabled("Calibrate rig/Save as the dataset's calibration.json", long);
     wait_until("calibration.json", long, || std::fs::read(&calibration).ok() != calibration_before);

@@ -16,18 +16,18 @@ impl CalibrationWindow {
             .open(&mut open)
             .default_width(1100.0)
             .resizable(true)
-            .show(ctx, |ui| {
-                self.contents(ui, dataset_open, &mut intents);
-                if dataset_open {
-                    ui.separator();
-                    self.registration_row(ui, has_calibration, &mut intents);
-                }
-            });
+            .show(ctx, |ui| self.contents(ui, dataset_open, has_calibration, &mut intents));
         self.open = open;
         intents
     }
 
-    fn contents(&mut self, ui: &mut egui::Ui, dataset_open: bool, intents: &mut Vec<CalibrationIntent>) {
+    fn contents(
+        &mut self,
+        ui: &mut egui::Ui,
+        dataset_open: bool,
+        has_calibration: bool,
+        intents: &mut Vec<CalibrationIntent>,
+    ) {
         let mut changed = false;
         ui.horizontal(|ui| {
             let label = ui.label("Captures:");
@@ -109,6 +109,11 @@ impl CalibrationWindow {
                 ui.label(&self.status);
             }
         });
+        // The dataset's registration sits above the results, so that it is on screen however
+        // long the pair list is.
+        if dataset_open {
+            self.registration_row(ui, has_calibration, intents);
+        }
         let Some((pairs, detections)) = &self.detections else {
             ui.label(
                 "Choose the folder of capture pairs (rgb/ and thermal/, or the two cameras' folders) and the board, \

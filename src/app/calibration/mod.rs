@@ -110,6 +110,9 @@ pub struct CalibrationWindow {
     pub status: String,
     detect_job: Option<Job<DetectResult>>,
     solve_job: Option<Job<SolveResult>>,
+    /// When the detection and the solve under way started, and how long the detection took.
+    started: Option<std::time::Instant>,
+    detected_in: Option<f64>,
     view_job: Option<(usize, Job<ViewResult>)>,
     view: Option<ShownPair>,
     preview_job: Option<(usize, Job<PreviewResult>)>,
@@ -142,6 +145,8 @@ impl Default for CalibrationWindow {
             status: String::new(),
             detect_job: None,
             solve_job: None,
+            started: None,
+            detected_in: None,
             view_job: None,
             view: None,
             preview_job: None,
@@ -291,6 +296,7 @@ impl CalibrationWindow {
         }) {
             Ok(job) => {
                 self.detect_job = Some(job);
+                self.started = Some(std::time::Instant::now());
                 self.set_status("Finding the board…", false);
             }
             Err(e) => self.set_status(e.to_string(), true),
@@ -321,6 +327,7 @@ impl CalibrationWindow {
             self.detect_job = None;
             match result {
                 Ok((scan, detections)) => {
+                    self.detected_in = self.started.map(|t| t.elapsed().as_secs_f64());
                     let status = format!(
                         "{} pairs: the board is found in {} RGB and {} thermal images",
                         scan.pairs.len(),
@@ -359,8 +366,13 @@ impl CalibrationWindow {
                         Polarity::Inverted => " · thermal polarity inverted (dark squares warm)",
                         _ => "",
                     };
+                    let took = match (self.started.map(|t| t.elapsed().as_secs_f64()), self.detected_in) {
+                        (Some(total), Some(detect)) => format!(" · {total:.1} s (detection {detect:.1} s)"),
+                        (Some(total), None) => format!(" · solved in {total:.1} s"),
+                        _ => String::new(),
+                    };
                     let status = format!(
-                        "Solved from {} pairs: RMS RGB {:.3} px, thermal {:.3} px, pair {:.3} px{polarity}",
+                        "Solved from {} pairs: RMS RGB {:.3} px, thermal {:.3} px, pair {:.3} px{polarity}{took}",
                         report.used, report.rms_rgb_px, report.rms_thermal_px, report.rms_stereo_px
                     );
                     self.set_status(status, false);
@@ -375,6 +387,9 @@ impl CalibrationWindow {
         }
         // Re-solve when the options changed and nothing runs.
         if self.detections.is_some() && !self.busy() && self.solved_with.as_ref() != Some(&self.options()) {
+            // A re-solve (a pair unticked, a model changed) is timed on its own.
+            self.started = Some(std::time::Instant::now());
+            self.detected_in = None;
             self.start_solve(waker.clone());
         }
         self.poll_view(ctx, waker.clone());
