@@ -31,15 +31,21 @@ import numpy as np
 
 
 def load(path):
+    """The image as grey, 8-bit or (thermal) 16-bit as stored; colour by cvtColor as OpenCV users do."""
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         sys.exit(f"cannot read {path}")
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
-    if image.dtype == np.uint16:
-        lo, hi = np.percentile(image, [0.5, 99.5])
-        image = np.clip((image.astype(np.float64) - lo) * 255.0 / max(hi - lo, 1.0), 0, 255).astype(np.uint8)
     return image
+
+
+def to8(image):
+    """16-bit stretched from its 0.5-99.5 % range to 8 bits; 8-bit as is."""
+    if image.dtype == np.uint8:
+        return image
+    lo, hi = np.percentile(image, [0.5, 99.5])
+    return np.clip((image.astype(np.float64) - lo) * 255.0 / max(hi - lo, 1.0), 0, 255).astype(np.uint8)
 
 
 EXTENSIONS = (".png", ".tif", ".tiff", ".pgm", ".ppm")
@@ -47,10 +53,11 @@ EXTENSIONS = (".png", ".tif", ".tiff", ".pgm", ".ppm")
 
 def prepare(image, prep):
     if prep == "plain":
-        return image
+        return to8(image)
     if prep == "clahe":
-        return cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(image)
+        return cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(to8(image))
     if prep == "background":
+        # On the stored values (16-bit keeps the board's few counts under the hot spot).
         f = image.astype(np.float32)
         high = f - cv2.GaussianBlur(f, (0, 0), 15)
         lo, hi = np.percentile(high, [5, 95])
@@ -160,11 +167,21 @@ def main():
     both = [n for n in names if n in found["rgb"] and n in found["thermal"]]
     if len(both) >= 3 and "rms_rgb_px" in result and "rms_thermal_px" in result:
         try:
-            out = cv2.registerCameras(
-                [obj] * len(both), [obj] * len(both),
-                [found["rgb"][n] for n in both], [found["thermal"][n] for n in both],
-                k1, d1, cv2.CALIB_MODEL_PINHOLE, k2, d2,
-                cv2.CALIB_MODEL_PINHOLE if args.thermal_model == "plumb_bob" else cv2.CALIB_MODEL_FISHEYE, None, None)
+            if hasattr(cv2, "registerCameras"):
+                out = cv2.registerCameras(
+                    [obj] * len(both), [obj] * len(both),
+                    [found["rgb"][n] for n in both], [found["thermal"][n] for n in both],
+                    k1, d1, cv2.CALIB_MODEL_PINHOLE, k2, d2,
+                    cv2.CALIB_MODEL_PINHOLE if args.thermal_model == "plumb_bob" else cv2.CALIB_MODEL_FISHEYE, None, None)
+            elif args.thermal_model == "plumb_bob":
+                # OpenCV 4: stereoCalibrate pairs two pinhole cameras (intrinsics fixed, as above).
+                ret = cv2.stereoCalibrate(
+                    [obj.astype(np.float32)] * len(both),
+                    [found["rgb"][n].astype(np.float32) for n in both], [found["thermal"][n].astype(np.float32) for n in both],
+                    k1, d1, k2, d2, shapes["rgb"], flags=cv2.CALIB_FIX_INTRINSIC)
+                out = (ret[0], ret[5], ret[6])
+            else:
+                raise cv2.error("this OpenCV has no registerCameras for a pinhole + fisheye pair (OpenCV 5 has; or --thermal-model plumb_bob)")
             result["rms_stereo_px"] = out[0]
             if args.out:
                 camera = lambda k, d, size, model: {"K": k.tolist(), "distortion_model": model, "D": d.ravel().tolist(), "size": list(size)}

@@ -185,6 +185,9 @@ impl CornerFinder {
         let plain = stretch_plane(values, 0.005, 0.995);
         let mut best = match self.find(&plain, board) {
             Ok(found) => return Ok(found),
+            // Every setting saw a part reaching the image's edge: the next line of corners lies
+            // outside the picture, and removing the low frequencies will not bring it in.
+            Err(e @ NotFound::CutByEdge { .. }) => return Err(e),
             Err(e) => e,
         };
         let longest = values.width().max(values.height()) as f32;
