@@ -298,9 +298,8 @@ impl Palette {
     }
 
     /// The position (0..1000 along the polyline) and squared distance of the nearest point to `c`.
-    fn locate(&self, c: [u8; 3]) -> (f32, f32) {
+    fn locate(&self, c: [u8; 3], lengths: &[f32], total: f32) -> (f32, f32) {
         let c = c.map(f32::from);
-        let (lengths, total) = self.segment_lengths();
         let (mut best, mut before) = ((0.0, f32::MAX), 0.0);
         for (k, s) in self.stops.windows(2).enumerate() {
             let (a, b) = (s[0].map(f32::from), s[1].map(f32::from));
@@ -322,8 +321,9 @@ impl Palette {
         let (mut off, mut n) = (0usize, 0usize);
         let mut values = Vec::new();
         let limit = PALETTE_TOLERANCE * PALETTE_TOLERANCE;
+        let (lengths, total) = self.segment_lengths();
         for p in pixels {
-            let (t, d2) = *cache.entry(p).or_insert_with(|| self.locate(p));
+            let (t, d2) = *cache.entry(p).or_insert_with(|| self.locate(p, &lengths, total));
             off += usize::from(d2 > limit);
             n += 1;
             values.push(t);

@@ -359,7 +359,8 @@ pub fn scan_folders(folders: &CaptureFolders) -> Result<CaptureScan, CalibrateEr
             }
             Ok(map)
         };
-    let shares_a_stem = rgb.iter().any(|(stem, _)| thermal.iter().any(|(other, _)| other == stem));
+    let thermal_stems: std::collections::HashSet<&str> = thermal.iter().map(|(stem, _)| stem.as_str()).collect();
+    let shares_a_stem = rgb.iter().any(|(stem, _)| thermal_stems.contains(stem.as_str()));
     let pairing =
         if shares_a_stem || rgb.is_empty() || thermal.is_empty() { Pairing::SameName } else { Pairing::SameNumbers };
     let (rgb_keys, thermal_keys) = (keyed(&rgb, pairing)?, keyed(&thermal, pairing)?);
@@ -1001,9 +1002,14 @@ impl CalibrationReport {
         serde_json::to_string_pretty(&value).unwrap_or_default()
     }
 
-    /// Writes the calibration file atomically.
+    /// Writes the calibration file atomically; a file that already holds exactly this is left
+    /// alone (nothing changes, nothing is written).
     pub fn write(&self, path: &Path) -> Result<(), RasterError> {
-        raster::write_file_atomic(path, self.file_json().as_bytes())
+        let json = self.file_json();
+        if std::fs::read(path).is_ok_and(|old| old == json.as_bytes()) {
+            return Ok(());
+        }
+        raster::write_file_atomic(path, json.as_bytes())
             .map_err(|source| RasterError::Write { path: path.to_owned(), source })
     }
 }
@@ -1068,6 +1074,11 @@ mod tests {
         assert!(landing.rms < 0.1 && landing.p99 < 0.4 && landing.max < 1.0, "{landing:?}");
         let path = dir.path().join("calib.json");
         report.write(&path).unwrap();
+        // The same calibration again changes nothing on disk.
+        let written = std::fs::metadata(&path).unwrap().modified().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        report.write(&path).unwrap();
+        assert_eq!(std::fs::metadata(&path).unwrap().modified().unwrap(), written);
         let back = Calibration::read(&path).unwrap();
         assert_eq!(back.rgb.size, (1280, 720));
         assert_eq!(back.thermal.size, (320, 256));

@@ -594,6 +594,13 @@ impl WorkbenchApp {
     /// `calibration.previous.json` (the registered thermal was made with it).
     pub fn replace_dataset_calibration(&mut self, path: PathBuf) {
         let previous = path.with_file_name(PREVIOUS_CALIBRATION_FILE);
+        if let Some(report) = &self.calibration.report
+            && std::fs::read(&path).is_ok_and(|old| old == report.file_json().as_bytes())
+        {
+            // The same calibration: nothing to replace, nothing to keep.
+            self.calibration.set_status(format!("{} already holds this calibration", path.display()), false);
+            return;
+        }
         let kept = std::fs::read(&path).and_then(|bytes| raster::write_file_atomic(&previous, &bytes));
         if let Err(e) = kept {
             self.set_error(format!("Calibration not saved: cannot keep the old one as {}: {e}", previous.display()));

@@ -135,14 +135,19 @@ impl WorkbenchApp {
         let Some(result) = job.poll() else { return };
         let seconds = started.elapsed().as_secs_f64();
         self.calibration.registration.job = None;
-        let (status, failed) = match result {
-            Ok(report) => (describe(&report, seconds), report.cancelled || !report.failed.is_empty()),
-            Err(e) => (format!("Not registered: {e}"), true),
+        let (status, failed, wrote) = match result {
+            Ok(report) => {
+                (describe(&report, seconds), report.cancelled || !report.failed.is_empty(), report.registered > 0)
+            }
+            Err(e) => (format!("Not registered: {e}"), true, false),
         };
         self.calibration.registration.status = status.clone();
         self.calibration.registration.status_is_error = failed;
         self.status = status;
-        self.dataset_files_changed();
+        // Every frame already done: nothing on disk changed, so nothing is listed or dropped.
+        if wrote {
+            self.dataset_files_changed();
+        }
     }
 
     /// Waits for a dataset registration to end (tests).
