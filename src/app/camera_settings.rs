@@ -23,6 +23,8 @@ pub struct CameraWindow {
     pub calibration_path: String,
     /// Distance of the plane the calibration's mapping is exact for, metres (0: not chosen yet).
     pub plane_distance_m: f64,
+    /// DJI's library path being typed (`None`: not started, shows the setting's).
+    dji_sdk_draft: Option<String>,
 }
 
 /// What the window asks for.
@@ -40,6 +42,10 @@ pub enum CameraIntent {
     FromCalibration(std::path::PathBuf, f64),
     /// Choose the calibration file.
     ChooseCalibration,
+    /// Use DJI's Thermal SDK from this path for DJI R-JPEGs' °C (`None`: stop using it).
+    UseDjiSdk(Option<std::path::PathBuf>),
+    /// Choose DJI's library in the file dialog.
+    ChooseDjiSdk,
 }
 
 impl WorkbenchApp {
@@ -59,8 +65,50 @@ impl WorkbenchApp {
         Some(info)
     }
 
+    /// Uses DJI's library from `path` (or none), remembers it in the settings, and decodes the
+    /// frame again so that its °C come from it.
+    fn use_dji_sdk(&mut self, path: Option<std::path::PathBuf>) {
+        let previous = crate::thermal::dirp::chosen();
+        crate::thermal::dirp::choose(path.clone());
+        match (&path, crate::thermal::dirp::active()) {
+            (Some(_), Err(e)) => {
+                crate::thermal::dirp::choose(previous);
+                self.status = format!("DJI's Thermal SDK not used: {e}");
+                return;
+            }
+            (Some(_), Ok(Some(sdk))) => self.status = format!("DJI R-JPEGs' °C now come from {}", sdk.path.display()),
+            _ => self.status = "DJI's Thermal SDK no longer used: DJI R-JPEGs give raw counts".into(),
+        }
+        self.settings.dji_sdk = path;
+        self.camera_window.dji_sdk_draft = None;
+        if let Some(wb) = self.workbench.as_mut() {
+            let settings = wb.dataset().config().thermal_camera.clone();
+            if wb.dataset().format() == Format::Camera
+                && let Err(e) = wb.set_camera_settings(settings)
+            {
+                self.status = format!("{}; the frame was not decoded again: {e}", self.status);
+            }
+        }
+        self.forget_camera_decodes();
+    }
+
+    /// Everything derived from the frame's images, stale after its decoding changed.
+    fn forget_camera_decodes(&mut self) {
+        self.camera_window.info = None;
+        self.camera_window.draft = None;
+        self.layers = None;
+        self.learn.wand = None;
+        self.learn.range.forget_mask();
+        *self.stretch_cache.borrow_mut() = None;
+    }
+
     /// Saves new camera settings for the dataset and shows the frame decoded with them.
     pub fn apply_camera_intent(&mut self, intent: CameraIntent) {
+        match intent {
+            CameraIntent::UseDjiSdk(path) => return self.use_dji_sdk(path),
+            CameraIntent::ChooseDjiSdk => return self.ask_path(crate::app::file_dialog::PathPurpose::DjiSdk),
+            _ => {}
+        }
         let Some(wb) = self.workbench.as_ref() else { return };
         let mut settings: CameraSettings = wb.dataset().config().thermal_camera.clone();
         let info = match self.camera_info() {
@@ -76,6 +124,7 @@ impl WorkbenchApp {
                 self.ask_path(crate::app::file_dialog::PathPurpose::CameraCalibration);
                 return;
             }
+            CameraIntent::UseDjiSdk(_) | CameraIntent::ChooseDjiSdk => return,
             CameraIntent::FromCalibration(path, distance) => {
                 let Some((vw, vh)) = info.visible_size else {
                     self.status = "This file has no visible image: there is nothing to map onto".into();
@@ -133,13 +182,7 @@ impl WorkbenchApp {
             Ok(path) => self.status = format!("Saved the {what} in {}", path.display()),
             Err(e) => self.status = format!("Thermal camera settings not applied: {e}"),
         }
-        // Everything derived from the frame's images is stale.
-        self.camera_window.info = None;
-        self.camera_window.draft = None;
-        self.layers = None;
-        self.learn.wand = None;
-        self.learn.range.forget_mask();
-        *self.stretch_cache.borrow_mut() = None;
+        self.forget_camera_decodes();
     }
 
     pub(in crate::app) fn camera_window_ui(&mut self, ctx: &egui::Context) {
@@ -176,15 +219,27 @@ impl WorkbenchApp {
                     info.thermal_size.0,
                     info.thermal_size.1
                 ));
+                let is_dji = info.dji_object.is_some() || info.no_celsius.as_deref().is_some_and(|w| w.contains("DJI"));
+                if is_dji {
+                    ui.separator();
+                    self.dji_sdk_ui(ui, &mut intents);
+                }
                 ui.separator();
                 ui.heading("Object parameters");
-                let Some(cam) = &info.camera else {
-                    let why = info.no_celsius.as_deref().unwrap_or("this file has no camera constants");
-                    ui.label(format!("Raw counts only, no °C: {why}."));
-                    return;
+                let file_object = match (&info.camera, &info.dji_object) {
+                    (Some(cam), _) => cam.object(),
+                    (None, Some(Ok(object))) => *object,
+                    (None, Some(Err(e))) => {
+                        ui.colored_label(egui::Color32::LIGHT_RED, format!("DJI's library cannot read them: {e}"));
+                        return;
+                    }
+                    (None, None) => {
+                        let why = info.no_celsius.as_deref().unwrap_or("this file has no camera constants");
+                        ui.label(format!("Raw counts only, no °C: {why}."));
+                        return;
+                    }
                 };
                 let draft = self.camera_window.draft.get_or_insert(saved);
-                let file_object = cam.object();
                 egui::Grid::new("object-params").num_columns(3).striped(true).show(ui, |ui| {
                     ui.strong("");
                     ui.strong("file");
@@ -219,14 +274,17 @@ impl WorkbenchApp {
                         " °C",
                         0.1,
                     );
-                    row(
-                        ui,
-                        "air",
-                        file_object.atmospheric_temperature_c,
-                        &mut draft.atmospheric_temperature_c,
-                        " °C",
-                        0.1,
-                    );
+                    // DJI's library takes no air temperature (NaN in its parameters).
+                    if file_object.atmospheric_temperature_c.is_finite() {
+                        row(
+                            ui,
+                            "air",
+                            file_object.atmospheric_temperature_c,
+                            &mut draft.atmospheric_temperature_c,
+                            " °C",
+                            0.1,
+                        );
+                    }
                     row(ui, "humidity (0-1)", file_object.relative_humidity, &mut draft.relative_humidity, "", 0.01);
                 });
                 let draft = *draft;
@@ -284,7 +342,7 @@ impl WorkbenchApp {
                 ui.separator();
                 ui.label("From a rig calibration (its RGB camera is the visible one):");
                 if self.camera_window.plane_distance_m <= 0.0 {
-                    self.camera_window.plane_distance_m = cam.object_distance_m.max(0.5);
+                    self.camera_window.plane_distance_m = file_object.object_distance_m.max(0.5);
                 }
                 ui.horizontal(|ui| {
                     ui.add(
@@ -314,5 +372,42 @@ impl WorkbenchApp {
         for intent in intents {
             self.apply_camera_intent(intent);
         }
+    }
+
+    /// DJI's Thermal SDK: which library gives DJI R-JPEGs' °C, and a field to choose it.
+    fn dji_sdk_ui(&mut self, ui: &mut egui::Ui, intents: &mut Vec<CameraIntent>) {
+        ui.heading("DJI Thermal SDK");
+        match crate::thermal::dirp::active() {
+            Ok(Some(sdk)) => {
+                ui.label(format!("°C come from DJI's library {}", sdk.path.display()));
+            }
+            Ok(None) => {
+                ui.label(
+                    "DJI keeps the conversion to °C in its Thermal SDK. Download it from DJI (free, not \
+                     redistributable) and choose its libdirp here for temperatures; without it the raw counts \
+                     are exact.",
+                );
+            }
+            Err(e) => {
+                ui.colored_label(egui::Color32::LIGHT_RED, e.to_string());
+            }
+        }
+        // The library in use (chosen here, by --dji-sdk, or RGBT_LABEL_DJI_SDK) fills the field.
+        let setting = crate::thermal::dirp::configured().map(|p| p.display().to_string()).unwrap_or_default();
+        let draft = self.camera_window.dji_sdk_draft.get_or_insert(setting.clone());
+        ui.horizontal(|ui| {
+            ui.add(egui::TextEdit::singleline(draft).hint_text("libdirp.so or the SDK's folder").desired_width(220.0));
+            if ui.button("Browse…").clicked() {
+                intents.push(CameraIntent::ChooseDjiSdk);
+            }
+            let typed = draft.trim();
+            if ui.add_enabled(!typed.is_empty() && typed != setting, egui::Button::new("Use")).clicked() {
+                intents.push(CameraIntent::UseDjiSdk(Some(typed.into())));
+            }
+            let chosen = self.settings.dji_sdk.is_some() || crate::thermal::dirp::chosen().is_some();
+            if ui.add_enabled(chosen, egui::Button::new("Stop using")).clicked() {
+                intents.push(CameraIntent::UseDjiSdk(None));
+            }
+        });
     }
 }

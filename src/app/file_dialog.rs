@@ -32,6 +32,8 @@ pub enum PathPurpose {
     SaveCalibration,
     /// A rig calibration for a camera folder's thermal-to-visible mapping.
     CameraCalibration,
+    /// DJI's Thermal SDK library (or its folder), for °C of DJI R-JPEGs.
+    DjiSdk,
     /// Another tool's labels to import (a folder, or a COCO / labelme JSON file).
     ImportSource,
     /// A class map for an import.
@@ -77,6 +79,7 @@ impl PathPurpose {
             PathPurpose::CalibrationFolder => "Folder of capture pairs (rgb/ and thermal/)",
             PathPurpose::SaveCalibration => "Save the calibration as",
             PathPurpose::CameraCalibration => "Rig calibration (its RGB camera is the visible one)",
+            PathPurpose::DjiSdk => "DJI Thermal SDK: libdirp.so / libdirp.dll, or the SDK's folder",
             PathPurpose::ImportSource => "Labels to import (a folder, or a COCO / labelme .json)",
             PathPurpose::ImportMap => "Class map (.json or .txt: source name -> class)",
             PathPurpose::ExportDestination => "Export into (a new or empty folder)",
@@ -107,6 +110,7 @@ impl PathPurpose {
             PathPurpose::LoadModel => PathKind::ExistingFile(&["rgbtrf"]),
             PathPurpose::SaveCalibration => PathKind::NewFile("json"),
             PathPurpose::CameraCalibration => PathKind::ExistingFile(&["json"]),
+            PathPurpose::DjiSdk => PathKind::ExistingFile(&["so", "dll"]),
             PathPurpose::ImportSource => PathKind::Existing,
             PathPurpose::ImportMap => PathKind::ExistingFile(&["json", "txt"]),
             PathPurpose::ExportDestination => PathKind::NewFolder,

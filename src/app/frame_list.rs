@@ -160,7 +160,9 @@ impl FrameList {
         ui.add(egui::TextEdit::singleline(&mut self.labelled_by).hint_text("labelled by").desired_width(room));
         let warnings = dataset.warnings();
         if !warnings.is_empty() {
-            ui.collapsing(format!("{} warnings", warnings.len()), |ui| {
+            let title =
+                if warnings.len() == 1 { "1 warning".to_owned() } else { format!("{} warnings", warnings.len()) };
+            ui.collapsing(title, |ui| {
                 egui::ScrollArea::vertical().id_salt("warnings").max_height(120.0).show(ui, |ui| {
                     for w in warnings {
                         ui.label(w);

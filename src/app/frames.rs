@@ -50,7 +50,10 @@ impl WorkbenchApp {
                     if wb.dataset().warnings().is_empty() {
                         String::new()
                     } else {
-                        format!(", {} warnings", wb.dataset().warnings().len())
+                        match wb.dataset().warnings().len() {
+                            1 => ", 1 warning".to_owned(),
+                            n => format!(", {n} warnings"),
+                        }
                     }
                 );
                 // Errors shown before were about what was open (or about an earlier attempt to

@@ -139,6 +139,10 @@ impl WorkbenchApp {
             Err(e) => (Settings::default(), Some(format!("{e:#}; using defaults"))),
         };
         let first_start = settings.window_size.is_none();
+        // `--dji-sdk` on the command line wins over the setting for this run.
+        if crate::thermal::dirp::chosen().is_none() {
+            crate::thermal::dirp::choose(settings.dji_sdk.clone());
+        }
         let mut app = Self {
             fitted_to_screen: first_start.then_some(false),
             settings,
@@ -474,6 +478,7 @@ impl WorkbenchApp {
             }
             P::SaveCalibration => self.save_calibration_to(path),
             P::CameraCalibration => self.camera_window.calibration_path = path.display().to_string(),
+            P::DjiSdk => self.apply_camera_intent(camera_settings::CameraIntent::UseDjiSdk(Some(path))),
             P::ImportSource => self.interchange.source = path.display().to_string(),
             P::ImportMap => self.interchange.map = path.display().to_string(),
             P::ExportDestination => self.interchange.destination = path.display().to_string(),

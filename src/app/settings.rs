@@ -216,6 +216,8 @@ pub struct Settings {
     pub calibration: CalibrationSettings,
     /// The Segment tool's model files and choices.
     pub segment: SegmentSettings,
+    /// DJI's Thermal SDK library (or its folder), for °C of DJI R-JPEGs (Thermal camera window).
+    pub dji_sdk: Option<PathBuf>,
 }
 
 /// What the Segment tool remembers.
@@ -373,6 +375,7 @@ impl Default for Settings {
             user_name: None,
             role: Role::Annotator,
             learn: LearnSettings::default(),
+            dji_sdk: None,
             wand_source: crate::edit::assist::WandSource::Rgb,
             wand_tolerance: 12,
             calibration: CalibrationSettings::default(),

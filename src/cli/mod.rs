@@ -32,6 +32,10 @@ pub struct Cli {
     /// Your name in the workflow history, for the GUI opened with no subcommand (it remembers it).
     #[arg(long)]
     pub user: Option<String>,
+    /// DJI's Thermal SDK library (libdirp.so / libdirp.dll, or the SDK's folder): DJI R-JPEGs
+    /// then give °C (else RGBT_LABEL_DJI_SDK; the GUI also has a setting).
+    #[arg(long, global = true, value_name = "PATH")]
+    pub dji_sdk: Option<PathBuf>,
 }
 
 /// Subcommands.
@@ -307,6 +311,12 @@ pub fn error_report(error: &anyhow::Error) -> String {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<Outcome> {
+    if let Some(path) = &cli.dji_sdk {
+        // Loaded now, so that a wrong path fails the command before any file is read.
+        crate::thermal::dirp::choose(Some(path.clone()));
+        crate::thermal::dirp::active()
+            .with_context(|| format!("--dji-sdk {}: cannot use DJI's Thermal SDK", path.display()))?;
+    }
     match cli.command {
         None => Ok(Outcome::Gui { dataset: None, frame: None, user: cli.user }),
         Some(Command::Open { path, frame, user }) => {

@@ -8,7 +8,7 @@ use serde_json::json;
 
 use crate::base::raster;
 use crate::dataset::camera;
-use crate::thermal::{CelsiusTable, ObjectOverrides, ThermalFile, npy};
+use crate::thermal::{ObjectOverrides, ThermalFile, npy};
 
 /// Object parameters overriding the file's.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -84,11 +84,9 @@ pub(super) fn run_thermal_info(args: &ThermalInfoArgs) -> Result<()> {
     let file = ThermalFile::open(&args.file)?;
     let frame = file.read_frame(args.frame)?;
     let (lo, hi) = frame.raw.pixels().iter().fold((u16::MAX, 0u16), |(a, b), &v| (a.min(v), b.max(v)));
-    let model = frame
-        .temperature_model(&args.overrides.overrides())
-        .transpose()
-        .with_context(|| format!("{}: no temperatures", args.file.display()))?;
-    let range_c = model.as_ref().map(|m| (m.celsius(lo as f64), m.celsius(hi as f64)));
+    let table = frame.celsius_table(&args.file, &args.overrides.overrides())?;
+    let range_c = table.as_ref().map(|t| (t.get(lo), t.get(hi)));
+    let dji = frame.dji_params(&args.file).transpose()?;
     let camera = frame.camera.as_ref().map(|c| {
         json!({
             "model": c.model, "lens": c.lens, "serial": c.serial, "field_of_view_deg": c.field_of_view_deg,
@@ -111,6 +109,7 @@ pub(super) fn run_thermal_info(args: &ThermalInfoArgs) -> Result<()> {
         "no_celsius": frame.no_celsius,
         "model": frame.model,
         "camera": camera,
+        "dji_sdk": frame.dji.as_ref().map(|(_, sdk)| json!({"library": sdk.path.display().to_string(), "file_params": dji})),
         "embedded": frame.embedded.as_ref().map(|e| json!({"width": e.width, "height": e.height, "encoding": e.kind})),
         "pip": frame.pip,
         "palette": frame.palette.as_ref().map(|p| json!({"name": p.name, "file_name": p.file_name, "colors": p.colors.len()})),
@@ -136,6 +135,16 @@ pub(super) fn run_thermal_info(args: &ThermalInfoArgs) -> Result<()> {
                 c.ir_window_transmission
             );
             println!("Planck R1 {} B {} F {} O {} R2 {}", c.planck_r1, c.planck_b, c.planck_f, c.planck_o, c.planck_r2);
+        }
+        (None, Some((a, b))) => {
+            let sdk = frame.dji.as_ref().map(|(_, sdk)| sdk.path.display().to_string()).unwrap_or_default();
+            println!("camera {:?}; {a:.2} .. {b:.2} °C by DJI's library {sdk}", frame.model.as_deref().unwrap_or(""));
+            if let Some(p) = &dji {
+                println!(
+                    "file's parameters: emissivity {:.3}, distance {:.2} m, reflected {:.2} °C, humidity {:.0} %",
+                    p.emissivity, p.distance_m, p.reflected_c, p.humidity_percent
+                );
+            }
         }
         _ => println!(
             "raw counts only, no °C: {}",
@@ -167,14 +176,11 @@ pub(super) fn run_thermal_export(args: &ThermalExportArgs) -> Result<()> {
     let celsius = match &args.celsius {
         None => None,
         Some(_) => {
-            let model = frame
-                .temperature_model(&args.overrides.overrides())
-                .with_context(|| {
-                    let why = frame.no_celsius.as_deref().unwrap_or("it has no camera constants");
-                    format!("{}: no temperatures: {why}", args.file.display())
-                })?
-                .with_context(|| format!("{}: no temperatures", args.file.display()))?;
-            Some(CelsiusTable::for_frame(&model, &frame.raw).celsius_plane(&frame.raw))
+            let table = frame.celsius_table(&args.file, &args.overrides.overrides())?.with_context(|| {
+                let why = frame.no_celsius.as_deref().unwrap_or("it has no camera constants");
+                format!("{}: no temperatures: {why}", args.file.display())
+            })?;
+            Some(table.celsius_plane(&frame.raw))
         }
     };
     let visible = match &args.visible {

@@ -165,6 +165,10 @@ pub struct CameraFrameInfo {
     pub visible_size: Option<(u32, u32)>,
     /// Why the frame has no °C, where it has none (a DJI R-JPEG without DJI's library).
     pub no_celsius: Option<String>,
+    /// A DJI R-JPEG's own object parameters as DJI's library reads them (where it is loaded),
+    /// or why they could not be read; filled by [`camera_frame_info`] only (decoding a frame
+    /// does not ask DJI's library for them again).
+    pub dji_object: Option<Result<crate::thermal::ObjectParams, String>>,
 }
 
 /// The mapping a frame uses: the dataset's saved one for its camera model, else the tags'.
@@ -316,7 +320,8 @@ pub fn camera_frame_info(source: &CameraSource, settings: &CameraSettings) -> Re
     let visible_size = frame.embedded.as_ref().map(|e| (e.width, e.height));
     let mapping = visible_size.map(|v| mapping_for(settings, &model, frame.pip.as_ref(), v, thermal_size));
     let no_celsius = frame.no_celsius.clone();
-    Ok(CameraFrameInfo { model, thermal_size, mapping, camera: frame.camera, visible_size, no_celsius })
+    let dji_object = frame.dji_params(&source.path).map(|p| p.map(|p| p.object()).map_err(|e| e.to_string()));
+    Ok(CameraFrameInfo { model, thermal_size, mapping, camera: frame.camera, visible_size, no_celsius, dji_object })
 }
 
 /// Decodes a camera frame: the visible image (when the file has one) as RGB, the raw thermal
@@ -331,11 +336,7 @@ pub fn load_camera_frame(
     let file = ThermalFile::open(path)?;
     let frame = file.read_frame(source.frame)?;
     let model = frame.camera.as_ref().map(|c| c.model.clone()).or_else(|| frame.model.clone()).unwrap_or_default();
-    let celsius = match frame.temperature_model(&settings.object) {
-        Some(Ok(m)) => Some(Arc::new(CelsiusTable::for_frame(&m, &frame.raw))),
-        Some(Err(e)) => return Err(DatasetError::Temperature { path: path.clone(), source: e }),
-        None => None,
-    };
+    let celsius = frame.celsius_table(path, &settings.object)?.map(Arc::new);
     let thermal_size = frame.raw.size();
     let visible = frame.embedded.as_ref().map(|e| e.decode(path)).transpose()?;
     let (rgb, raw, mapping) = match visible {
@@ -376,7 +377,16 @@ pub fn load_camera_frame(
     };
     let visible_size = data.rgb.as_ref().map(|_| (width, height));
     let no_celsius = frame.no_celsius.clone();
-    Ok((data, CameraFrameInfo { model, thermal_size, mapping, camera: frame.camera, visible_size, no_celsius }))
+    let info = CameraFrameInfo {
+        model,
+        thermal_size,
+        mapping,
+        camera: frame.camera,
+        visible_size,
+        no_celsius,
+        dji_object: None,
+    };
+    Ok((data, info))
 }
 
 /// Centi-kelvin of a temperature for `thermal_celsius/` PNGs: `round((°C + 273.15) * 100)`,

@@ -216,14 +216,6 @@ pub enum DatasetError {
     /// A thermal camera's file could not be read.
     #[error(transparent)]
     Thermal(#[from] crate::thermal::ThermalError),
-    /// A camera file's parameters give no temperature model.
-    #[error("{path}: no temperatures: {source}")]
-    Temperature {
-        /// The camera file.
-        path: PathBuf,
-        /// The parameter at fault.
-        source: crate::thermal::ModelError,
-    },
     /// The dataset's `rgbt-label.json` could not be written.
     #[error("cannot write {path}: {source}")]
     ConfigWrite {

@@ -14,7 +14,8 @@ use crate::base::raster::{Gray16, Plane};
 
 /// Why a DJI R-JPEG gives no °C without DJI's library.
 pub const NO_CELSIUS: &str = "DJI R-JPEG: DJI keeps the conversion from counts to °C in its closed Thermal \
-     SDK (libdirp), which rgbt-label does not load yet; the raw counts are exact";
+     SDK (libdirp), which rgbt-label loads only where you point at it (--dji-sdk PATH, the Thermal camera \
+     window, or RGBT_LABEL_DJI_SDK); the raw counts are exact";
 
 /// What an R-JPEG holds, read without DJI's library.
 #[derive(Clone, Debug)]
@@ -118,59 +119,11 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<Option<DjiImage>, ThermalError>
 mod tests {
     use super::*;
 
-    /// A minimal R-JPEG: SOI, Exif with Make/Model, SOF0 of `w`x`h`, the raw counts in APP3
-    /// segments of at most `chunk` bytes, SOS.
-    fn rjpeg(w: u16, h: u16, counts: &[u16], chunk: usize, make: &str) -> Vec<u8> {
-        let mut out = vec![0xFF, 0xD8];
-        let mut segment = |marker: u8, payload: &[u8]| {
-            out.extend_from_slice(&[0xFF, marker]);
-            out.extend_from_slice(&((payload.len() + 2) as u16).to_be_bytes());
-            out.extend_from_slice(payload);
-        };
-        // TIFF, little-endian: IFD0 at 8 with Make and Model (ASCII, stored after the IFD).
-        let mut tiff = b"II*\0\x08\0\0\0".to_vec();
-        tiff.extend_from_slice(&2u16.to_le_bytes());
-        let (make_at, model_at) = (8 + 2 + 24 + 4, 8 + 2 + 24 + 4 + 16);
-        for (tag, at, text) in [(0x010Fu16, make_at, make), (0x0110, model_at, "ZH20T")] {
-            tiff.extend_from_slice(&tag.to_le_bytes());
-            tiff.extend_from_slice(&2u16.to_le_bytes());
-            tiff.extend_from_slice(&((text.len() + 1) as u32).to_le_bytes());
-            if text.len() < 4 {
-                // Up to 4 bytes (NUL included) sit in the entry itself, as TIFF stores them.
-                let mut inline = text.as_bytes().to_vec();
-                inline.resize(4, 0);
-                tiff.extend_from_slice(&inline);
-            } else {
-                tiff.extend_from_slice(&(at as u32).to_le_bytes());
-            }
-        }
-        tiff.extend_from_slice(&[0; 4]);
-        for text in [make, "ZH20T"] {
-            let mut field = text.as_bytes().to_vec();
-            field.resize(16, 0);
-            tiff.extend_from_slice(&field);
-        }
-        let mut exif = b"Exif\0\0".to_vec();
-        exif.extend_from_slice(&tiff);
-        segment(0xE1, &exif);
-        let bytes: Vec<u8> = counts.iter().flat_map(|c| c.to_le_bytes()).collect();
-        for part in bytes.chunks(chunk) {
-            segment(0xE3, part);
-        }
-        let mut sof = vec![8];
-        sof.extend_from_slice(&h.to_be_bytes());
-        sof.extend_from_slice(&w.to_be_bytes());
-        sof.extend_from_slice(&[1, 1, 0x11, 0]);
-        segment(0xC0, &sof);
-        out.extend_from_slice(&[0xFF, 0xDA, 0, 2, 0xFF, 0xD9]);
-        out
-    }
-
     #[test]
     fn raw_counts_come_from_the_app3_segments_in_file_order_even_split_mid_sample() {
         let counts: Vec<u16> = (0..12 * 8).map(|i| 17_000 + i as u16 * 7).collect();
         // 7-byte segments split samples across segment boundaries.
-        let file = rjpeg(12, 8, &counts, 7, "DJI");
+        let file = crate::thermal::synth::dji_rjpeg(12, 8, &counts, 7, "DJI", "ZH20T");
         let image = read(&file, Path::new("x.jpg")).unwrap().expect("a DJI R-JPEG");
         assert_eq!(image.model, "ZH20T");
         assert_eq!(image.raw.size(), (12, 8));
@@ -180,8 +133,12 @@ mod tests {
     #[test]
     fn other_makes_are_not_dji_and_a_short_raw_block_is_named() {
         let counts = vec![1u16; 12 * 8];
-        assert!(read(&rjpeg(12, 8, &counts, 64, "Canon"), Path::new("x.jpg")).unwrap().is_none());
-        let short = rjpeg(12, 8, &counts[..40], 64, "DJI");
+        assert!(
+            read(&crate::thermal::synth::dji_rjpeg(12, 8, &counts, 64, "Canon", "ZH20T"), Path::new("x.jpg"))
+                .unwrap()
+                .is_none()
+        );
+        let short = crate::thermal::synth::dji_rjpeg(12, 8, &counts[..40], 64, "DJI", "ZH20T");
         let e = read(&short, Path::new("dji_0001.jpg")).unwrap_err().to_string();
         assert!(e.contains("dji_0001.jpg") && e.contains("ZH20T") && e.contains("12x8"), "{e}");
     }

@@ -10,6 +10,7 @@
 //!
 //! This layer uses only `base`.
 
+pub mod dirp;
 pub mod dji;
 pub mod fff;
 pub mod jpeg;
@@ -153,6 +154,22 @@ pub enum ThermalError {
         frame: usize,
         /// The record.
         record: &'static str,
+    },
+    /// DJI's library could not be loaded, or refused a file.
+    #[error("{path}: {problem}")]
+    DjiSdk {
+        /// The library (when loading) or the R-JPEG (when measuring).
+        path: PathBuf,
+        /// What went wrong.
+        problem: String,
+    },
+    /// A camera file's parameters give no temperature model.
+    #[error("{path}: no temperatures: {source}")]
+    Temperature {
+        /// The camera file.
+        path: PathBuf,
+        /// The parameter at fault.
+        source: ModelError,
     },
     /// No such frame.
     #[error("{path} has {count} frame(s); there is no frame {frame}")]
@@ -379,6 +396,8 @@ pub struct ThermalFrame {
     pub no_celsius: Option<String>,
     /// The camera model where the file names it outside [`CameraInfo`] (DJI's EXIF `Model`).
     pub model: Option<String>,
+    /// A DJI R-JPEG's bytes with DJI's library loaded to measure them (see [`dirp`]).
+    pub dji: Option<(std::sync::Arc<Vec<u8>>, std::sync::Arc<dirp::DjiSdk>)>,
 }
 
 /// Why a 16-bit TIFF of raw counts gives no °C.
@@ -402,6 +421,30 @@ impl ThermalFrame {
     pub fn temperature_model(&self, overrides: &ObjectOverrides) -> Option<Result<TemperatureModel, ModelError>> {
         let camera = self.camera.as_ref()?;
         Some(TemperatureModel::new(camera, &overrides.apply(camera.object())))
+    }
+
+    /// °C per count of this frame with the file's object parameters, `overrides` applied: FLIR's
+    /// model, or DJI's library where it measures the frame. `Ok(None)` where the file gives no
+    /// temperatures ([`Self::no_celsius`] says why); `path` is the file, for errors.
+    pub fn celsius_table(
+        &self,
+        path: &Path,
+        overrides: &ObjectOverrides,
+    ) -> Result<Option<CelsiusTable>, ThermalError> {
+        if let Some((bytes, sdk)) = &self.dji {
+            return sdk.celsius_table(bytes, &self.raw, path, overrides).map(|(table, _)| Some(table));
+        }
+        match self.temperature_model(overrides) {
+            None => Ok(None),
+            Some(Ok(model)) => Ok(Some(CelsiusTable::for_frame(&model, &self.raw))),
+            Some(Err(source)) => Err(ThermalError::Temperature { path: path.to_owned(), source }),
+        }
+    }
+
+    /// The file's own object parameters where DJI's library measures it (emissivity, distance,
+    /// reflected temperature, humidity; DJI takes no air temperature).
+    pub fn dji_params(&self, path: &Path) -> Option<Result<dirp::DjiParams, ThermalError>> {
+        self.dji.as_ref().map(|(bytes, sdk)| sdk.file_params(bytes, path))
     }
 }
 
@@ -669,6 +712,7 @@ impl ThermalFile {
                     palette: None,
                     no_celsius: Some(TIFF_NO_CELSIUS.into()),
                     model: None,
+                    dji: None,
                 });
             }
             ThermalFormat::DjiRjpeg => {
@@ -678,6 +722,12 @@ impl ThermalFile {
                     found: "a JPEG without DJI or FLIR radiometric data".into(),
                 })?;
                 let (width, height) = image.raw.size();
+                // DJI's library, where the user pointed at it, measures °C; else why there is none.
+                let (dji, no_celsius) = match dirp::active() {
+                    Ok(Some(sdk)) => (Some((std::sync::Arc::new(bytes.clone()), sdk)), None),
+                    Ok(None) => (None, Some(dji::NO_CELSIUS.to_owned())),
+                    Err(e) => (None, Some(format!("DJI's library was chosen but does not load: {e}"))),
+                };
                 // The picture is the camera's palette rendering, pixel for pixel over the counts.
                 let embedded = Some(EmbeddedImage { width, height, kind: ImageKind::Jpeg, bytes });
                 return Ok(ThermalFrame {
@@ -686,8 +736,9 @@ impl ThermalFile {
                     embedded,
                     pip: None,
                     palette: None,
-                    no_celsius: Some(dji::NO_CELSIUS.into()),
+                    no_celsius,
                     model: Some(image.model),
+                    dji,
                 });
             }
             ThermalFormat::FlirJpeg => {
@@ -737,5 +788,5 @@ pub fn frame_from_block(block: &[u8], path: &Path, frame: usize) -> Result<Therm
         None => None,
     };
     let no_celsius = camera.is_none().then(|| "the file has no CameraInfo record (no Planck constants)".to_owned());
-    Ok(ThermalFrame { raw, camera, embedded, pip, palette, no_celsius, model: None })
+    Ok(ThermalFrame { raw, camera, embedded, pip, palette, no_celsius, model: None, dji: None })
 }

@@ -170,6 +170,61 @@ pub fn flir_jpeg(block: &[u8], base_jpeg: &[u8], part_len: usize) -> Vec<u8> {
     out
 }
 
+/// A DJI R-JPEG as DJI's cameras write it: EXIF `Make`/`Model` (each under 16 bytes), the raw
+/// counts (`w`x`h`, little-endian) in APP3 segments of at most `chunk` bytes, and a real JPEG
+/// picture of the counts in grey (the camera's palette rendering). `counts` may be short, to make
+/// a file whose raw block does not fill the picture.
+pub fn dji_rjpeg(w: u32, h: u32, counts: &[u16], chunk: usize, make: &str, model: &str) -> Vec<u8> {
+    let mut out = vec![0xFF, 0xD8];
+    let mut segment = |marker: u8, payload: &[u8]| {
+        out.extend_from_slice(&[0xFF, marker]);
+        out.extend_from_slice(&((payload.len() + 2) as u16).to_be_bytes());
+        out.extend_from_slice(payload);
+    };
+    // TIFF, little-endian: IFD0 at 8 with Make and Model (ASCII, stored after the IFD).
+    let mut tiff = b"II*\0\x08\0\0\0".to_vec();
+    tiff.extend_from_slice(&2u16.to_le_bytes());
+    let (make_at, model_at) = (8 + 2 + 24 + 4, 8 + 2 + 24 + 4 + 16);
+    let field = |text: &str| text.as_bytes().iter().copied().take(15).collect::<Vec<u8>>();
+    for (tag, at, text) in [(0x010Fu16, make_at, field(make)), (0x0110, model_at, field(model))] {
+        tiff.extend_from_slice(&tag.to_le_bytes());
+        tiff.extend_from_slice(&2u16.to_le_bytes());
+        tiff.extend_from_slice(&((text.len() + 1) as u32).to_le_bytes());
+        if text.len() < 4 {
+            // Up to 4 bytes (NUL included) sit in the entry itself, as TIFF stores them.
+            let mut inline = text.clone();
+            inline.resize(4, 0);
+            tiff.extend_from_slice(&inline);
+        } else {
+            tiff.extend_from_slice(&(at as u32).to_le_bytes());
+        }
+    }
+    tiff.extend_from_slice(&[0; 4]);
+    for text in [field(make), field(model)] {
+        let mut stored = text;
+        stored.resize(16, 0);
+        tiff.extend_from_slice(&stored);
+    }
+    let mut exif = b"Exif\0\0".to_vec();
+    exif.extend_from_slice(&tiff);
+    segment(0xE1, &exif);
+    let bytes: Vec<u8> = counts.iter().flat_map(|c| c.to_le_bytes()).collect();
+    for part in bytes.chunks(chunk.clamp(1, 65_533)) {
+        segment(0xE3, part);
+    }
+    let (lo, hi) = counts.iter().fold((u16::MAX, 0u16), |(a, b), &v| (a.min(v), b.max(v)));
+    let span = hi.saturating_sub(lo).max(1) as f32;
+    let grey = (0..w as usize * h as usize)
+        .map(|i| {
+            let v = ((counts.get(i).copied().unwrap_or(lo).saturating_sub(lo)) as f32 / span * 255.0) as u8;
+            [v, v, v]
+        })
+        .collect();
+    let picture = Plane::from_pixels(w, h, grey).map(|rgb| encode_jpeg(&rgb, 90)).unwrap_or_default();
+    out.extend_from_slice(picture.get(2..).unwrap_or(&[]));
+    out
+}
+
 /// Encodes an RGB image as JPEG.
 pub fn encode_jpeg(rgb: &Rgb8, quality: u8) -> Vec<u8> {
     let mut out = Vec::new();

@@ -224,6 +224,38 @@ impl CelsiusTable {
         Plane::from_pixels(raw.width(), raw.height(), out).unwrap_or_else(|| Plane::filled(1, 1, f32::NAN))
     }
 
+    /// The table of a frame measured pixel by pixel elsewhere (DJI's library): each count's
+    /// median °C, counts between those present interpolated linearly (registration resamples
+    /// counts), non-finite values ignored. `Err(spread)` where two pixels of one count differ by
+    /// more than [`super::dirp::MAX_SPREAD_C`], so that no per-count table is true to them.
+    pub fn from_measured(raw: &Gray16, celsius: &[f32]) -> Result<Self, f32> {
+        let mut pairs: Vec<(u16, f32)> =
+            raw.pixels().iter().zip(celsius).filter(|(_, c)| c.is_finite()).map(|(&r, &c)| (r, c)).collect();
+        pairs.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let mut known: Vec<(u16, f32)> = Vec::new();
+        let mut spread = 0f32;
+        for group in pairs.chunk_by(|a, b| a.0 == b.0) {
+            spread = spread.max(group[group.len() - 1].1 - group[0].1);
+            known.push((group[0].0, group[group.len() / 2].1));
+        }
+        if spread > super::dirp::MAX_SPREAD_C {
+            return Err(spread);
+        }
+        let (Some(&(lo, _)), Some(&(hi, _))) = (known.first(), known.last()) else {
+            return Ok(CelsiusTable { lo: 0, table: vec![f32::NAN] });
+        };
+        let mut table = vec![f32::NAN; (hi - lo) as usize + 1];
+        for pair in known.windows(2) {
+            let ((a, ca), (b, cb)) = (pair[0], pair[1]);
+            for raw in a..b {
+                let t = (raw - a) as f32 / (b - a) as f32;
+                table[(raw - lo) as usize] = ca + (cb - ca) * t;
+            }
+        }
+        table[(hi - lo) as usize] = known[known.len() - 1].1;
+        Ok(CelsiusTable { lo, table })
+    }
+
     /// The counts whose temperature lies in `lo_c..=hi_c` (the model is increasing), `None` when
     /// none does.
     pub fn raw_bounds(&self, lo_c: f32, hi_c: f32) -> Option<(u16, u16)> {
@@ -296,5 +328,19 @@ mod tests {
         camera.planck_r2 = f64::NAN;
         let object = ObjectParams { emissivity: 0.9, ..object };
         assert_eq!(TemperatureModel::new(&camera, &object).unwrap_err().field, "PlanckR2");
+    }
+
+    #[test]
+    fn a_measured_table_takes_each_counts_median_interpolates_gaps_and_refuses_a_spread() {
+        let raw = Plane::from_pixels(5, 1, vec![100u16, 100, 100, 104, 0]).unwrap();
+        let table = CelsiusTable::from_measured(&raw, &[20.0, 20.02, 20.01, 24.0, f32::NAN]).unwrap();
+        // The NaN pixel (count 0) is left out: the table starts at 100.
+        assert_eq!(table.raw_range(), (100, 104));
+        assert_eq!(table.get(100), 20.01);
+        assert!((table.get(102) - 22.005).abs() < 1e-4, "{}", table.get(102));
+        assert_eq!(table.get(104), 24.0);
+        assert!(table.get(99).is_nan() && table.get(105).is_nan());
+        let spread = CelsiusTable::from_measured(&raw, &[20.0, 20.3, 20.0, 24.0, 1.0]).unwrap_err();
+        assert!((spread - 0.3).abs() < 1e-5, "{spread}");
     }
 }

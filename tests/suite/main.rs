@@ -6,6 +6,7 @@ mod common;
 
 mod camera_folders;
 mod cli;
+mod dji_sdk;
 mod hostile_inputs;
 mod interchange;
 mod layers;
