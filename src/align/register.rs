@@ -170,35 +170,47 @@ impl RayTable {
 pub struct RegistrationMap {
     rgb_size: (u32, u32),
     thermal_size: (u32, u32),
-    /// Thermal image coordinates of each RGB pixel (valid where `fate` is `Visible`).
-    xy: Vec<[f32; 2]>,
     fate: Vec<Fate>,
-    /// The bilinear taps of every pixel, precomputed so that applying the map is a plain gather.
+    /// The bilinear taps of every pixel, precomputed so that applying the map is a plain gather;
+    /// they also hold each pixel's thermal position (13 bytes a pixel in all: a 100-Mpx frame's map
+    /// is 1.3 GB).
     taps: Vec<Tap>,
 }
 
-/// Where one registered pixel reads the thermal image: the index of its top-left tap, the steps to
-/// the right and lower taps (0 at the image's last column or row), and the weights toward them.
+/// Where one registered pixel reads the thermal image: the index of its top-left tap and the
+/// weights toward the right and lower taps (the top-left tap is at most the last column and row
+/// but one, so the steps to the others depend only on the thermal image's size).
 /// `offset == u32::MAX`: a hole.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Tap {
     offset: u32,
-    right: u16,
-    down: u32,
     a: f32,
     b: f32,
 }
 
-const HOLE: Tap = Tap { offset: u32::MAX, right: 0, down: 0, a: 0.0, b: 0.0 };
+const HOLE: Tap = Tap { offset: u32::MAX, a: 0.0, b: 0.0 };
 
 fn tap(q: [f32; 2], w: u32, h: u32) -> Tap {
     let (x0, y0) = ((q[0].floor() as u32).min(w.saturating_sub(2)), (q[1].floor() as u32).min(h.saturating_sub(2)));
-    Tap {
-        offset: y0 * w + x0,
-        right: u16::from(x0 + 1 < w),
-        down: if y0 + 1 < h { w } else { 0 },
-        a: (q[0] - x0 as f32).clamp(0.0, 1.0),
-        b: (q[1] - y0 as f32).clamp(0.0, 1.0),
+    Tap { offset: y0 * w + x0, a: (q[0] - x0 as f32).clamp(0.0, 1.0), b: (q[1] - y0 as f32).clamp(0.0, 1.0) }
+}
+
+/// Where the RGB pixels' rays come from: a table made once for many frames, or the camera itself
+/// (one frame: no table of 16 bytes a pixel).
+#[derive(Clone, Copy, Debug)]
+pub enum Rays<'a> {
+    /// A table of the RGB camera's rays.
+    Table(&'a RayTable),
+    /// Unprojected pixel by pixel from the RGB camera.
+    Camera(&'a Camera),
+}
+
+impl Rays<'_> {
+    fn at(&self, u: u32, v: u32) -> Option<[f64; 2]> {
+        match self {
+            Rays::Table(t) => t.ray(u, v),
+            Rays::Camera(c) => c.unproject(u as f64, v as f64, Criteria::CONVERGED).map(|r| [r.x, r.y]),
+        }
     }
 }
 
@@ -230,7 +242,7 @@ impl RegistrationMap {
         depth_name: &str,
         options: &RegisterOptions,
     ) -> Result<Self, RegisterError> {
-        Self::build(calib, &RayTable::new(&calib.rgb), depth, depth_name, options)
+        Self::build_with(calib, Rays::Camera(&calib.rgb), depth, depth_name, options)
     }
 
     /// The map of a frame from its depth (aligned to RGB, in `calib.depth_scale` units, 0 = none).
@@ -242,8 +254,19 @@ impl RegistrationMap {
         depth_name: &str,
         options: &RegisterOptions,
     ) -> Result<Self, RegisterError> {
-        check_size(depth_name, depth.size(), "the calibration's rgb.size", calib.rgb.size)?;
         check_size("the ray table", rays.size, "the calibration's rgb.size", calib.rgb.size)?;
+        Self::build_with(calib, Rays::Table(rays), depth, depth_name, options)
+    }
+
+    /// [`Self::build`] with the rays from a table or straight from the RGB camera.
+    pub fn build_with(
+        calib: &Calibration,
+        rays: Rays<'_>,
+        depth: &Gray16,
+        depth_name: &str,
+        options: &RegisterOptions,
+    ) -> Result<Self, RegisterError> {
+        check_size(depth_name, depth.size(), "the calibration's rgb.size", calib.rgb.size)?;
         if depth.pixels().iter().all(|&d| d == 0) {
             return Err(RegisterError::NoDepth { what: depth_name.to_owned() });
         }
@@ -266,11 +289,10 @@ impl RegistrationMap {
                     if d == 0 {
                         continue;
                     }
-                    let [x, y] = rays.rays[i];
-                    if x.is_nan() {
+                    let Some([x, y]) = rays.at(u as u32, v as u32) else {
                         fate_row[u] = Fate::NoRay;
                         continue;
-                    }
+                    };
                     let depth_m = d as f64 / calib.depth_scale;
                     let p = r * Vector3::new(x * depth_m, y * depth_m, depth_m) + t;
                     if p.z <= 1e-6 {
@@ -337,12 +359,13 @@ impl RegistrationMap {
                 if dist > nearest + tolerance { Fate::Occluded } else { Fate::Visible }
             })
             .collect();
+        drop((z, zbuf));
         let taps = fate
             .par_iter()
             .zip(xy.par_iter())
             .map(|(&f, &q)| if f == Fate::Visible { tap(q, tw, th) } else { HOLE })
             .collect();
-        Ok(Self { rgb_size: calib.rgb.size, thermal_size: thermal.size, xy, fate, taps })
+        Ok(Self { rgb_size: calib.rgb.size, thermal_size: thermal.size, fate, taps })
     }
 
     /// RGB and thermal image sizes.
@@ -357,7 +380,12 @@ impl RegistrationMap {
 
     /// The thermal coordinates of pixel `i` (row-major), where it is visible.
     pub fn thermal_xy(&self, i: usize) -> Option<[f32; 2]> {
-        (self.fate.get(i) == Some(&Fate::Visible)).then(|| self.xy[i])
+        if self.fate.get(i) != Some(&Fate::Visible) {
+            return None;
+        }
+        let t = self.taps.get(i)?;
+        let w = self.thermal_size.0.max(1);
+        Some([(t.offset % w) as f32 + t.a, (t.offset / w) as f32 + t.b])
     }
 
     /// How many pixels met each fate.
@@ -379,6 +407,8 @@ impl RegistrationMap {
     ) -> Result<Plane<T>, RegisterError> {
         check_size(thermal_name, thermal.size(), "the calibration's thermal.size", self.thermal_size)?;
         let src = thermal.pixels();
+        let (tw, th) = self.thermal_size;
+        let (r, d) = (usize::from(tw > 1), if th > 1 { tw as usize } else { 0 });
         let mut px = vec![T::default(); self.taps.len()];
         let width = self.rgb_size.0.max(1) as usize;
         px.par_chunks_mut(width).zip(self.taps.par_chunks(width)).for_each(|(out, taps)| {
@@ -387,7 +417,6 @@ impl RegistrationMap {
                     continue;
                 }
                 let i = t.offset as usize;
-                let (r, d) = (t.right as usize, t.down as usize);
                 let at = |j: usize| -> f32 { src[j].into() };
                 let top = at(i) + t.a * (at(i + r) - at(i));
                 let bottom = at(i + d) + t.a * (at(i + d + r) - at(i + d));
@@ -414,23 +443,27 @@ impl RegistrationMap {
 /// within a single thermal pixel (an overflowing projection puts all on the principal point).
 fn collapse_check(xy: &[[f32; 2]], fate: &[Fate], depth_name: &str) -> Result<(), RegisterError> {
     let with_depth = fate.iter().filter(|&&f| f != Fate::NoDepth).count();
-    let landed: Vec<[f32; 2]> = fate.iter().zip(xy).filter(|(f, _)| **f == Fate::Visible).map(|(_, q)| *q).collect();
+    // One pass, no copy of the landed positions: their count, first one and extent.
+    let (mut landed, mut first) = (0usize, [0f32; 2]);
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for (_, q) in fate.iter().zip(xy).filter(|(f, _)| **f == Fate::Visible) {
+        if landed == 0 {
+            first = *q;
+        }
+        landed += 1;
+        for axis in 0..2 {
+            lo[axis] = lo[axis].min(q[axis]);
+            hi[axis] = hi[axis].max(q[axis]);
+        }
+    }
     let collapsed = |reason: String| Err(RegisterError::Collapsed { what: depth_name.to_owned(), reason });
-    if landed.is_empty() {
+    if landed == 0 {
         return collapsed(format!("no pixel of the {with_depth} with depth lands inside the thermal image"));
     }
-    let span = |axis: usize| {
-        let (lo, hi) =
-            landed.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), q| (lo.min(q[axis]), hi.max(q[axis])));
-        hi - lo
-    };
-    if landed.len() >= 16 && span(0) < 1.0 && span(1) < 1.0 {
-        let q = landed[0];
+    if landed >= 16 && hi[0] - lo[0] < 1.0 && hi[1] - lo[1] < 1.0 {
         return collapsed(format!(
-            "all {} pixels that land do so within one thermal pixel (at {:.1}, {:.1})",
-            landed.len(),
-            q[0],
-            q[1]
+            "all {landed} pixels that land do so within one thermal pixel (at {:.1}, {:.1})",
+            first[0], first[1]
         ));
     }
     Ok(())
@@ -502,8 +535,8 @@ pub fn register_files(
         }
         None => None,
     };
-    let rays = RayTable::new(&calib.rgb);
-    let map = RegistrationMap::build(calib, &rays, &depth, &name(&files.depth), options)?;
+    // One frame: rays straight from the camera, no table.
+    let map = RegistrationMap::build_with(calib, Rays::Camera(&calib.rgb), &depth, &name(&files.depth), options)?;
     // Everything is computed before anything is written.
     enum Out {
         Eight(Gray8),

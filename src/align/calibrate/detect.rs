@@ -182,6 +182,17 @@ impl CornerFinder {
     /// pair step settles a thermal camera's polarity for the whole set
     /// ([`crate::align::calibrate::solve::calibrate_pair`]).
     pub fn find_in(&self, values: &Plane<f32>, board: &Board) -> Result<BoardCorners, NotFound> {
+        let k = super::large::reduction(values.size());
+        if k > 1 {
+            // Found on a reduced copy, then refined at full resolution ([`super::large`]).
+            let small = super::large::box_reduce(values, k);
+            let mut found = CornerFinder::for_size(small.size()).find_in(&small, board)?;
+            let (lo, hi) = quantile_range(&small, 0.005, 0.995).unwrap_or((0.0, 255.0));
+            let full = super::large::stretch_between(values, lo, hi);
+            let seeds: Vec<[f64; 2]> = found.points.iter().map(|&p| super::large::to_full(p, k)).collect();
+            found.points = super::large::refine_at_full(&full, &seeds, k);
+            return Ok(found);
+        }
         let plain = stretch_plane(values, 0.005, 0.995);
         let mut best = match self.find(&plain, board) {
             Ok(found) => return Ok(found),
@@ -534,18 +545,25 @@ pub fn thermal_to_gray8(image: &Gray16) -> Gray8 {
 /// `values` stretched so that the `low` quantile maps to 0 and the `high` one to 255.
 pub fn stretch_plane(values: &Plane<f32>, low: f64, high: f64) -> Gray8 {
     let (w, h) = values.size();
+    let Some((lo, hi)) = quantile_range(values, low, high) else {
+        return Plane::filled(w, h, 0);
+    };
+    let scale = 255.0 / (hi - lo).max(1e-6);
+    let pixels = values.pixels().iter().map(|&v| ((v - lo) * scale).round().clamp(0.0, 255.0) as u8).collect();
+    Plane::from_pixels(w, h, pixels).unwrap_or_else(|| Plane::filled(w, h, 0))
+}
+
+/// The `low` and `high` quantiles of the finite values, `None` where there are none.
+fn quantile_range(values: &Plane<f32>, low: f64, high: f64) -> Option<(f32, f32)> {
     let mut finite: Vec<f32> = values.pixels().iter().copied().filter(|v| v.is_finite()).collect();
     if finite.is_empty() {
-        return Plane::filled(w, h, 0);
+        return None;
     }
     let mut at = |q: f64| {
         let k = ((q * (finite.len() - 1) as f64).round() as usize).min(finite.len() - 1);
         *finite.select_nth_unstable_by(k, f32::total_cmp).1
     };
-    let (lo, hi) = (at(low), at(high));
-    let scale = 255.0 / (hi - lo).max(1e-6);
-    let pixels = values.pixels().iter().map(|&v| ((v - lo) * scale).round().clamp(0.0, 255.0) as u8).collect();
-    Plane::from_pixels(w, h, pixels).unwrap_or_else(|| Plane::filled(w, h, 0))
+    Some((at(low), at(high)))
 }
 
 /// Local contrast normalisation: the image minus its Gaussian blur of `sigma` pixels, divided by

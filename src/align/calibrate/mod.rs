@@ -1,12 +1,13 @@
 //! Calibrating an RGB-thermal rig from captures of a passive chessboard (the PST900 paper's
 //! §III-A): the board ([`board`]), corner detection that holds up on low-contrast LWIR
-//! ([`detect`]), Zhang's closed-form start and Levenberg-Marquardt refinement of each camera and of
+//! ([`detect`]; very large captures in [`large`]), Zhang's closed-form start and Levenberg-Marquardt refinement of each camera and of
 //! the pair ([`solve`]), a folder of captures end to end ([`session`]), the undistorted view of an
 //! image ([`preview`]) and captures rendered with known geometry ([`synth`]). The result is the registration's calibration file.
 
 pub mod board;
 pub mod capture;
 pub mod detect;
+pub mod large;
 pub mod pose;
 pub mod preview;
 pub mod session;

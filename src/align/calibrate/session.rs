@@ -543,16 +543,20 @@ pub fn detect_all(
             if cancel.is_cancelled() {
                 return Err(CalibrateError::Cancelled);
             }
-            let images = read_pair(pair)?;
-            let rgb = CornerFinder::for_size(images.rgb.size()).find_in(&images.rgb.values, board);
-            let thermal = CornerFinder::for_size(images.thermal.size()).find_in(&images.thermal.values, board);
+            // One capture decoded at a time: its values are dropped before the next is read.
+            let detect = |path: &Path, role: Role| -> Result<_, CalibrateError> {
+                let image = capture::read_capture(path, role)?;
+                let found = CornerFinder::for_size(image.size()).find_in(&image.values, board);
+                Ok((found, image.size(), image.read_as))
+            };
+            let (rgb, rgb_size, rgb_read_as) = detect(&pair.rgb, Role::Rgb)?;
+            let (thermal, thermal_size, thermal_read_as) = detect(&pair.thermal, Role::Thermal)?;
             progress.add(1);
-            let read_as = (images.rgb.read_as.clone(), images.thermal.read_as.clone());
             Ok((
                 ViewDetection { name: pair.name.clone(), rgb, thermal },
-                images.rgb.size(),
-                images.thermal.size(),
-                read_as,
+                rgb_size,
+                thermal_size,
+                (rgb_read_as, thermal_read_as),
             ))
         })
         .collect();
