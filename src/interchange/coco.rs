@@ -287,11 +287,18 @@ pub(crate) fn check_polygon(coords: &[f64], w: u32, h: u32) -> Result<(), String
     Ok(())
 }
 
-/// The instances files of a COCO source: the file itself, or `annotations/*.json` / `*.json` of a
-/// folder. The subset is the file stem without `instances_`.
+/// The instances files of a COCO source: the file itself, `annotations/*.json` / `*.json` of a
+/// folder, or Roboflow's layout (`<split>/_annotations.coco.json`).
 fn files_of(src: &Path) -> Result<Vec<PathBuf>, InterchangeError> {
     if src.is_file() {
         return Ok(vec![src.to_owned()]);
+    }
+    let mut roboflow: Vec<PathBuf> = std::fs::read_dir(src)
+        .map(|entries| entries.flatten().map(|e| e.path().join(ROBOFLOW_FILE)).filter(|p| p.is_file()).collect())
+        .unwrap_or_default();
+    if !roboflow.is_empty() {
+        roboflow.sort();
+        return Ok(roboflow);
     }
     for dir in [src.join("annotations"), src.to_owned()] {
         let Ok(entries) = std::fs::read_dir(&dir) else { continue };
@@ -307,7 +314,47 @@ fn files_of(src: &Path) -> Result<Vec<PathBuf>, InterchangeError> {
     }
     Err(InterchangeError::Invalid {
         path: src.to_owned(),
-        reason: "no COCO JSON here (a .json file, or a folder with annotations/*.json)".into(),
+        reason: format!(
+            "no COCO JSON here (a .json file, a folder with annotations/*.json, or split folders with {ROBOFLOW_FILE})"
+        ),
+    })
+}
+
+/// The file Roboflow's COCO export puts in each split folder.
+const ROBOFLOW_FILE: &str = "_annotations.coco.json";
+
+/// The subset of an instances file: its stem without `instances_`, or for Roboflow's file its
+/// split folder's name.
+fn subset_of(path: &Path) -> Option<String> {
+    if path.file_name().is_some_and(|n| n == ROBOFLOW_FILE) {
+        return path.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned());
+    }
+    path.file_stem().map(|s| s.to_string_lossy().trim_start_matches("instances_").to_owned())
+}
+
+/// What a COCO JSON that does not parse as an instances file is, where it is one of COCO's other
+/// files: a results file (a list of detections, what a model writes for evaluation) or a panoptic one.
+fn other_coco_file(path: &Path) -> Option<String> {
+    let text = crate::base::files::read_bounded_text(path, super::MAX_JSON_FILE).ok()?;
+    let start = text.trim_start();
+    if start.starts_with('[') {
+        let first: Value = serde_json::from_str::<Vec<Value>>(start).ok()?.into_iter().next()?;
+        if first.get("image_id").is_some() && first.get("category_id").is_some() {
+            return Some(
+                "a COCO results file (a list of detections with scores, as a model writes them for evaluation), not an \
+                 instances file: it has no `images` (names and sizes) or `categories` to import by; wrap the \
+                 detections in an instances file with those, as pycocotools' loadRes does with the ground truth's"
+                    .into(),
+            );
+        }
+        return None;
+    }
+    let value: Value = serde_json::from_str(start).ok()?;
+    let panoptic = value.get("annotations")?.as_array()?.iter().any(|a| a.get("segments_info").is_some());
+    panoptic.then(|| {
+        "a COCO panoptic file (segments_info per image; the masks are PNGs in a separate folder): rgbt-label \
+         imports COCO instances (polygons and RLE); convert with panopticapi's converters/panoptic2detection_coco_format.py"
+            .into()
     })
 }
 
@@ -317,8 +364,17 @@ fn files_of(src: &Path) -> Result<Vec<PathBuf>, InterchangeError> {
 pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
     let mut out = SourceLabels::default();
     for path in files_of(src)? {
-        let file: InFile = super::read_json(&path, super::MAX_JSON_FILE)?;
-        let subset = path.file_stem().map(|s| s.to_string_lossy().trim_start_matches("instances_").to_owned());
+        let file: InFile = match super::read_json(&path, super::MAX_JSON_FILE) {
+            Ok(file) => file,
+            Err(e @ InterchangeError::Json { .. }) => {
+                return Err(match other_coco_file(&path) {
+                    Some(reason) => InterchangeError::Invalid { path: path.clone(), reason },
+                    None => e,
+                });
+            }
+            Err(e) => return Err(e),
+        };
+        let subset = subset_of(&path);
         let mut category_index: HashMap<String, u8> = HashMap::new();
         for c in &file.categories {
             let v =
@@ -337,7 +393,16 @@ pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
                 path.display()
             ));
         }
-        let without_segmentation = file.annotations.iter().filter(|a| a.segmentation.is_none()).count();
+        // Roboflow and Datumaro write a box-only annotation as an empty polygon list.
+        let has_segmentation = |a: &InAnnotation| match &a.segmentation {
+            None | Some(Value::Null) => false,
+            Some(Value::Array(polygons)) => !polygons.is_empty(),
+            Some(_) => true,
+        };
+        let without_segmentation = file.annotations.iter().filter(|a| !has_segmentation(a)).count();
+        // Annotations, none a mask: a detection set, whose images without annotations say nothing
+        // of their pixels either.
+        let detection_set = !file.annotations.is_empty() && without_segmentation == file.annotations.len();
         let file = std::sync::Arc::new(file);
         for image in &file.images {
             let name = stem_of(&image.file_name);
@@ -366,6 +431,16 @@ pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
             }
             if let Some(reason) = failed {
                 out.skipped.push(skip(reason));
+                continue;
+            }
+            // An image with annotations but none a mask (boxes only) says nothing of its pixels;
+            // one without any annotation is a frame with no objects.
+            if painted.is_empty() && detection_set {
+                out.skipped.push(skip("no annotation, in a file of boxes only (a detection set)".into()));
+                continue;
+            }
+            if !painted.is_empty() && painted.iter().all(|&(_, a)| !has_segmentation(&file.annotations[a])) {
+                out.skipped.push(skip(format!("its {} annotation(s) are boxes only (no segmentation)", painted.len())));
                 continue;
             }
             let (w, h) = (image.width, image.height);

@@ -198,6 +198,14 @@ fn find_root(src: &Path) -> Option<PathBuf> {
     walk(src, 3)
 }
 
+/// Pascal VOC's classes and colours (the VOC devkit's colour map; `ignored` is its boundary
+/// colour), as Datumaro's VOC format defines them.
+const VOC_LABELMAP: &str = "background:0,0,0::\naeroplane:128,0,0::\nbicycle:0,128,0::\nbird:128,128,0::\n\
+boat:0,0,128::\nbottle:128,0,128::\nbus:0,128,128::\ncar:128,128,128::\ncat:64,0,0::\nchair:192,0,0::\n\
+cow:64,128,0::\ndiningtable:192,128,0::\ndog:64,0,128::\nhorse:192,0,128::\nmotorbike:64,128,128::\n\
+person:192,128,128::\npottedplant:0,64,0::\nsheep:128,64,0::\nsofa:0,192,0::\ntrain:128,192,0::\n\
+tvmonitor:0,64,128::\nignored:224,224,192::\n";
+
 /// Reads a CVAT mask folder. Frames with an undeclared colour, a value without a label line or a
 /// broken PNG are skipped with the reason.
 pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
@@ -206,10 +214,19 @@ pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
         reason: format!("not a CVAT mask folder: no {LABELMAP} or {SUBSET_DIR} here or below"),
     })?;
     let map_path = root.join(LABELMAP);
-    let text = crate::base::files::read_bounded_text(&map_path, crate::base::files::MAX_SMALL_FILE)
-        .map_err(|source| InterchangeError::Read { path: map_path.clone(), source })?;
-    let lines = parse_labelmap(&text, &map_path)?;
     let mut out = SourceLabels::default();
+    // A Pascal VOC folder without labelmap.txt: Datumaro and CVAT then take VOC's own label map.
+    let text = if !map_path.exists() && root.join("SegmentationClass").is_dir() {
+        out.notes.push(format!(
+            "{}: no {LABELMAP}: the Pascal VOC label map (21 classes and `ignored`), as Datumaro and CVAT take it",
+            root.display()
+        ));
+        VOC_LABELMAP.to_owned()
+    } else {
+        crate::base::files::read_bounded_text(&map_path, crate::base::files::MAX_SMALL_FILE)
+            .map_err(|source| InterchangeError::Read { path: map_path.clone(), source })?
+    };
+    let lines = parse_labelmap(&text, &map_path)?;
     for l in &lines {
         out.class_index(&l.name).map_err(|reason| InterchangeError::Invalid { path: map_path.clone(), reason })?;
     }

@@ -169,6 +169,12 @@ pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
             );
         }
         let mut ignored = std::collections::BTreeMap::<String, usize>::new();
+        // A file with annotations but no mask or polygon among them is a classification or
+        // detection set: an item without annotations there says nothing of its pixels either (a
+        // file with no annotation at all is a segmentation subset whose frames are empty).
+        let mut annotations = file.items.iter().flat_map(|i| &i.annotations).peekable();
+        let segmentation_set =
+            annotations.peek().is_none() || annotations.any(|a| a.kind == "mask" || a.kind == "polygon");
         for item in &file.items {
             let id = match &item.id {
                 Value::String(s) => s.clone(),
@@ -229,6 +235,19 @@ pub fn read(src: &Path) -> Result<SourceLabels, InterchangeError> {
             }
             if let Some(reason) = failed {
                 out.skipped.push(skip(reason));
+                continue;
+            }
+            // Annotations, but no mask or polygon among them (a classification set's labels,
+            // boxes): nothing is known of the pixels, so the frame is left as it is.
+            if painted.is_empty() && (!item.annotations.is_empty() || !segmentation_set) {
+                let kinds: std::collections::BTreeSet<&str> =
+                    item.annotations.iter().map(|a| a.kind.as_str()).collect();
+                let kinds: Vec<&str> = kinds.into_iter().collect();
+                out.skipped.push(skip(if kinds.is_empty() {
+                    "no annotation, in a file without masks or polygons (not a segmentation set)".to_owned()
+                } else {
+                    format!("only {} annotation(s), no mask or polygon", kinds.join(" / "))
+                }));
                 continue;
             }
             let at = id.clone();

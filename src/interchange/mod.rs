@@ -295,25 +295,34 @@ pub fn resolve_inside(root: &Path, file: &Path, path: &str) -> Result<PathBuf, S
     if normal.starts_with('/') || drive {
         return Err(refuse("is absolute"));
     }
-    let mut out: Vec<std::ffi::OsString> = Vec::new();
     let base = file.parent().unwrap_or(Path::new(""));
-    for c in base.components().chain(Path::new(&normal).components()) {
-        match c {
-            Component::ParentDir => {
-                if out.pop().is_none() {
-                    return Err(refuse("leaves the folder imported"));
-                }
-            }
-            Component::CurDir => {}
-            other => out.push(other.as_os_str().to_owned()),
-        }
-    }
-    let resolved: PathBuf = out.iter().collect();
-    let root_normal: PathBuf = root.components().filter(|c| !matches!(c, Component::CurDir)).collect();
-    if !resolved.starts_with(&root_normal) {
+    let resolved = lexical(&base.join(&normal));
+    // The root as the user typed it may hold `..` too (`import ../labels ds`): compared alike.
+    if !resolved.starts_with(lexical(root)) {
         return Err(refuse(&format!("leaves the folder imported ({})", root.display())));
     }
     Ok(resolved)
+}
+
+/// `path` with `.` dropped and each `..` taking the component before it away, without touching
+/// the file system (a relative path keeps the `..` it starts with).
+fn lexical(path: &Path) -> PathBuf {
+    let mut out: Vec<Component> = Vec::new();
+    for c in path.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => match out.last() {
+                Some(Component::Normal(_)) => {
+                    out.pop();
+                }
+                // Above the root is the root.
+                Some(Component::RootDir | Component::Prefix(_)) => {}
+                _ => out.push(c),
+            },
+            other => out.push(other),
+        }
+    }
+    out.iter().collect()
 }
 
 /// Refuses a relative path from another tool's file that is absolute or leaves its folder (`..`),
@@ -376,6 +385,23 @@ pub const MAX_JSON_FILE: u64 = 2 << 30;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn image_paths_resolve_inside_roots_typed_with_dots_and_leave_only_when_they_do() {
+        // Roots as people type them: with `..` inside, relative from above.
+        for root in ["/work/main/../shared/x", "../shared/x", "./x", "x"] {
+            let root = Path::new(root);
+            let json = root.join("annotations/a.json");
+            let inside = resolve_inside(root, &json, "..\\images\\a.jpg").unwrap();
+            assert!(inside.ends_with("images/a.jpg"), "{root:?}: {inside:?}");
+            assert!(resolve_inside(root, &root.join("a.json"), "a.jpg").is_ok(), "{root:?}");
+            let e = resolve_inside(root, &json, "../../elsewhere/a.jpg").unwrap_err();
+            assert!(e.contains("leaves the folder imported"), "{root:?}: {e}");
+        }
+        assert!(
+            resolve_inside(Path::new("/r"), Path::new("/r/a.json"), "/etc/passwd").unwrap_err().contains("absolute")
+        );
+    }
 
     #[test]
     fn paths_outside_the_source_are_refused_and_stems_found() {

@@ -89,13 +89,37 @@ def real_labelme(src, out_dir, map_json):
     for path in sorted(glob.glob(os.path.join(src, "**", "*.json"), recursive=True)):
         raw = json.load(open(path))
         h, w = raw["imageHeight"], raw["imageWidth"]
+        # A mask shape's mask is a base64 PNG in the file; labelme's LabelFile decodes it so.
+        from labelme import utils
+
         shapes = [
             dict(label=s["label"], points=s["points"], shape_type=s.get("shape_type") or "polygon",
-                 group_id=s.get("group_id"), mask=s.get("mask"), flags=s.get("flags", {}))
+                 group_id=s.get("group_id"), flags=s.get("flags", {}),
+                 mask=utils.img_b64_to_arr(s["mask"]).astype(bool) if s.get("mask") else None)
             for s in raw["shapes"]
         ]
         cls, _ = shapes_to_label((h, w), shapes, to_id)
         save_ids(os.path.join(out_dir, os.path.splitext(os.path.basename(path))[0] + ".png"), cls)
+
+
+def real_coco(json_path, out_dir, map_json):
+    """A COCO instances file as pycocotools decodes it: annToMask of each annotation in file order
+    (the later wins), category names through the map the import is given; images whose annotations
+    have no segmentation are left out (the import skips them)."""
+    from pycocotools.coco import COCO
+
+    to_id = json.load(open(map_json))
+    coco = COCO(json_path)
+    names = {c["id"]: c["name"] for c in coco.dataset["categories"]}
+    for image in coco.dataset["images"]:
+        anns = [a for a in coco.dataset["annotations"] if a["image_id"] == image["id"]]
+        drawn = [a for a in anns if a.get("segmentation")]
+        if anns and not drawn:
+            continue
+        ids = np.zeros((image["height"], image["width"]), np.uint8)
+        for a in drawn:
+            ids[coco.annToMask(a) > 0] = to_id[names[a["category_id"]]]
+        save_ids(os.path.join(out_dir, os.path.splitext(os.path.basename(image["file_name"]))[0] + ".png"), ids)
 
 
 def masks_to_ids(item, names_to_id, label_names):
@@ -254,6 +278,8 @@ def main():
         judge_labelme(*args)
     elif cmd == "real-labelme":
         real_labelme(*args)
+    elif cmd == "real-coco":
+        real_coco(*args)
     elif cmd == "judge-datumaro":
         src, fmt, out = args[:3]
         judge_datumaro(src, fmt, out, names, args[3] if len(args) > 3 else None)

@@ -1,7 +1,13 @@
-//! Files other tools wrote (`../shared/realformats`, issue #34) laid out as people have them:
-//! labelme files saved in another folder with Windows separators (`..\images\x.jpg`), COCO files
-//! whose `file_name`s are absolute (Label Studio), Datumaro items without an image size. Each
-//! imports, and what it imports is what the real library draws (the interchange venv's labelme).
+//! Files other tools wrote (`../shared/realformats`, issue #34), each imported and judged against the
+//! real library's own decoding (the interchange venv): labelme's examples of every shape type
+//! (instance, bbox, primitives with circle / line / point / mask, the tutorial with embedded image
+//! data) and labelme files saved in another folder with Windows separators (`..\images\x.jpg`), as
+//! labelme's `shapes_to_label` draws them; the COCO API's 734 compressed RLEs and Datumaro's COCO
+//! assets as pycocotools decodes them, COCO files with absolute `file_name`s (Label Studio) and
+//! Roboflow's layout; a real CVAT mask export by its labelmap colours; VOC without a labelmap by VOC's
+//! colours; Datumaro items without an image size. What is not segmentation (a COCO results or
+//! panoptic file, a classification-only Datumaro set, box-only images) is refused or skipped with the
+//! reason.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -173,4 +179,224 @@ fn datumaro_items_without_an_image_size_take_the_dataset_frames() {
     std::fs::write(sized_src.join("annotations/default.json"), json.to_string()).unwrap();
     let text = ok(&["import", s(&sized_src), s(&sized), "--format", "datumaro", "--map", s(&map), "--dry-run"]);
     assert!(text.contains("the labels are 65535x65535 but the frame is 500x338"), "{text}");
+}
+
+/// A dataset of blank RGB frames of these names and sizes.
+fn dataset_of(ds: &Path, frames: &[(String, u32, u32)]) {
+    let rgb = ds.join("train/rgb");
+    std::fs::create_dir_all(&rgb).unwrap();
+    for (name, w, h) in frames {
+        raster::save_rgb8(&rgb.join(format!("{name}.png")), &raster::Plane::filled(*w, *h, [60u8, 60, 60])).unwrap();
+    }
+}
+
+/// The interchange venv's python, or `None` (the comparison skipped, not under CI).
+fn judge_python(what: &str) -> Option<PathBuf> {
+    let py = std::env::var_os("RGBT_INTERCHANGE_PYTHON").map(PathBuf::from);
+    if py.is_none() {
+        assert!(std::env::var_os("CI").is_none(), "RGBT_INTERCHANGE_PYTHON is not set under CI");
+        println!("skipped the comparison with {what}: RGBT_INTERCHANGE_PYTHON is not set");
+    }
+    py
+}
+
+/// Runs tests/interchange/judge.py `command` with `args` in the interchange venv.
+fn judge(py: &Path, command: &str, args: &[&Path]) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interchange/judge.py");
+    let out = Command::new(py).arg(script).arg(command).args(args).output().unwrap();
+    assert!(out.status.success(), "judge.py {command}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// Every expected class-id PNG in `expected` equals the import's label file of that frame; returns
+/// how many frames were compared.
+fn same_as_expected(ds: &Path, expected: &Path) -> usize {
+    let mut compared = 0;
+    for entry in std::fs::read_dir(expected).unwrap().flatten() {
+        let name = entry.path().file_stem().unwrap().to_string_lossy().into_owned();
+        let want = raster::read_gray8(&entry.path()).unwrap();
+        assert_eq!(labels(ds, &name), want.pixels(), "{name}: pixel for pixel as the real library draws it");
+        compared += 1;
+    }
+    compared
+}
+
+#[test]
+fn labelme_examples_of_every_shape_type_import_as_labelme_draws_them() {
+    let Some(real) = dir() else { return };
+    let base = real.join("labelme_examples");
+    let tmp = tempfile::tempdir().unwrap();
+    let py = judge_python("labelme");
+    // (folder, class map): every label each example uses.
+    let cases = [
+        ("instance_segmentation", MAP.to_owned()),
+        ("bbox_detection", MAP.to_owned()),
+        (
+            "primitives",
+            r#"{"circle": 1, "line": 2, "line_strip": 3, "octagon": 4, "point": 1, "polygon": 2, "rectangle": 3}"#
+                .to_owned(),
+        ),
+        (
+            "tutorial",
+            r#"{"highland_6539_self_stick_notes": 1, "kong_air_dog_squeakair_tennis_ball": 2, "mead_index_cards": 3, "shelf": 4}"#
+                .to_owned(),
+        ),
+    ];
+    for (folder, map_text) in cases {
+        let src = base.join(folder);
+        let frames: Vec<(String, u32, u32)> = std::fs::read_dir(&src)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .map(|p| {
+                let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+                let size = |k: &str| v[k].as_u64().unwrap() as u32;
+                (p.file_stem().unwrap().to_string_lossy().into_owned(), size("imageWidth"), size("imageHeight"))
+            })
+            .collect();
+        let ds = tmp.path().join(folder);
+        dataset_of(&ds, &frames);
+        let map = tmp.path().join(format!("{folder}.json"));
+        std::fs::write(&map, &map_text).unwrap();
+        let text = ok(&["import", s(&src), s(&ds), "--format", "labelme", "--map", s(&map)]);
+        assert!(text.contains(&format!("wrote {} frame(s)", frames.len())), "{folder}: {text}");
+        for (name, _, _) in &frames {
+            assert!(labels(&ds, name).iter().any(|&v| v != 0), "{folder}/{name}: something was drawn");
+        }
+        let Some(py) = &py else { continue };
+        let expected = tmp.path().join(format!("{folder}-expected"));
+        judge(py, "real-labelme", &[&src, &expected, &map]);
+        assert_eq!(same_as_expected(&ds, &expected), frames.len(), "{folder}");
+    }
+}
+
+#[test]
+fn a_real_cvat_segmentation_mask_export_imports_every_frame_by_its_colours() {
+    let Some(real) = dir() else { return };
+    let src = real.join("cvat_kcl_summerschool");
+    let class_dir = src.join("SegmentationClass");
+    let mut frames = Vec::new();
+    for entry in std::fs::read_dir(&class_dir).unwrap().flatten() {
+        let (w, h) = image::image_dimensions(entry.path()).unwrap();
+        frames.push((entry.path().file_stem().unwrap().to_string_lossy().into_owned(), w, h));
+    }
+    assert_eq!(frames.len(), 20);
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    dataset_of(&ds, &frames);
+    let map = tmp.path().join("map.txt");
+    std::fs::write(&map, "tool -> hand drill\n").unwrap();
+    let text = ok(&["import", s(&src), s(&ds), "--format", "cvat-mask", "--map", s(&map)]);
+    assert!(text.contains("wrote 20 frame(s)"), "{text}");
+    // labelmap.txt: background 0,0,0 and tool 250,50,83; every pixel is one of the two.
+    for (name, _, _) in &frames {
+        let mask = image::open(class_dir.join(format!("{name}.png"))).unwrap().into_rgb8();
+        let want: Vec<u8> = mask
+            .pixels()
+            .map(|p| match p.0 {
+                [0, 0, 0] => 0,
+                [250, 50, 83] => 3,
+                other => panic!("{name}: colour {other:?} is not in labelmap.txt"),
+            })
+            .collect();
+        assert_eq!(labels(&ds, name), want, "{name}");
+    }
+}
+
+#[test]
+fn the_coco_apis_compressed_rles_import_as_pycocotools_decodes_them_and_its_results_file_is_refused() {
+    let Some(real) = dir() else { return };
+    let derived = real.join("cocoapi_results/instances_fakesegm100_derived.json");
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&derived).unwrap()).unwrap();
+    let frames: Vec<(String, u32, u32)> = json["images"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| {
+            let name = i["file_name"].as_str().unwrap().trim_end_matches(".jpg").to_owned();
+            (name, i["width"].as_u64().unwrap() as u32, i["height"].as_u64().unwrap() as u32)
+        })
+        .collect();
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    dataset_of(&ds, &frames);
+    // The 80 COCO categories onto the four object classes.
+    let map: serde_json::Map<String, serde_json::Value> = json["categories"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| (c["name"].as_str().unwrap().to_owned(), serde_json::json!(1 + c["id"].as_u64().unwrap() % 4)))
+        .collect();
+    let map_path = tmp.path().join("map.json");
+    std::fs::write(&map_path, serde_json::Value::Object(map).to_string()).unwrap();
+    let text = ok(&["import", s(&derived), s(&ds), "--format", "coco", "--map", s(&map_path)]);
+    assert!(text.contains(&format!("wrote {} frame(s)", frames.len())), "{text}");
+    // The results file itself (a bare list of detections) is refused with what it is.
+    let results = real.join("cocoapi_results/instances_val2014_fakesegm100_results.json");
+    let out = run(&["import", s(&results), s(&ds), "--format", "coco", "--map", s(&map_path), "--dry-run"]);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && said.contains("a COCO results file"), "{said}");
+    let Some(py) = judge_python("pycocotools") else { return };
+    let expected = tmp.path().join("expected");
+    judge(&py, "real-coco", &[&derived, &expected, &map_path]);
+    assert_eq!(same_as_expected(&ds, &expected), frames.len());
+}
+
+#[test]
+fn datumaros_test_assets_import_as_the_real_libraries_read_them_or_are_refused_with_the_reason() {
+    let Some(real) = dir() else { return };
+    let assets = real.join("datumaro_assets");
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    dataset_of(&ds, &[("a".into(), 10, 5), ("b".into(), 5, 10)]);
+    let map = tmp.path().join("abc.json");
+    std::fs::write(&map, r#"{"a": 1, "b": 2, "c": 3}"#).unwrap();
+
+    // COCO instances: b (a polygon, then an uncompressed crowd RLE) imports as pycocotools decodes
+    // it; a's only annotation is an empty polygon list (a box) and is skipped, saying so.
+    let coco = assets.join("coco_dataset/coco_instances");
+    let text = ok(&["import", s(&coco), s(&ds), "--format", "coco", "--map", s(&map)]);
+    assert!(text.contains("wrote 1 frame(s)") && text.contains("boxes only"), "{text}");
+    if let Some(py) = judge_python("pycocotools") {
+        let expected = tmp.path().join("coco-expected");
+        judge(&py, "real-coco", &[&coco.join("annotations/instances_val.json"), &expected, &map]);
+        assert_eq!(same_as_expected(&ds, &expected), 1);
+    }
+    // Roboflow's layout (split folders with _annotations.coco.json) is found.
+    let text =
+        ok(&["import", s(&assets.join("coco_dataset/coco_roboflow")), s(&ds), "--format", "coco", "--map", s(&map)]);
+    assert!(
+        text.contains("1 unchanged") && text.contains("image \"a.jpg\": its 1 annotation(s) are boxes only"),
+        "{text}"
+    );
+    // COCO panoptic is another format: refused with what it is and how to convert it.
+    let out = run(&["import", s(&assets.join("coco_dataset/coco_panoptic")), s(&ds), "--format", "coco"]);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && said.contains("a COCO panoptic file") && said.contains("panopticapi"), "{said}");
+    // Datumaro's classification-only set: nothing to import, and the command fails saying why.
+    let out = run(&["import", s(&assets.join("datumaro_dataset/legacy")), s(&ds), "--format", "datumaro"]);
+    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(!out.status.success() && said.contains("only label annotation(s), no mask or polygon"), "{said}");
+
+    // Pascal VOC without labelmap.txt: VOC's own colours, as Datumaro reads it.
+    let voc = assets.join("voc_dataset/voc_dataset1");
+    let mask = image::open(voc.join("SegmentationClass/2007_000001.png")).unwrap().into_rgb8();
+    let voc_ds = tmp.path().join("voc");
+    dataset_of(&voc_ds, &[("2007_000001".into(), mask.width(), mask.height()), ("2007_000002".into(), 10, 20)]);
+    let voc_map = tmp.path().join("voc.json");
+    std::fs::write(&voc_map, r#"{"aeroplane": 1, "bicycle": 2, "bird": 3, "boat": 4, "ignored": 0}"#).unwrap();
+    let text = ok(&["import", s(&voc), s(&voc_ds), "--format", "cvat-mask", "--map", s(&voc_map)]);
+    assert!(text.contains("the Pascal VOC label map"), "{text}");
+    let voc_ids = |c: [u8; 3]| match c {
+        [0, 0, 0] => 0,
+        [128, 0, 0] => 1,
+        [0, 128, 0] => 2,
+        [128, 128, 0] => 3,
+        [0, 0, 128] => 4,
+        [224, 224, 192] => 0,
+        other => panic!("colour {other:?} is not one the map names"),
+    };
+    let want: Vec<u8> = mask.pixels().map(|p| voc_ids(p.0)).collect();
+    assert!(want.iter().any(|&v| v != 0));
+    assert_eq!(labels(&voc_ds, "2007_000001"), want);
 }
