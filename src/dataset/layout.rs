@@ -3,7 +3,7 @@
 //! Opening a dataset only lists folders: no image is decoded, so ten thousand frames open in a few
 //! milliseconds. Frames are decoded on demand (see [`crate::dataset::cache`]).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -249,14 +249,14 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
 }
 
 /// `stem -> path` of every `.png` in `dir` (empty when `dir` is absent).
-fn list_pngs(dir: &Path) -> Result<BTreeMap<String, PathBuf>, DatasetError> {
+fn list_pngs(dir: &Path) -> Result<HashMap<String, PathBuf>, DatasetError> {
     if !dir.exists() {
-        return Ok(BTreeMap::new());
+        return Ok(HashMap::new());
     }
     if !dir.is_dir() {
         return Err(DatasetError::NotAFolder { path: dir.to_owned() });
     }
-    let mut map = BTreeMap::new();
+    let mut map = HashMap::new();
     for entry in fs::read_dir(dir).map_err(|source| DatasetError::Io { path: dir.to_owned(), source })? {
         let entry = entry.map_err(|source| DatasetError::Io { path: dir.to_owned(), source })?;
         let name = entry.file_name();
@@ -270,6 +270,15 @@ fn list_pngs(dir: &Path) -> Result<BTreeMap<String, PathBuf>, DatasetError> {
         }
     }
     Ok(map)
+}
+
+/// Every name in `maps`, sorted, once.
+fn sorted_union<'a>(maps: &[&'a HashMap<String, PathBuf>]) -> Vec<&'a String> {
+    // Deduplicated before sorting: the modalities mostly hold the same names.
+    let unique: std::collections::HashSet<&String> = maps.iter().flat_map(|m| m.keys()).collect();
+    let mut names: Vec<&String> = unique.into_iter().collect();
+    names.sort_unstable();
+    names
 }
 
 /// A PST900 split has at least one image folder (`labels/` alone also occurs in MFNet roots).
@@ -387,9 +396,10 @@ impl Dataset {
         let raw = list_pngs(&dir.join("thermal_raw"))?;
         let depth = list_pngs(&dir.join("depth"))?;
         let labels = list_pngs(&dir.join("labels"))?;
-        let names: BTreeSet<&String> =
-            rgb.keys().chain(thermal.keys()).chain(raw.keys()).chain(depth.keys()).chain(labels.keys()).collect();
-        let has = |m: &BTreeMap<String, PathBuf>| !m.is_empty();
+        // Hashed lookups and one sort: 100,000 frames' names share long prefixes, which made a
+        // tree of names mostly string comparisons.
+        let names = sorted_union(&[&rgb, &thermal, &raw, &depth, &labels]);
+        let has = |m: &HashMap<String, PathBuf>| !m.is_empty();
         let expected = [
             (Modality::Rgb, has(&rgb)),
             (Modality::Thermal, has(&thermal)),
@@ -464,8 +474,7 @@ impl Dataset {
                 split_of.entry(name.to_owned()).or_insert_with(|| split.to_owned());
             }
         }
-        let names: BTreeSet<&String> = images.keys().chain(labels.keys()).collect();
-        for name in names {
+        for name in sorted_union(&[&images, &labels]) {
             let split = split_of.get(name).cloned().unwrap_or_else(|| "unlisted".to_owned());
             if !images.contains_key(name) {
                 d.warnings.push(format!("{name}: has a label but no image"));

@@ -106,9 +106,19 @@ pub struct FrameStatus {
 
 /// Status of one frame: reads its sidecar and hashes its label.
 pub fn status(entry: &FrameEntry) -> FrameStatus {
-    match load(entry) {
+    status_of(entry, load(entry).as_ref())
+}
+
+/// Status of one frame from its review record (as [`load`] read it, or why it could not). The
+/// label is hashed only for a verified frame, the one state a changed label changes.
+fn status_of(entry: &FrameEntry, review: Result<&ReviewRecord, &SidecarError>) -> FrameStatus {
+    match review {
         Ok(review) => {
-            let hash = workflow::label_hash(&entry.label_path).ok().flatten();
+            let hash = if review.state == FrameState::Verified {
+                workflow::label_hash(&entry.label_path).ok().flatten()
+            } else {
+                None
+            };
             FrameStatus {
                 state: review.effective_state(hash.as_deref()),
                 open_issues: review.open_issues().count(),
@@ -400,8 +410,15 @@ pub struct VerifierCounts {
 
 /// Builds the dashboard from every sidecar (in parallel).
 pub fn dashboard(dataset: &Dataset) -> Dashboard {
-    let rows: Vec<(FrameStatus, Option<ReviewRecord>)> =
-        dataset.frames().par_iter().map(|f| (status(f), load(f).ok())).collect();
+    // One read of each sidecar for both the state and the history.
+    let rows: Vec<(FrameStatus, Option<ReviewRecord>)> = dataset
+        .frames()
+        .par_iter()
+        .map(|f| {
+            let review = load(f);
+            (status_of(f, review.as_ref()), review.ok())
+        })
+        .collect();
     let mut d = Dashboard::default();
     for s in FrameState::ALL {
         d.states.insert(s.name().to_owned(), 0);
