@@ -323,11 +323,17 @@ fn read_gray8_direct_into(path: &Path, bytes: &mut Vec<u8>, mut buf: Vec<u8>) ->
 
 /// Reads only the PNG header: `(width, height, colour type)`.
 pub fn read_png_header(path: &Path) -> Result<(u32, u32, ColorType), RasterError> {
+    read_png_header_with_metadata(path).map(|(header, _)| header)
+}
+
+/// [`read_png_header`] and the metadata of the file it read (from the open file).
+pub fn read_png_header_with_metadata(path: &Path) -> Result<((u32, u32, ColorType), fs::Metadata), RasterError> {
     let file = files::open_regular(path).map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
+    let meta = file.metadata().map_err(|source| RasterError::Io { path: path.to_owned(), source })?;
     let decoder = image::codecs::png::PngDecoder::new(BufReader::new(file))
         .map_err(|e| RasterError::Decode { path: path.to_owned(), message: e.to_string() })?;
     let (w, h) = decoder.dimensions();
-    Ok((w, h, decoder.color_type()))
+    Ok(((w, h, decoder.color_type()), meta))
 }
 
 /// Describes a colour type the way error messages do ("16-bit grey").
@@ -513,6 +519,11 @@ fn temp_file_pid(file_name: &str) -> Option<u32> {
     let inner = file_name.strip_prefix('.')?.strip_suffix(".tmp")?;
     let (_, last) = inner.rsplit_once('.')?;
     last.split('-').next()?.parse().ok()
+}
+
+/// Whether `file_name` is one of [`write_file_atomic_with`]'s temporary files.
+pub fn is_temp_file_name(file_name: &str) -> bool {
+    temp_file_pid(file_name).is_some()
 }
 
 /// Removes the temporary files that atomic writes of processes no longer running left in `dir` (a

@@ -36,6 +36,10 @@ pub struct Cli {
     /// then give °C (else RGBT_LABEL_DJI_SDK; the GUI also has a setting).
     #[arg(long, global = true, value_name = "PATH")]
     pub dji_sdk: Option<PathBuf>,
+    /// Read every folder and file instead of the per-user index of listings, headers, label hashes
+    /// and sidecar summaries (and write none); else RGBT_LABEL_INDEX=off.
+    #[arg(long, global = true)]
+    pub no_index: bool,
 }
 
 /// Subcommands.
@@ -311,6 +315,9 @@ pub fn error_report(error: &anyhow::Error) -> String {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<Outcome> {
+    if cli.no_index {
+        crate::dataset::index::disable();
+    }
     if let Some(path) = &cli.dji_sdk {
         // Loaded now, so that a wrong path fails the command before any file is read.
         crate::thermal::dirp::choose(Some(path.clone()));
@@ -449,8 +456,11 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             run_stats(&path, json, format.as_deref(), min_area).map(|_| Outcome::Done)
         }
         Some(Command::Info { path, json, decode }) => {
-            let dataset = Dataset::open(&path).with_context(|| format!("cannot open dataset {}", path.display()))?;
-            let mut info = DatasetInfo::gather(&dataset);
+            // One index session for the listing and the headers; --decode reads every file anyway.
+            let index = crate::dataset::index::Session::for_root(&path).filter(|_| !decode);
+            let dataset = Dataset::open_indexed(&path, index.as_ref())
+                .with_context(|| format!("cannot open dataset {}", path.display()))?;
+            let mut info = DatasetInfo::gather_indexed(&dataset, index.as_ref());
             if decode {
                 info.add_decode_problems(&dataset);
             }
@@ -469,8 +479,10 @@ fn open(path: &Path) -> Result<Dataset> {
 }
 
 fn run_status(path: &Path, json: bool) -> Result<()> {
-    let dataset = open(path)?;
-    let dash = ops::dashboard(&dataset);
+    let index = crate::dataset::index::Session::for_root(path);
+    let dataset = Dataset::open_indexed(path, index.as_ref())
+        .with_context(|| format!("cannot open dataset {}", path.display()))?;
+    let dash = ops::dashboard_indexed(&dataset, index.as_ref());
     if json {
         let mut value = serde_json::to_value(&dash)?;
         value["frames"] = dataset.frames().len().into();

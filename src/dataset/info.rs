@@ -1,27 +1,63 @@
 //! What `rgbt-label info` reports: the layout, counts, sizes and every problem a header check (and
 //! optionally a full decode) finds.
 
-use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::layout::{Dataset, DatasetError, Format};
+use super::index::{self, Session};
+use super::layout::{Dataset, DatasetError, Format, FrameEntry};
 use crate::base::classes::ClassSet;
 use crate::base::raster;
 
 impl Dataset {
-    /// Checks every frame's PNG headers (size and pixel format) without decoding pixels.
-    /// Returns one message per problem. Runs in parallel.
+    /// Checks every frame's PNG headers (size and pixel format) without decoding pixels, taking
+    /// the headers of unchanged files from the index. Returns one message per problem and the
+    /// frame sizes. Runs in parallel.
     pub fn check_headers(&self) -> (Vec<String>, BTreeMap<String, usize>) {
+        self.check_headers_indexed(self.index_session().as_ref())
+    }
+
+    /// [`Dataset::check_headers`] with an index session (`None` reads every header).
+    pub fn check_headers_indexed(&self, index: Option<&Session>) -> (Vec<String>, BTreeMap<String, usize>) {
         use rayon::prelude::*;
+        if let Some(session) = index {
+            // Validates each folder once, so files in unchanged ones need no stat.
+            let splits: BTreeSet<PathBuf> = self.frames.iter().map(FrameEntry::split_dir).collect();
+            for split in &splits {
+                for folder in ["rgb", "thermal", "thermal_raw", "depth", "labels", "images"] {
+                    let _ = session.refresh(&split.join(folder));
+                }
+            }
+        }
+        let header = |path: &Path, is_label: bool| -> Result<(u32, u32, image::ColorType), raster::RasterError> {
+            let read = |p: &Path| {
+                let ((w, h, color), meta) = raster::read_png_header_with_metadata(p)?;
+                Ok::<_, raster::RasterError>((
+                    index::PngFacts { width: w, height: h, color: index::color_code(color).unwrap_or(u8::MAX) },
+                    Some(meta),
+                ))
+            };
+            match index {
+                None => raster::read_png_header(path),
+                Some(session) => {
+                    let facts = session.png_header(path, is_label, read)?;
+                    match index::color_of(facts.color) {
+                        Some(color) => Ok((facts.width, facts.height, color)),
+                        None => raster::read_png_header(path),
+                    }
+                }
+            }
+        };
         let results: Vec<(Vec<String>, Option<String>)> = self
             .frames
             .par_iter()
             .map(|f| {
                 let mut problems = Vec::new();
                 let mut size: Option<(u32, u32, PathBuf)> = None;
-                let checks: [(Option<&PathBuf>, &[image::ColorType], &str); 5] = [
+                // The label is the one file other tools rewrite in place: its stamp is always compared.
+                let checks: [(Option<&PathBuf>, &[image::ColorType], &str, bool); 5] = [
                     (
                         f.rgb.as_ref(),
                         if self.format == Format::Mfnet {
@@ -30,15 +66,16 @@ impl Dataset {
                             &[image::ColorType::Rgb8, image::ColorType::Rgba8]
                         },
                         if self.format == Format::Mfnet { "8-bit RGBA" } else { "8-bit RGB" },
+                        false,
                     ),
-                    (f.thermal.as_ref(), &[image::ColorType::L8], "8-bit grey"),
-                    (f.thermal_raw.as_ref(), &[image::ColorType::L16], "16-bit grey"),
-                    (f.depth.as_ref(), &[image::ColorType::L16], "16-bit grey"),
-                    (f.labelled.then_some(&f.label_path), &[image::ColorType::L8], "8-bit grey"),
+                    (f.thermal.as_ref(), &[image::ColorType::L8], "8-bit grey", false),
+                    (f.thermal_raw.as_ref(), &[image::ColorType::L16], "16-bit grey", false),
+                    (f.depth.as_ref(), &[image::ColorType::L16], "16-bit grey", false),
+                    (f.labelled.then_some(&f.label_path), &[image::ColorType::L8], "8-bit grey", true),
                 ];
-                for (path, allowed, expected) in checks {
+                for (path, allowed, expected, is_label) in checks {
                     let Some(path) = path else { continue };
-                    match raster::read_png_header(path) {
+                    match header(path, is_label) {
                         Err(e) => problems.push(e.to_string()),
                         Ok((w, h, color)) => {
                             if !allowed.contains(&color) {
@@ -109,8 +146,13 @@ pub struct DatasetInfo {
 }
 
 impl DatasetInfo {
-    /// Gathers the report; reads every PNG header (not the pixels).
+    /// Gathers the report; reads every PNG header (not the pixels) that the index does not have.
     pub fn gather(dataset: &Dataset) -> Self {
+        Self::gather_indexed(dataset, dataset.index_session().as_ref())
+    }
+
+    /// [`DatasetInfo::gather`] with an index session (`None` reads every header).
+    pub fn gather_indexed(dataset: &Dataset, index: Option<&Session>) -> Self {
         let mut splits = BTreeMap::new();
         let mut modalities = BTreeMap::new();
         for f in dataset.frames() {
@@ -119,7 +161,7 @@ impl DatasetInfo {
                 *modalities.entry(m.folder().to_owned()).or_insert(0) += 1;
             }
         }
-        let (problems, sizes) = dataset.check_headers();
+        let (problems, sizes) = dataset.check_headers_indexed(index);
         Self {
             root: dataset.root().display().to_string(),
             format: dataset.format(),

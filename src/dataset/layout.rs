@@ -3,13 +3,14 @@
 //! Opening a dataset only lists folders: no image is decoded, so ten thousand frames open in a few
 //! milliseconds. Frames are decoded on demand (see [`crate::dataset::cache`]).
 
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use super::frame::{FrameData, load_entry};
+use super::index::{self, Session};
 use super::store::DatasetConfig;
 use crate::base::classes::{ClassSet, ClassSetError};
 use crate::base::files;
@@ -248,37 +249,63 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     Ok(out)
 }
 
-/// `stem -> path` of every `.png` in `dir` (empty when `dir` is absent).
-fn list_pngs(dir: &Path) -> Result<HashMap<String, PathBuf>, DatasetError> {
-    if !dir.exists() {
-        return Ok(HashMap::new());
-    }
-    if !dir.is_dir() {
-        return Err(DatasetError::NotAFolder { path: dir.to_owned() });
-    }
-    let mut map = HashMap::new();
-    for entry in fs::read_dir(dir).map_err(|source| DatasetError::Io { path: dir.to_owned(), source })? {
-        let entry = entry.map_err(|source| DatasetError::Io { path: dir.to_owned(), source })?;
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
+/// Every `.png` in `dir` as `(stem, path)`, sorted by stem (empty when `dir` is absent), from the
+/// index's listing when the folder is unchanged.
+fn list_pngs(index: Option<&Session>, dir: &Path) -> Result<Vec<(String, PathBuf)>, DatasetError> {
+    let names = match index {
+        Some(session) => session.list(dir),
+        None => match fs::metadata(dir) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Ok(m) if !m.is_dir() => Err(std::io::Error::new(std::io::ErrorKind::NotADirectory, "not a folder")),
+            _ => fs::read_dir(dir)
+                .and_then(|entries| {
+                    entries.map(|e| e.map(|e| e.file_name().into_string().ok())).filter_map(Result::transpose).collect()
+                })
+                .map(Some),
+        },
+    };
+    let names = match names {
+        Ok(Some(names)) => names,
+        Ok(None) => return Ok(Vec::new()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotADirectory => {
+            return Err(DatasetError::NotAFolder { path: dir.to_owned() });
+        }
+        Err(source) => return Err(DatasetError::Io { path: dir.to_owned(), source }),
+    };
+    let mut pngs: Vec<(String, PathBuf)> = names
+        .into_iter()
         // Temp files of an interrupted atomic save start with a dot; they are not frames.
-        if name.starts_with('.') {
-            continue;
-        }
-        if let Some(stem) = name.strip_suffix(".png").or_else(|| name.strip_suffix(".PNG")) {
-            map.insert(stem.to_owned(), entry.path());
-        }
-    }
-    Ok(map)
+        .filter(|name| !name.starts_with('.'))
+        .filter_map(|mut name| {
+            let stem_len = name.strip_suffix(".png").or_else(|| name.strip_suffix(".PNG"))?.len();
+            let path = dir.join(&name);
+            name.truncate(stem_len);
+            Some((name, path))
+        })
+        .collect();
+    // Stable: the listing is mostly in order already (runs are found in linear time); of `a.png`
+    // and `a.PNG` the first is kept.
+    pngs.sort_by(|a, b| a.0.cmp(&b.0));
+    pngs.dedup_by(|b, a| a.0 == b.0);
+    Ok(pngs)
 }
 
-/// Every name in `maps`, sorted, once.
-fn sorted_union<'a>(maps: &[&'a HashMap<String, PathBuf>]) -> Vec<&'a String> {
-    // Deduplicated before sorting: the modalities mostly hold the same names.
-    let unique: std::collections::HashSet<&String> = maps.iter().flat_map(|m| m.keys()).collect();
-    let mut names: Vec<&String> = unique.into_iter().collect();
-    names.sort_unstable();
-    names
+/// Whether a sorted listing has `stem`.
+fn has_stem(listing: &[(String, PathBuf)], stem: &str) -> bool {
+    listing.binary_search_by(|(s, _)| s.as_str().cmp(stem)).is_ok()
+}
+
+/// Every stem of the sorted `listings`, in order, once, with each listing's path for it.
+fn merge<const N: usize>(listings: [Vec<(String, PathBuf)>; N]) -> Vec<(String, [Option<PathBuf>; N])> {
+    let mut cursors = listings.map(|l| l.into_iter().peekable());
+    let mut out = Vec::new();
+    loop {
+        let Some(next) = cursors.iter_mut().filter_map(|c| c.peek().map(|(s, _)| s)).min().cloned() else {
+            return out;
+        };
+        let paths = std::array::from_fn(|i| cursors[i].next_if(|(s, _)| *s == next).map(|(_, p)| p));
+        out.push((next, paths));
+    }
 }
 
 /// A PST900 split has at least one image folder (`labels/` alone also occurs in MFNet roots).
@@ -288,10 +315,26 @@ fn is_pst_split(dir: &Path) -> bool {
         .any(|m| dir.join(m.folder()).exists())
 }
 
-/// Whether new files can be created in `dir` (or, if it does not exist yet, its parent).
+/// Whether new files can be created in `dir` (or, if it does not exist yet, its parent). Asked of
+/// the OS rather than probed with a file: a probe would change the folder's mtime, which the index
+/// reads as "files added".
 fn is_writable(dir: &Path) -> bool {
     let probe_dir = if dir.is_dir() { dir } else { dir.parent().unwrap_or(dir) };
-    let probe = probe_dir.join(format!(".rgbt-label-write-probe.{}", std::process::id()));
+    can_create_in(probe_dir)
+}
+
+#[cfg(unix)]
+fn can_create_in(dir: &Path) -> bool {
+    use std::os::unix::ffi::OsStrExt;
+    let Ok(path) = std::ffi::CString::new(dir.as_os_str().as_bytes()) else { return false };
+    // SAFETY: `path` is a valid NUL-terminated string for the duration of the call. AT_EACCESS
+    // checks with the effective ids a create would use; a read-only mount answers EROFS.
+    unsafe { libc::faccessat(libc::AT_FDCWD, path.as_ptr(), libc::W_OK | libc::X_OK, libc::AT_EACCESS) == 0 }
+}
+
+#[cfg(not(unix))]
+fn can_create_in(dir: &Path) -> bool {
+    let probe = dir.join(format!(".rgbt-label-write-probe.{}", std::process::id()));
     match fs::File::create(&probe) {
         Ok(_) => {
             let _ = fs::remove_file(&probe);
@@ -304,6 +347,13 @@ fn is_writable(dir: &Path) -> bool {
 impl Dataset {
     /// Opens the dataset at `path`, detecting its layout. Lists files only.
     pub fn open(path: &Path) -> Result<Self, DatasetError> {
+        let index = index::Session::for_root(path);
+        Self::open_indexed(path, index.as_ref())
+    }
+
+    /// [`Dataset::open`] with folder listings from (and into) an index session; `None` lists
+    /// every folder.
+    pub fn open_indexed(path: &Path, index: Option<&Session>) -> Result<Self, DatasetError> {
         let meta = fs::metadata(path).map_err(|source| DatasetError::Io { path: path.to_owned(), source })?;
         if !meta.is_dir() {
             return Err(DatasetError::NotAFolder { path: path.to_owned() });
@@ -311,19 +361,19 @@ impl Dataset {
         let root = path.to_owned();
         let config = DatasetConfig::load(&root)?;
         let mut dataset = if root.join("images").exists() && !is_pst_split(&root) {
-            Self::open_mfnet(&root)?
+            Self::open_mfnet(index, &root)?
         } else if is_pst_split(&root) {
             // A single split folder opened directly.
             let split = root.file_name().map_or_else(|| "split".to_owned(), |n| n.to_string_lossy().into_owned());
             let mut d = Self::empty(root.clone(), Format::Pst900, ClassSet::pst900());
-            d.add_pst_split(&root, &split)?;
+            d.add_pst_split(index, &root, &split)?;
             d
         } else {
             let mut d = Self::empty(root.clone(), Format::Pst900, ClassSet::pst900());
             for dir in read_dir_sorted(&root)? {
                 if dir.is_dir() && is_pst_split(&dir) {
                     let split = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-                    d.add_pst_split(&dir, &split)?;
+                    d.add_pst_split(index, &dir, &split)?;
                 }
             }
             if d.splits.is_empty() {
@@ -340,7 +390,7 @@ impl Dataset {
         let label_dir = dataset.frames.first().and_then(|f| f.label_path.parent().map(Path::to_owned));
         dataset.read_only = !is_writable(label_dir.as_deref().unwrap_or(&dataset.root));
         if !dataset.read_only {
-            dataset.sweep_stale_temp_files();
+            dataset.sweep_stale_temp_files_indexed(index);
         }
         Ok(dataset)
     }
@@ -348,6 +398,12 @@ impl Dataset {
     /// Removes what atomic writes of killed processes left in the folders rgbt-label writes to
     /// (labels, review records, scribbles, stored predictions). Returns how many files it removed.
     pub fn sweep_stale_temp_files(&self) -> usize {
+        self.sweep_stale_temp_files_indexed(None)
+    }
+
+    /// [`Dataset::sweep_stale_temp_files`], reading only the folders whose listing (from the index
+    /// when unchanged) shows a temp file.
+    fn sweep_stale_temp_files_indexed(&self, index: Option<&Session>) -> usize {
         let splits: BTreeSet<PathBuf> = self.frames.iter().map(FrameEntry::split_dir).collect();
         let mut dirs = Vec::new();
         for split in splits {
@@ -361,7 +417,14 @@ impl Dataset {
                 dirs.push(model.path());
             }
         }
-        dirs.iter().map(|d| raster::sweep_stale_temp_files(d)).sum()
+        dirs.iter()
+            .filter(|d| match index.map(|s| s.any_name(d, raster::is_temp_file_name)) {
+                Some(Ok(Some(any))) => any,
+                Some(Ok(None)) => false,
+                _ => true,
+            })
+            .map(|d| raster::sweep_stale_temp_files(d))
+            .sum()
     }
 
     fn empty(root: PathBuf, format: Format, classes: ClassSet) -> Self {
@@ -390,32 +453,31 @@ impl Dataset {
         self.frames.sort_by(|a, b| order[&a.split].cmp(&order[&b.split]).then(a.name.cmp(&b.name)));
     }
 
-    fn add_pst_split(&mut self, dir: &Path, split: &str) -> Result<(), DatasetError> {
-        let rgb = list_pngs(&dir.join("rgb"))?;
-        let thermal = list_pngs(&dir.join("thermal"))?;
-        let raw = list_pngs(&dir.join("thermal_raw"))?;
-        let depth = list_pngs(&dir.join("depth"))?;
-        let labels = list_pngs(&dir.join("labels"))?;
-        // Hashed lookups and one sort: 100,000 frames' names share long prefixes, which made a
-        // tree of names mostly string comparisons.
-        let names = sorted_union(&[&rgb, &thermal, &raw, &depth, &labels]);
-        let has = |m: &HashMap<String, PathBuf>| !m.is_empty();
+    fn add_pst_split(&mut self, index: Option<&Session>, dir: &Path, split: &str) -> Result<(), DatasetError> {
+        let rgb = list_pngs(index, &dir.join("rgb"))?;
+        let thermal = list_pngs(index, &dir.join("thermal"))?;
+        let raw = list_pngs(index, &dir.join("thermal_raw"))?;
+        let depth = list_pngs(index, &dir.join("depth"))?;
+        let labels = list_pngs(index, &dir.join("labels"))?;
+        let has = |m: &[(String, PathBuf)]| !m.is_empty();
         let expected = [
             (Modality::Rgb, has(&rgb)),
             (Modality::Thermal, has(&thermal)),
             (Modality::ThermalRaw, has(&raw)),
             (Modality::Depth, has(&depth)),
         ];
-        for name in names {
+        let labels_dir = dir.join("labels");
+        for (name, [rgb, thermal, thermal_raw, depth, label]) in merge([rgb, thermal, raw, depth, labels]) {
+            let labelled = label.is_some();
             let entry = FrameEntry {
-                name: name.clone(),
+                label_path: label.unwrap_or_else(|| labels_dir.join(format!("{name}.png"))),
+                name,
                 split: split.to_owned(),
-                rgb: rgb.get(name).cloned(),
-                thermal: thermal.get(name).cloned(),
-                thermal_raw: raw.get(name).cloned(),
-                depth: depth.get(name).cloned(),
-                label_path: labels.get(name).cloned().unwrap_or_else(|| dir.join("labels").join(format!("{name}.png"))),
-                labelled: labels.contains_key(name),
+                rgb,
+                thermal,
+                thermal_raw,
+                depth,
+                labelled,
                 camera: None,
             };
             // A modality is missing when the split has that folder populated but not this frame.
@@ -425,7 +487,7 @@ impl Dataset {
                 .map(|(m, _)| m.folder())
                 .collect();
             if !missing.is_empty() {
-                self.warnings.push(format!("{split}/{name}: missing {}", missing.join(", ")));
+                self.warnings.push(format!("{split}/{}: missing {}", entry.name, missing.join(", ")));
             }
             self.frames.push(entry);
         }
@@ -454,10 +516,10 @@ impl Dataset {
         Ok(d)
     }
 
-    fn open_mfnet(root: &Path) -> Result<Self, DatasetError> {
+    fn open_mfnet(index: Option<&Session>, root: &Path) -> Result<Self, DatasetError> {
         let mut d = Self::empty(root.to_owned(), Format::Mfnet, ClassSet::mfnet());
-        let images = list_pngs(&root.join("images"))?;
-        let labels = list_pngs(&root.join("labels"))?;
+        let images = list_pngs(index, &root.join("images"))?;
+        let labels = list_pngs(index, &root.join("labels"))?;
         let mut split_of: BTreeMap<String, String> = BTreeMap::new();
         for split in ["train", "val", "test"] {
             let list = root.join(format!("{split}.txt"));
@@ -468,29 +530,28 @@ impl Dataset {
                 .map_err(|source| DatasetError::Io { path: list.clone(), source })?;
             for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
                 let name = line.strip_suffix(".png").unwrap_or(line);
-                if !images.contains_key(name) {
+                if !has_stem(&images, name) {
                     d.warnings.push(format!("{}: lists {name}, which has no image", list.display()));
                 }
                 split_of.entry(name.to_owned()).or_insert_with(|| split.to_owned());
             }
         }
-        for name in sorted_union(&[&images, &labels]) {
-            let split = split_of.get(name).cloned().unwrap_or_else(|| "unlisted".to_owned());
-            if !images.contains_key(name) {
+        let labels_dir = root.join("labels");
+        for (name, [image, label]) in merge([images, labels]) {
+            let split = split_of.get(&name).cloned().unwrap_or_else(|| "unlisted".to_owned());
+            if image.is_none() {
                 d.warnings.push(format!("{name}: has a label but no image"));
             }
+            let labelled = label.is_some();
             d.frames.push(FrameEntry {
-                name: name.clone(),
+                label_path: label.unwrap_or_else(|| labels_dir.join(format!("{name}.png"))),
+                name,
                 split: split.clone(),
-                rgb: images.get(name).cloned(),
+                rgb: image,
                 thermal: None,
                 thermal_raw: None,
                 depth: None,
-                label_path: labels
-                    .get(name)
-                    .cloned()
-                    .unwrap_or_else(|| root.join("labels").join(format!("{name}.png"))),
-                labelled: labels.contains_key(name),
+                labelled,
                 camera: None,
             });
             if !d.splits.contains(&split) {
@@ -499,6 +560,12 @@ impl Dataset {
         }
         d.sort_splits();
         Ok(d)
+    }
+
+    /// A session of this dataset's per-user index ([`index`]), or `None` when the index is off or
+    /// the dataset is a folder of camera files (listed by reading each file's tags).
+    pub fn index_session(&self) -> Option<Session> {
+        if self.format == Format::Camera { None } else { Session::for_root(&self.root) }
     }
 
     /// Root folder.

@@ -8,6 +8,7 @@
 pub mod cache;
 pub mod camera;
 mod frame;
+pub mod index;
 mod info;
 mod layout;
 pub mod store;

@@ -1,7 +1,7 @@
 //! The verify / relabel workflow: frame states and the transition table ([`state`]), review
 //! records bound to the label's content hash with issues pinned to regions ([`record`]), per-frame
 //! JSON sidecars ([`sidecar`]), edit leases ([`lease`]), the workflow applied to a dataset with its
-//! queues and dashboard ([`ops`]), and the export of frames in one state ([`export`]).
+//! queues ([`ops`]), every frame's status and the dashboard ([`status`]), and the export of frames in one state ([`export`]).
 //!
 //! Everything is plain files next to the dataset (`<split>/review/<name>.json`), pretty-printed with
 //! a stable key order so that a team can share them on a network folder or in git.
@@ -12,6 +12,7 @@ pub mod ops;
 pub mod record;
 pub mod sidecar;
 pub mod state;
+pub mod status;
 
 pub use record::{
     EffectiveState, HistoryEntry, Issue, IssueKind, IssueRegion, IssueStatus, ReviewRecord, label_hash,

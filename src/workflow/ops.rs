@@ -1,16 +1,17 @@
 //! The workflow applied to a dataset: where sidecars, leases and kept label versions live, taking
-//! actions under a lease, the progress dashboard, and the "next task" queues.
+//! actions under a lease, and the "next task" queues (statuses and the dashboard: [`super::status`]).
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::dataset::{Dataset, FrameEntry};
 use crate::workflow::lease::{self, Acquire, Lease, LeaseError};
+pub use crate::workflow::status::{
+    Dashboard, FrameStatus, VerifierCounts, all_status, all_status_indexed, dashboard, dashboard_indexed, status,
+};
 use crate::workflow::{
-    self, Action, EffectiveState, FrameState, IssueKind, IssueRegion, ReviewRecord, Role, SidecarError, TransitionError,
+    self, Action, FrameState, IssueKind, IssueRegion, ReviewRecord, Role, SidecarError, TransitionError,
 };
 
 /// Errors of workflow actions on a dataset.
@@ -85,63 +86,6 @@ pub fn saved_nudges(dataset: &Dataset) -> Vec<crate::align::Nudge> {
 pub fn load(entry: &FrameEntry) -> Result<ReviewRecord, SidecarError> {
     Ok(workflow::read_sidecar(&entry.sidecar_path())?
         .unwrap_or_else(|| ReviewRecord::new(&entry.name, &entry.split, entry.labelled)))
-}
-
-/// A frame's workflow status as shown in the list and queues.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FrameStatus {
-    /// Effective state (a changed verified label counts as submitted).
-    pub state: EffectiveState,
-    /// Number of open issues.
-    pub open_issues: usize,
-    /// Who last submitted.
-    pub labelled_by: Option<String>,
-    /// Who rejected it.
-    pub rejected_by: Vec<String>,
-    /// When it entered its state.
-    pub since: Option<String>,
-    /// Why the sidecar could not be read, when it is damaged.
-    pub damaged: Option<String>,
-}
-
-/// Status of one frame: reads its sidecar and hashes its label.
-pub fn status(entry: &FrameEntry) -> FrameStatus {
-    status_of(entry, load(entry).as_ref())
-}
-
-/// Status of one frame from its review record (as [`load`] read it, or why it could not). The
-/// label is hashed only for a verified frame, the one state a changed label changes.
-fn status_of(entry: &FrameEntry, review: Result<&ReviewRecord, &SidecarError>) -> FrameStatus {
-    match review {
-        Ok(review) => {
-            let hash = if review.state == FrameState::Verified {
-                workflow::label_hash(&entry.label_path).ok().flatten()
-            } else {
-                None
-            };
-            FrameStatus {
-                state: review.effective_state(hash.as_deref()),
-                open_issues: review.open_issues().count(),
-                labelled_by: review.labelled_by().map(str::to_owned),
-                rejected_by: review.rejected_by().into_iter().map(str::to_owned).collect(),
-                since: review.state_since().map(str::to_owned),
-                damaged: None,
-            }
-        }
-        Err(e) => FrameStatus {
-            state: EffectiveState { state: FrameState::Unlabeled, changed_after_verification: false },
-            open_issues: 0,
-            labelled_by: None,
-            rejected_by: Vec::new(),
-            since: None,
-            damaged: Some(e.to_string()),
-        },
-    }
-}
-
-/// Status of every frame, in parallel.
-pub fn all_status(dataset: &Dataset) -> Vec<FrameStatus> {
-    dataset.frames().par_iter().map(status).collect()
 }
 
 /// A workflow action request.
@@ -380,83 +324,11 @@ pub fn next_task(
     candidates.into_iter().map(|c| c.4).find(|&i| Some(i) != after && free(i))
 }
 
-/// Progress counts for the dashboard and `rgbt-label status`.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
-pub struct Dashboard {
-    /// Frames per effective state (every state listed, zero included).
-    pub states: BTreeMap<String, usize>,
-    /// Frames last submitted by each annotator.
-    pub per_annotator: BTreeMap<String, usize>,
-    /// Verify and reject actions per verifier.
-    pub per_verifier: BTreeMap<String, VerifierCounts>,
-    /// Rejections / (verifications + rejections), over all history.
-    pub rejection_rate: f64,
-    /// Open issues over all frames.
-    pub open_issues: usize,
-    /// Frames whose label changed after verification.
-    pub changed_after_verification: usize,
-    /// Frames whose sidecar is damaged, with the reason.
-    pub damaged: Vec<String>,
-}
-
-/// One verifier's work.
-#[derive(Clone, Debug, Default, Serialize, PartialEq, Eq)]
-pub struct VerifierCounts {
-    /// Verify actions.
-    pub verified: usize,
-    /// Reject and reopen actions.
-    pub rejected: usize,
-}
-
-/// Builds the dashboard from every sidecar (in parallel).
-pub fn dashboard(dataset: &Dataset) -> Dashboard {
-    // One read of each sidecar for both the state and the history.
-    let rows: Vec<(FrameStatus, Option<ReviewRecord>)> = dataset
-        .frames()
-        .par_iter()
-        .map(|f| {
-            let review = load(f);
-            (status_of(f, review.as_ref()), review.ok())
-        })
-        .collect();
-    let mut d = Dashboard::default();
-    for s in FrameState::ALL {
-        d.states.insert(s.name().to_owned(), 0);
-    }
-    let (mut verifies, mut rejects) = (0usize, 0usize);
-    for (status, review) in rows {
-        if let Some(why) = status.damaged {
-            d.damaged.push(why);
-            continue;
-        }
-        *d.states.entry(status.state.state.name().to_owned()).or_default() += 1;
-        d.open_issues += status.open_issues;
-        d.changed_after_verification += status.state.changed_after_verification as usize;
-        if let Some(u) = status.labelled_by {
-            *d.per_annotator.entry(u).or_default() += 1;
-        }
-        for h in review.iter().flat_map(|r| r.history.iter()) {
-            match h.action {
-                Action::Verify => {
-                    verifies += 1;
-                    d.per_verifier.entry(h.user.clone()).or_default().verified += 1;
-                }
-                Action::Reject | Action::Reopen => {
-                    rejects += 1;
-                    d.per_verifier.entry(h.user.clone()).or_default().rejected += 1;
-                }
-                _ => {}
-            }
-        }
-    }
-    d.rejection_rate = if verifies + rejects == 0 { 0.0 } else { rejects as f64 / (verifies + rejects) as f64 };
-    d
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::dataset::synth::{SynthOptions, generate};
+    use crate::workflow::EffectiveState;
 
     fn ds() -> (tempfile::TempDir, Dataset) {
         let dir = tempfile::tempdir().unwrap();

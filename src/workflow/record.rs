@@ -12,15 +12,27 @@ use super::state::{Action, FrameState, Role, TransitionError, next_state};
 
 /// SHA-256 of a label file's bytes, hex, or `None` when it does not exist.
 pub fn label_hash(path: &Path) -> std::io::Result<Option<String>> {
+    Ok(label_digest(path)?.map(|d| hex(&d)))
+}
+
+/// [`label_hash`] as bytes.
+pub fn label_digest(path: &Path) -> std::io::Result<Option<[u8; 32]>> {
     match crate::base::files::read_bounded(path, crate::base::files::MAX_IMAGE_FILE) {
-        Ok(bytes) => Ok(Some(hex(&Sha256::digest(&bytes)))),
+        Ok(bytes) => Ok(Some(Sha256::digest(&bytes).into())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(e),
     }
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+/// Lower-case hex of `bytes` (hashes are shown and compared as hex).
+pub fn hex(bytes: &[u8]) -> String {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    let mut out = String::with_capacity(bytes.len() * 2);
+    for b in bytes {
+        out.push(DIGITS[usize::from(b >> 4)] as char);
+        out.push(DIGITS[usize::from(b & 15)] as char);
+    }
+    out
 }
 
 /// Current UTC time as RFC 3339 with seconds (`2026-12-14T01:02:03Z`).

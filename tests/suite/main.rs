@@ -8,6 +8,7 @@ mod camera_folders;
 mod cli;
 mod dji_sdk;
 mod hostile_inputs;
+mod index;
 mod interchange;
 mod layers;
 mod learn;

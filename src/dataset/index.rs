@@ -1,0 +1,756 @@
+//! The per-user dataset index: what is slow to recompute over 100,000 frames and fast to
+//! invalidate — folder listings, PNG headers, label hashes and sidecar summaries — kept in one flat
+//! file per dataset under the user's cache folder (`$XDG_CACHE_HOME/rgbt-label/index/`), never in
+//! the dataset folder, which other users may read at the same time.
+//!
+//! It is never the source of truth. Deleting it changes nothing but speed; any read or decode
+//! error, another program version or another root means an empty index, rebuilt as commands run.
+//!
+//! Validity:
+//! - a folder's listing is reused while the folder's mtime is unchanged (adding, removing or
+//!   renaming a file — every atomic save renames — changes it) and the listing was taken at least
+//!   [`SETTLE_NS`] after that mtime, so a change within the file system's timestamp granularity
+//!   cannot hide;
+//! - a file's facts are keyed by its (length, mtime). In a folder whose listing is reused the
+//!   facts are trusted without a stat; elsewhere each file is stat'ed and compared. Label hashes,
+//!   which the review trail rests on, are always compared with a stat. Facts are recorded only for
+//!   files whose mtime is settled. A tool that rewrites a file in place, with the folder's mtime
+//!   unchanged, is seen by the hash check, by `info --check` (which ignores the index) and by the
+//!   next decode.
+//!
+//! A [`Session`] loads the file, answers lookups from many threads and writes the file back
+//! atomically when it is dropped, if anything changed; nothing stays in memory between sessions.
+
+use std::collections::HashMap;
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{OnceLock, RwLock, RwLockReadGuard, RwLockWriteGuard};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::base::files;
+
+/// The file layout's version; a file of another version is ignored and rewritten.
+pub const INDEX_FORMAT: u32 = 1;
+
+/// How long after its last change a folder's or file's mtime is trusted (nanoseconds): longer than
+/// the coarsest timestamp granularity of the file systems a dataset lives on (FAT's 2 s).
+pub const SETTLE_NS: i64 = 2_000_000_000;
+
+/// Largest index file read (100,000 frames take about 40 MB).
+const MAX_INDEX_FILE: u64 = 1 << 30;
+
+/// Unused index files (datasets moved or deleted) are removed after this long.
+const FORGET_AFTER: Duration = Duration::from_secs(90 * 24 * 3600);
+
+/// Where index files go: set once per process by the CLI's `--no-index`, else from the environment.
+static LOCATION: OnceLock<Option<PathBuf>> = OnceLock::new();
+
+/// Turns the index off for this process (the CLI's `--no-index`). Returns false when the location
+/// was already fixed by an earlier use.
+pub fn disable() -> bool {
+    LOCATION.set(None).is_ok()
+}
+
+/// The folder index files go in, or `None` when the index is off: `RGBT_LABEL_INDEX=off` turns it
+/// off, `RGBT_LABEL_INDEX_DIR` moves it, else `$XDG_CACHE_HOME/rgbt-label/index`,
+/// `~/.cache/rgbt-label/index` or `%LOCALAPPDATA%\rgbt-label\index`. Unit tests of this crate run
+/// without one unless they make their own.
+pub fn location() -> Option<PathBuf> {
+    LOCATION.get_or_init(default_location).clone()
+}
+
+fn default_location() -> Option<PathBuf> {
+    let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    if std::env::var("RGBT_LABEL_INDEX").is_ok_and(|v| matches!(v.as_str(), "off" | "0" | "false" | "no")) {
+        return None;
+    }
+    if let Some(dir) = env("RGBT_LABEL_INDEX_DIR") {
+        return Some(dir);
+    }
+    if cfg!(test) {
+        return None;
+    }
+    let cache =
+        env("XDG_CACHE_HOME").or_else(|| env("LOCALAPPDATA")).or_else(|| env("HOME").map(|h| h.join(".cache")))?;
+    Some(cache.join("rgbt-label").join("index"))
+}
+
+/// The index file of the dataset at `root` inside `dir`: named by the SHA-256 of the root's
+/// canonical path, so two spellings of one folder share it.
+pub fn file_for(dir: &Path, root: &Path) -> PathBuf {
+    let canonical = root.canonicalize().unwrap_or_else(|_| root.to_owned());
+    let digest = Sha256::digest(canonical.to_string_lossy().as_bytes());
+    let hex: String = digest.iter().take(16).map(|b| format!("{b:02x}")).collect();
+    dir.join(format!("{hex}.idx"))
+}
+
+/// A file's identity for the index: its length and modification time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Stamp {
+    /// Length in bytes.
+    pub len: u64,
+    /// Modification time, nanoseconds since 1970.
+    pub mtime_ns: i64,
+}
+
+impl Stamp {
+    /// The stamp of a file's metadata (`None` where the platform gives no mtime).
+    pub fn of(meta: &fs::Metadata) -> Option<Self> {
+        Some(Self { len: meta.len(), mtime_ns: mtime_ns(meta)? })
+    }
+}
+
+fn mtime_ns(meta: &fs::Metadata) -> Option<i64> {
+    let t = meta.modified().ok()?;
+    let d = t.duration_since(UNIX_EPOCH).ok()?;
+    i64::try_from(d.as_nanos()).ok()
+}
+
+fn now_ns() -> i64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+/// A PNG's header as `info` checks it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PngFacts {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+    /// Colour type, as [`color_code`] numbers it.
+    pub color: u8,
+}
+
+/// `image`'s colour types as stored in the index (new variants get new numbers).
+pub fn color_code(color: image::ColorType) -> Option<u8> {
+    use image::ColorType as C;
+    Some(match color {
+        C::L8 => 0,
+        C::La8 => 1,
+        C::Rgb8 => 2,
+        C::Rgba8 => 3,
+        C::L16 => 4,
+        C::La16 => 5,
+        C::Rgb16 => 6,
+        C::Rgba16 => 7,
+        C::Rgb32F => 8,
+        C::Rgba32F => 9,
+        _ => return None,
+    })
+}
+
+/// The inverse of [`color_code`].
+pub fn color_of(code: u8) -> Option<image::ColorType> {
+    use image::ColorType as C;
+    Some(match code {
+        0 => C::L8,
+        1 => C::La8,
+        2 => C::Rgb8,
+        3 => C::Rgba8,
+        4 => C::L16,
+        5 => C::La16,
+        6 => C::Rgb16,
+        7 => C::Rgba16,
+        8 => C::Rgb32F,
+        9 => C::Rgba32F,
+        _ => return None,
+    })
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct FileRecord {
+    name: String,
+    stamp: Option<Stamp>,
+    png: Option<PngFacts>,
+    // Boxed: most files are images without either.
+    extra: Option<Box<Extra>>,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct Extra {
+    sha256: Option<[u8; 32]>,
+    summary: Option<Vec<u8>>,
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct FolderRecord {
+    mtime_ns: i64,
+    listed_ns: i64,
+    /// Sorted by name.
+    files: Vec<FileRecord>,
+    /// Validated in this session with the listing reused: its files need no stat.
+    #[serde(skip)]
+    trusted: bool,
+    /// Name hash -> position in `files`, built at the first lookup (a binary search over 100,000
+    /// names sharing long prefixes is mostly string comparisons).
+    #[serde(skip)]
+    by_hash: OnceLock<HashMap<u64, u32>>,
+}
+
+impl FolderRecord {
+    fn file(&self, name: &str) -> Option<&FileRecord> {
+        let by_hash = self
+            .by_hash
+            .get_or_init(|| self.files.iter().enumerate().map(|(i, f)| (name_hash(&f.name), i as u32)).collect());
+        if let Some(&i) = by_hash.get(&name_hash(name))
+            && let Some(f) = self.files.get(i as usize).filter(|f| f.name == name)
+        {
+            return Some(f);
+        }
+        // A hash shared by two names.
+        self.files.binary_search_by(|f| f.name.as_str().cmp(name)).ok().map(|i| &self.files[i])
+    }
+
+    fn file_mut(&mut self, name: &str) -> Option<&mut FileRecord> {
+        self.files.binary_search_by(|f| f.name.as_str().cmp(name)).ok().map(|i| &mut self.files[i])
+    }
+}
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct IndexData {
+    format: u32,
+    program: String,
+    root: String,
+    /// Folder paths relative to the root, with the platform's separators.
+    folders: HashMap<String, FolderRecord>,
+}
+
+impl IndexData {
+    fn empty(root: &str) -> Self {
+        Self {
+            format: INDEX_FORMAT,
+            program: env!("CARGO_PKG_VERSION").to_owned(),
+            root: root.to_owned(),
+            ..Default::default()
+        }
+    }
+
+    /// Whether the data can be used for `root`: same layout and program, and no name that would
+    /// make a path outside its folder.
+    fn usable_for(&self, root: &str) -> bool {
+        let plain = |n: &str| !n.is_empty() && n != "." && n != ".." && !n.contains(['/', '\\', '\0']);
+        self.format == INDEX_FORMAT
+            && self.program == env!("CARGO_PKG_VERSION")
+            && self.root == root
+            && self.folders.iter().all(|(rel, f)| {
+                (rel.is_empty() || rel.split(['/', '\\']).all(plain)) && f.files.iter().all(|r| plain(&r.name))
+            })
+    }
+}
+
+/// Which fact a lookup wants.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Want {
+    Png,
+    Sha256,
+    Summary,
+}
+
+/// Where a fact came from (counted for tests and the bench's report).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counts {
+    /// Folders whose listing was reused.
+    pub listings_reused: usize,
+    /// Folders read again.
+    pub listings_read: usize,
+    /// Facts answered from the index.
+    pub hits: usize,
+    /// Facts computed from the files.
+    pub misses: usize,
+}
+
+struct State {
+    data: IndexData,
+    dirty: bool,
+}
+
+#[derive(Default)]
+struct Counters {
+    listings_reused: AtomicUsize,
+    listings_read: AtomicUsize,
+    hits: AtomicUsize,
+    misses: AtomicUsize,
+}
+
+/// One use of a dataset's index: loaded when made, written back (atomically, only if something
+/// changed) when dropped. Lookups take `&self` and may run on many threads.
+pub struct Session {
+    file: PathBuf,
+    root: PathBuf,
+    // Lookups read concurrently; listings and new facts write.
+    state: RwLock<State>,
+    counters: Counters,
+}
+
+impl Session {
+    /// The session for the dataset at `root` with its index file in `dir`. A missing, damaged or
+    /// foreign file gives an empty index.
+    pub fn open(dir: &Path, root: &Path) -> Self {
+        let file = file_for(dir, root);
+        let root_text = root.to_string_lossy().into_owned();
+        let data = files::read_bounded(&file, MAX_INDEX_FILE)
+            .ok()
+            .and_then(|bytes| postcard::from_bytes::<IndexData>(&bytes).ok())
+            .filter(|d| d.usable_for(&root_text))
+            .unwrap_or_else(|| IndexData::empty(&root_text));
+        Self {
+            file,
+            root: root.to_owned(),
+            state: RwLock::new(State { data, dirty: false }),
+            counters: Counters::default(),
+        }
+    }
+
+    /// The session for `root` at the configured [`location`], or `None` when the index is off.
+    pub fn for_root(root: &Path) -> Option<Self> {
+        location().map(|dir| Self::open(&dir, root))
+    }
+
+    /// The index file this session reads and writes.
+    pub fn file(&self) -> &Path {
+        &self.file
+    }
+
+    /// Where this session's answers came from so far.
+    pub fn counts(&self) -> Counts {
+        let c = &self.counters;
+        Counts {
+            listings_reused: c.listings_reused.load(Ordering::Relaxed),
+            listings_read: c.listings_read.load(Ordering::Relaxed),
+            hits: c.hits.load(Ordering::Relaxed),
+            misses: c.misses.load(Ordering::Relaxed),
+        }
+    }
+
+    fn read(&self) -> RwLockReadGuard<'_, State> {
+        // A panic in another lookup leaves plain data behind; the index is a cache either way.
+        self.state.read().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn write(&self) -> RwLockWriteGuard<'_, State> {
+        self.state.write().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// `dir` relative to the root, as text (the paths a dataset makes are `root.join(...)`, so a
+    /// prefix of the text; compared as text because `Path`'s component parsing was a fifth of a
+    /// warm `info`).
+    fn rel<'p>(&self, dir: &'p Path) -> Option<&'p str> {
+        let rest = dir.to_str()?.strip_prefix(self.root.to_str()?)?;
+        let root_ends_in_separator = self.root.to_str()?.ends_with(std::path::is_separator);
+        if !rest.is_empty() && !root_ends_in_separator && !rest.starts_with(std::path::is_separator) {
+            return None;
+        }
+        Some(rest.trim_start_matches(std::path::is_separator))
+    }
+
+    /// `(folder relative to the root, file name)` of a file under the root.
+    fn split_path<'p>(&self, path: &'p Path) -> Option<(&'p str, &'p str)> {
+        let text = path.to_str()?;
+        let cut = text.rfind(std::path::is_separator)?;
+        let name = &text[cut + 1..];
+        let dir = Path::new(&text[..cut]);
+        let rel = self.rel(dir)?;
+        (!name.is_empty()).then_some((rel, name))
+    }
+
+    /// The names in folder `dir` (every entry, dot files included), `Ok(None)` when it does not
+    /// exist; an error when it is not a folder or cannot be read. The listing is reused while the
+    /// folder's mtime is unchanged; this also marks the folder's files as trusted for this session.
+    pub fn list(&self, dir: &Path) -> io::Result<Option<Vec<String>>> {
+        self.with_names(dir, |names| names.map(str::to_owned).collect())
+    }
+
+    /// Whether any name in folder `dir` passes `test` ([`Session::list`] without copying names).
+    pub fn any_name(&self, dir: &Path, test: impl Fn(&str) -> bool) -> io::Result<Option<bool>> {
+        self.with_names(dir, |names| {
+            for name in names {
+                if test(name) {
+                    return true;
+                }
+            }
+            false
+        })
+    }
+
+    /// Brings the index's record of folder `dir` up to date (as [`Session::list`] does).
+    pub fn refresh(&self, dir: &Path) -> io::Result<()> {
+        self.with_names(dir, |_| ()).map(|_| ())
+    }
+
+    fn with_names<R>(
+        &self,
+        dir: &Path,
+        use_names: impl FnOnce(&mut dyn Iterator<Item = &str>) -> R,
+    ) -> io::Result<Option<R>> {
+        let meta = match fs::metadata(dir) {
+            Ok(m) => m,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(e),
+        };
+        if !meta.is_dir() {
+            return Err(io::Error::new(io::ErrorKind::NotADirectory, "not a folder"));
+        }
+        let (Some(rel), Some(mtime)) = (self.rel(dir), mtime_ns(&meta)) else {
+            let names = read_names(dir)?;
+            return Ok(Some(use_names(&mut names.iter().map(String::as_str))));
+        };
+        let mut state = self.write();
+        let reuse = state
+            .data
+            .folders
+            .get_mut(rel)
+            .filter(|r| r.mtime_ns == mtime && r.listed_ns.saturating_sub(mtime) > SETTLE_NS)
+            .map(|r| r.trusted = true)
+            .is_some();
+        if reuse {
+            self.counters.listings_reused.fetch_add(1, Ordering::Relaxed);
+        } else {
+            drop(state);
+            let listed_ns = now_ns();
+            let mut names = read_names(dir)?;
+            names.sort_unstable();
+            names.dedup();
+            state = self.write();
+            let old = state.data.folders.remove(rel).unwrap_or_default();
+            let mut old_files = old.files.into_iter().peekable();
+            let mut files = Vec::with_capacity(names.len());
+            // Both sorted: keep the facts of the names still there (checked by stat before use).
+            for name in names {
+                while old_files.peek().is_some_and(|f| f.name < name) {
+                    old_files.next();
+                }
+                match old_files.peek() {
+                    Some(f) if f.name == name => files.extend(old_files.next()),
+                    _ => files.push(FileRecord { name, ..Default::default() }),
+                }
+            }
+            let record = FolderRecord { mtime_ns: mtime, listed_ns, files, ..Default::default() };
+            state.data.folders.insert(rel.to_owned(), record);
+            self.counters.listings_read.fetch_add(1, Ordering::Relaxed);
+            state.dirty = true;
+        }
+        let record = &state.data.folders[rel];
+        Ok(Some(use_names(&mut record.files.iter().map(|f| f.name.as_str()))))
+    }
+
+    /// A recorded fact of `path`: without a stat in a trusted folder (unless `always_stat`), else
+    /// when the file's stamp matches. Returns the fact or the stamp to record a computed one under.
+    fn lookup(&self, path: &Path, want: Want, always_stat: bool) -> Lookup {
+        let Some((rel, name)) = self.split_path(path) else { return Lookup::Uncached };
+        let (recorded, trusted) = {
+            let state = self.read();
+            let folder = state.data.folders.get(rel);
+            let record = folder.and_then(|f| f.file(name));
+            let fact = record.and_then(|r| fact_of(r, want));
+            (fact.map(|f| (f, record.and_then(|r| r.stamp))), folder.is_some_and(|f| f.trusted))
+        };
+        if let Some((fact, _)) = &recorded
+            && trusted
+            && !always_stat
+        {
+            self.counters.hits.fetch_add(1, Ordering::Relaxed);
+            return Lookup::Hit(fact.clone());
+        }
+        let Some((fact, recorded_stamp)) = recorded else {
+            // Nothing to compare with: the caller stats (or reads) the file itself.
+            return Lookup::Miss(None);
+        };
+        let Ok(meta) = fs::metadata(path) else { return Lookup::Uncached };
+        let stamp_now = Stamp::of(&meta);
+        if recorded_stamp.is_some() && recorded_stamp == stamp_now {
+            self.counters.hits.fetch_add(1, Ordering::Relaxed);
+            return Lookup::Hit(fact);
+        }
+        match stamp_now {
+            Some(s) => Lookup::Miss(Some(s)),
+            None => Lookup::Uncached,
+        }
+    }
+
+    /// Records a fact computed from the file that had `stamp` (before it was read), if that
+    /// stamp is settled.
+    fn record(&self, path: &Path, stamp: Stamp, fact: Fact) {
+        let Some((rel, name)) = self.split_path(path) else { return };
+        self.counters.misses.fetch_add(1, Ordering::Relaxed);
+        if now_ns().saturating_sub(stamp.mtime_ns) <= SETTLE_NS {
+            return;
+        }
+        let mut state = self.write();
+        let Some(folder) = state.data.folders.get_mut(rel) else { return };
+        let Some(file) = folder.file_mut(name) else { return };
+        if file.stamp != Some(stamp) {
+            // Facts of another version of the file are dropped.
+            *file = FileRecord { name: file.name.clone(), stamp: Some(stamp), ..Default::default() };
+        }
+        match fact {
+            Fact::Png(p) => file.png = Some(p),
+            Fact::Sha256(h) => file.extra.get_or_insert_default().sha256 = Some(h),
+            Fact::Summary(s) => file.extra.get_or_insert_default().summary = Some(s),
+        }
+        state.dirty = true;
+    }
+
+    /// A PNG's header, from the index or by `read` (which also returns the file's metadata, taken
+    /// from the open file before reading). `always_stat` compares the file's stamp even in an
+    /// unchanged folder (labels: the files other tools rewrite in place). Errors are not recorded.
+    pub fn png_header<E>(
+        &self,
+        path: &Path,
+        always_stat: bool,
+        read: impl FnOnce(&Path) -> Result<(PngFacts, Option<fs::Metadata>), E>,
+    ) -> Result<PngFacts, E> {
+        match self.lookup(path, Want::Png, always_stat) {
+            Lookup::Hit(Fact::Png(p)) => Ok(p),
+            _ => {
+                let (facts, meta) = read(path)?;
+                if let Some(stamp) = meta.as_ref().and_then(Stamp::of) {
+                    self.record(path, stamp, Fact::Png(facts));
+                }
+                Ok(facts)
+            }
+        }
+    }
+
+    /// SHA-256 of a file's bytes, from the index (always checked by a stat) or by `compute`
+    /// (`Ok(None)`: the file does not exist).
+    pub fn sha256(
+        &self,
+        path: &Path,
+        compute: impl FnOnce(&Path) -> io::Result<Option<[u8; 32]>>,
+    ) -> io::Result<Option<[u8; 32]>> {
+        match self.lookup(path, Want::Sha256, true) {
+            Lookup::Hit(Fact::Sha256(h)) => Ok(Some(h)),
+            Lookup::Miss(stamp) => {
+                let Some(stamp) = stamp.or_else(|| fs::metadata(path).ok().as_ref().and_then(Stamp::of)) else {
+                    return compute(path);
+                };
+                let hash = compute(path)?;
+                if let Some(h) = hash {
+                    self.record(path, stamp, Fact::Sha256(h));
+                }
+                Ok(hash)
+            }
+            _ => compute(path),
+        }
+    }
+
+    /// A summary another module computes from a small file (a sidecar's workflow digest), from the
+    /// index or by `compute`; `Ok(None)` from `compute` records nothing.
+    pub fn summary<E>(
+        &self,
+        path: &Path,
+        compute: impl FnOnce(&Path) -> Result<Option<Vec<u8>>, E>,
+    ) -> Result<Option<Vec<u8>>, E> {
+        match self.lookup(path, Want::Summary, false) {
+            Lookup::Hit(Fact::Summary(s)) => Ok(Some(s)),
+            Lookup::Miss(stamp) => {
+                let Some(stamp) = stamp.or_else(|| fs::metadata(path).ok().as_ref().and_then(Stamp::of)) else {
+                    return compute(path);
+                };
+                let summary = compute(path)?;
+                if let Some(s) = &summary {
+                    self.record(path, stamp, Fact::Summary(s.clone()));
+                }
+                Ok(summary)
+            }
+            _ => compute(path),
+        }
+    }
+
+    /// Writes the index back if anything changed (atomically; a failure leaves the old file).
+    pub fn save(&self) -> io::Result<()> {
+        let mut state = self.write();
+        if !state.dirty {
+            return Ok(());
+        }
+        let bytes = postcard::to_stdvec(&state.data).map_err(io::Error::other)?;
+        if let Some(dir) = self.file.parent() {
+            fs::create_dir_all(dir)?;
+            forget_unused(dir);
+        }
+        crate::base::raster::write_file_atomic(&self.file, &bytes)?;
+        state.dirty = false;
+        Ok(())
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        // A cache: a failed write costs only time next run.
+        let saved = self.save();
+        if std::env::var_os("RGBT_LABEL_INDEX_DEBUG").is_some() {
+            eprintln!("index {}: {:?}, saved: {saved:?}", self.file.display(), self.counts());
+        }
+    }
+}
+
+enum Lookup {
+    Hit(Fact),
+    /// Not recorded, or recorded for another stamp (the file's current one, when it was stat'ed).
+    Miss(Option<Stamp>),
+    Uncached,
+}
+
+#[derive(Clone)]
+enum Fact {
+    Png(PngFacts),
+    Sha256([u8; 32]),
+    Summary(Vec<u8>),
+}
+
+fn fact_of(record: &FileRecord, want: Want) -> Option<Fact> {
+    match want {
+        Want::Png => record.png.map(Fact::Png),
+        Want::Sha256 => record.extra.as_ref()?.sha256.map(Fact::Sha256),
+        Want::Summary => record.extra.as_ref()?.summary.clone().map(Fact::Summary),
+    }
+}
+
+fn name_hash(name: &str) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    name.hash(&mut h);
+    h.finish()
+}
+
+fn read_names(dir: &Path) -> io::Result<Vec<String>> {
+    let mut names = Vec::new();
+    for entry in fs::read_dir(dir)? {
+        // Names that are not UTF-8 are no frame's; they are left out as before.
+        if let Ok(name) = entry?.file_name().into_string() {
+            names.push(name);
+        }
+    }
+    Ok(names)
+}
+
+/// Removes index files nobody has written for [`FORGET_AFTER`] (their datasets moved or went).
+fn forget_unused(dir: &Path) {
+    let Ok(entries) = fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let old = e.metadata().ok().and_then(|m| m.modified().ok()).and_then(|t| t.elapsed().ok());
+        if e.file_name().to_string_lossy().ends_with(".idx") && old.is_some_and(|age| age > FORGET_AFTER) {
+            let _ = fs::remove_file(e.path());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn age(path: &Path, secs: u64) {
+        let t = SystemTime::now() - Duration::from_secs(secs);
+        fs::File::open(path).unwrap().set_modified(t).unwrap();
+    }
+
+    fn header(path: &Path) -> io::Result<(PngFacts, Option<fs::Metadata>)> {
+        let bytes = fs::read(path)?;
+        let meta = fs::metadata(path).ok();
+        Ok((PngFacts { width: bytes.len() as u32, height: 1, color: 0 }, meta))
+    }
+
+    #[test]
+    fn listings_and_facts_are_reused_only_while_unchanged() {
+        let cache = tempfile::tempdir().unwrap();
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("labels");
+        fs::create_dir(&dir).unwrap();
+        for n in ["a", "b"] {
+            fs::write(dir.join(n), n.repeat(3)).unwrap();
+            age(&dir.join(n), 60);
+        }
+        age(&dir, 60);
+        {
+            let s = Session::open(cache.path(), root.path());
+            assert_eq!(s.list(&dir).unwrap().unwrap(), ["a", "b"]);
+            assert_eq!(s.png_header(&dir.join("a"), false, header).unwrap().width, 3);
+            assert_eq!(s.counts(), Counts { listings_read: 1, misses: 1, ..Default::default() });
+        }
+        let s = Session::open(cache.path(), root.path());
+        assert_eq!(s.list(&dir).unwrap().unwrap(), ["a", "b"]);
+        assert_eq!(s.png_header(&dir.join("a"), false, |_| Err::<(PngFacts, _), _>("read")).unwrap().width, 3);
+        assert_eq!(s.counts(), Counts { listings_reused: 1, hits: 1, ..Default::default() });
+        drop(s);
+        // A new file changes the folder: listed again, the old file's facts checked by stat.
+        fs::write(dir.join("c"), "c").unwrap();
+        let s = Session::open(cache.path(), root.path());
+        assert_eq!(s.list(&dir).unwrap().unwrap(), ["a", "b", "c"]);
+        assert_eq!(s.png_header(&dir.join("a"), false, |_| Err::<(PngFacts, _), _>("read")).unwrap().width, 3);
+        // Rewritten in place: another stamp, read again.
+        fs::write(dir.join("a"), "aaaaa").unwrap();
+        assert_eq!(s.png_header(&dir.join("a"), false, header).unwrap().width, 5);
+        let c = s.counts();
+        assert_eq!((c.listings_read, c.hits, c.misses), (1, 1, 1));
+    }
+
+    #[test]
+    fn hashes_are_always_checked_by_stat_and_fresh_files_are_not_recorded() {
+        let cache = tempfile::tempdir().unwrap();
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("labels");
+        fs::create_dir(&dir).unwrap();
+        let file = dir.join("a.png");
+        fs::write(&file, "one").unwrap();
+        age(&file, 60);
+        age(&dir, 60);
+        let hash = |p: &Path| -> io::Result<Option<[u8; 32]>> { Ok(Some(Sha256::digest(fs::read(p)?).into())) };
+        {
+            let s = Session::open(cache.path(), root.path());
+            s.list(&dir).unwrap();
+            s.sha256(&file, hash).unwrap();
+        }
+        // Same length, rewritten in place a minute later: the folder is unchanged, the stat sees it.
+        fs::write(&file, "two").unwrap();
+        age(&file, 30);
+        let s = Session::open(cache.path(), root.path());
+        s.list(&dir).unwrap();
+        assert_eq!(s.sha256(&file, hash).unwrap(), hash(&file).unwrap());
+        assert_eq!(s.counts().misses, 1);
+        // A file changed just now is hashed every time until it settles.
+        fs::write(&file, "three").unwrap();
+        s.sha256(&file, hash).unwrap();
+        s.sha256(&file, hash).unwrap();
+        assert_eq!(s.counts().misses, 3);
+    }
+
+    #[test]
+    fn damaged_foreign_or_hostile_files_give_an_empty_index() {
+        let cache = tempfile::tempdir().unwrap();
+        let root = tempfile::tempdir().unwrap();
+        let file = file_for(cache.path(), root.path());
+        fs::write(&file, b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\x01garbage").unwrap();
+        let s = Session::open(cache.path(), root.path());
+        assert!(s.read().data.folders.is_empty());
+        drop(s);
+        let root_text = root.path().to_string_lossy().into_owned();
+        let mut data = IndexData::empty(&root_text);
+        data.folders.insert(
+            "labels".into(),
+            FolderRecord {
+                files: vec![FileRecord { name: "../../etc".into(), ..Default::default() }],
+                ..Default::default()
+            },
+        );
+        fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
+        assert!(Session::open(cache.path(), root.path()).read().data.folders.is_empty(), "a name leaving its folder");
+        data.folders.clear();
+        data.root = "/elsewhere".into();
+        fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
+        let s = Session::open(cache.path(), root.path());
+        assert_eq!(s.read().data.root, root_text, "another root's index is not used");
+    }
+
+    #[test]
+    fn colour_codes_round_trip() {
+        use image::ColorType as C;
+        for c in [C::L8, C::La8, C::Rgb8, C::Rgba8, C::L16, C::La16, C::Rgb16, C::Rgba16, C::Rgb32F, C::Rgba32F] {
+            assert_eq!(color_of(color_code(c).unwrap()), Some(c));
+        }
+    }
+}
