@@ -25,8 +25,10 @@ pub(super) enum Pending {
 
 impl WorkbenchApp {
     pub(super) fn open_dataset_now(&mut self, path: &Path, frame: Option<&str>) {
+        let started = std::time::Instant::now();
         match Workbench::open(path).with_context(|| format!("cannot open dataset {}", path.display())) {
             Ok(mut wb) => {
+                let listed = started.elapsed();
                 self.release_lease();
                 self.review = review::ReviewState::default();
                 self.eval = model_review::ModelReviewState::default();
@@ -42,11 +44,13 @@ impl WorkbenchApp {
                 if !wb.dataset().frames().is_empty() {
                     let _ = wb.go_to(index);
                 }
+                self.open_timing = Some((listed, started.elapsed() - listed));
                 self.status = format!(
-                    "Opened {} ({}, {} frames{})",
+                    "Opened {} ({}, {} frames in {:.2} s{})",
                     wb.dataset().root().display(),
                     wb.dataset().format().name(),
                     wb.dataset().frames().len(),
+                    listed.as_secs_f64(),
                     if wb.dataset().warnings().is_empty() {
                         String::new()
                     } else {

@@ -129,7 +129,14 @@ pub struct WorkbenchApp {
     train: train::TrainWindow,
     /// The egui context, for background jobs to request a repaint when they finish.
     ctx: Option<egui::Context>,
+    /// How long the last open took: listing the dataset, decoding the first frame.
+    open_timing: Option<(std::time::Duration, std::time::Duration)>,
+    /// The start-up timing line is printed (once, when the first frame is on screen).
+    startup_reported: bool,
 }
+
+/// When [`run`] started: the start-up timing line measures from here.
+static STARTED: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
 
 impl WorkbenchApp {
     /// Creates the app, opening `dataset` (or the last one, or the bundled sample) at `frame`.
@@ -186,6 +193,8 @@ impl WorkbenchApp {
             interchange: interchange::InterchangeWindow::default(),
             train: train::TrainWindow::default(),
             ctx: None,
+            open_timing: None,
+            startup_reported: false,
         };
         if let Some(user) = user.filter(|u| !u.trim().is_empty()) {
             app.settings.user_name = Some(user);
@@ -640,6 +649,30 @@ impl WorkbenchApp {
         self.widget_map.note_controls(&ctx, &windows::named_layers());
         self.widget_map.flush(ctx.pixels_per_point());
         self.expire_error();
+        self.report_startup();
+    }
+
+    /// Prints, once, how long the window took to show the first frame (issue #35's measure of
+    /// opening a large dataset): from [`run`]'s start to the end of the first update that drew a
+    /// frame, with the listing and the first decode.
+    fn report_startup(&mut self) {
+        let Some(started) = STARTED.get() else { return };
+        if self.startup_reported {
+            return;
+        }
+        let Some(wb) = self.workbench.as_ref().filter(|wb| wb.current().is_some() || wb.dataset().frames().is_empty())
+        else {
+            return;
+        };
+        self.startup_reported = true;
+        let (listing, decode) = self.open_timing.unwrap_or_default();
+        eprintln!(
+            "rgbt-label: first frame on screen {:.2} s after start ({} frames listed in {:.2} s, first frame decoded in {:.2} s)",
+            started.elapsed().as_secs_f64(),
+            wb.dataset().frames().len(),
+            listing.as_secs_f64(),
+            decode.as_secs_f64()
+        );
     }
 }
 
@@ -692,6 +725,7 @@ fn first_viewport(settings: &Settings) -> egui::ViewportBuilder {
 
 /// Opens the window.
 pub fn run(dataset: Option<PathBuf>, frame: Option<String>, user: Option<String>) -> anyhow::Result<()> {
+    STARTED.get_or_init(std::time::Instant::now);
     let settings_path = Settings::default_path();
     let saved = Settings::load(&settings_path).unwrap_or_default();
     let options = eframe::NativeOptions {

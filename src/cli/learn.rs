@@ -520,9 +520,9 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     let mut frames = select(&dataset, args.split.as_deref(), &args.frames, args.unlabelled)?;
     let before = frames.len();
     if !args.verified_too {
-        frames.retain(|&i| {
-            crate::workflow::ops::status(&dataset.frames()[i]).state.state != crate::workflow::FrameState::Verified
-        });
+        // Every status at once: in parallel, unchanged sidecars from the index.
+        let statuses = crate::workflow::ops::all_status(&dataset);
+        frames.retain(|&i| statuses[i].state.state != crate::workflow::FrameState::Verified);
     }
     if frames.len() < before {
         eprintln!("{} verified frame(s) left out (--verified-too predicts them too)", before - frames.len());
@@ -536,11 +536,12 @@ pub(super) fn run_prelabel(args: &PrelabelArgs) -> Result<()> {
     })?;
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
-        "{} frames predicted, {} already done, {} failed in {secs:.1} s ({:.1} frames/min); predictions in <split>/predictions/{name}/",
+        "{} frames predicted, {} already done, {} failed in {secs:.1} s ({:.1} frames/min; predicting alone {:.1} s); predictions in <split>/predictions/{name}/",
         report.done,
         report.skipped,
         report.failed.len(),
         report.done as f64 / secs.max(1e-9) * 60.0,
+        report.predicting.as_secs_f64(),
     );
     for f in report.failed.iter().take(20) {
         eprintln!("  {f}");

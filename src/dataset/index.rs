@@ -264,6 +264,7 @@ pub struct Counts {
     pub misses: usize,
 }
 
+#[derive(Default)]
 struct State {
     data: IndexData,
     dirty: bool,
@@ -585,6 +586,15 @@ impl Drop for Session {
         let saved = self.save();
         if std::env::var_os("RGBT_LABEL_INDEX_DEBUG").is_some() {
             eprintln!("index {}: {:?}, saved: {saved:?}", self.file.display(), self.counts());
+        }
+        // The session's records are freed here (tens of MB for 100,000 frames); glibc keeps freed
+        // memory in its per-thread arenas, where the GUI would hold it for the whole session.
+        let state = std::mem::take(&mut *self.write());
+        drop(state);
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        // SAFETY: malloc_trim only returns free memory to the OS; it has no preconditions.
+        unsafe {
+            libc::malloc_trim(0);
         }
     }
 }

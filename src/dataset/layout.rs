@@ -234,7 +234,8 @@ pub struct Dataset {
     pub(super) format: Format,
     classes: ClassSet,
     config: DatasetConfig,
-    pub(super) frames: Vec<FrameEntry>,
+    // Shared by clones (background jobs take one): 100,000 entries are tens of megabytes.
+    pub(super) frames: std::sync::Arc<Vec<FrameEntry>>,
     splits: Vec<String>,
     warnings: Vec<String>,
     read_only: bool,
@@ -433,7 +434,7 @@ impl Dataset {
             format,
             classes,
             config: DatasetConfig::default(),
-            frames: Vec::new(),
+            frames: std::sync::Arc::new(Vec::new()),
             splits: Vec::new(),
             warnings: Vec::new(),
             read_only: false,
@@ -450,7 +451,8 @@ impl Dataset {
         };
         self.splits.sort_by(|a, b| rank(a).cmp(&rank(b)).then(a.cmp(b)));
         let order: BTreeMap<&String, usize> = self.splits.iter().enumerate().map(|(i, s)| (s, i)).collect();
-        self.frames.sort_by(|a, b| order[&a.split].cmp(&order[&b.split]).then(a.name.cmp(&b.name)));
+        std::sync::Arc::make_mut(&mut self.frames)
+            .sort_by(|a, b| order[&a.split].cmp(&order[&b.split]).then(a.name.cmp(&b.name)));
     }
 
     fn add_pst_split(&mut self, index: Option<&Session>, dir: &Path, split: &str) -> Result<(), DatasetError> {
@@ -489,7 +491,7 @@ impl Dataset {
             if !missing.is_empty() {
                 self.warnings.push(format!("{split}/{}: missing {}", entry.name, missing.join(", ")));
             }
-            self.frames.push(entry);
+            std::sync::Arc::make_mut(&mut self.frames).push(entry);
         }
         self.splits.push(split.to_owned());
         Ok(())
@@ -510,7 +512,7 @@ impl Dataset {
             return Err(DatasetError::UnknownLayout { path: root.to_owned() });
         }
         let mut d = Self::empty(root.to_owned(), Format::Camera, ClassSet::pst900());
-        d.frames = frames;
+        d.frames = std::sync::Arc::new(frames);
         d.warnings = warnings;
         d.splits.push(split);
         Ok(d)
@@ -543,7 +545,7 @@ impl Dataset {
                 d.warnings.push(format!("{name}: has a label but no image"));
             }
             let labelled = label.is_some();
-            d.frames.push(FrameEntry {
+            std::sync::Arc::make_mut(&mut d.frames).push(FrameEntry {
                 label_path: label.unwrap_or_else(|| labels_dir.join(format!("{name}.png"))),
                 name,
                 split: split.clone(),
@@ -629,7 +631,9 @@ impl Dataset {
 
     /// Marks a frame as labelled after its label was saved.
     pub fn set_labelled(&mut self, index: usize) {
-        if let Some(f) = self.frames.get_mut(index) {
+        if self.frames.get(index).is_some_and(|f| !f.labelled)
+            && let Some(f) = std::sync::Arc::make_mut(&mut self.frames).get_mut(index)
+        {
             f.labelled = true;
         }
     }

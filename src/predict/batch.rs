@@ -1,8 +1,12 @@
-//! The batch runner behind `prelabel` and the GUI's "apply to frames": a decoder thread overlaps
-//! decoding with prediction, finished frames are skipped (resume), shards split a run across
-//! machines, and cancel stops cleanly between frames.
+//! The batch runner behind `prelabel` and the GUI's "apply to frames": a decoder thread and a
+//! writer thread overlap decoding and storing with prediction, finished frames are skipped
+//! (resume, from one listing per split), shards split a run across machines, and cancel stops
+//! cleanly between frames.
 
+use std::collections::{BTreeMap, HashSet};
+use std::path::PathBuf;
 use std::sync::mpsc::sync_channel;
+use std::time::{Duration, Instant};
 
 use super::{FramePredictor, store};
 use crate::base::jobs::{Cancel, Progress};
@@ -60,6 +64,8 @@ pub struct BatchReport {
     pub failed: Vec<String>,
     /// The run was cancelled before the end.
     pub cancelled: bool,
+    /// Time spent in the predictor itself (the rest is decoding and storing not hidden behind it).
+    pub predicting: Duration,
 }
 
 /// Predicts `frames` (dataset indices) with `predictor` and stores the results as `model`. A decoder
@@ -80,10 +86,20 @@ pub fn run_batch(
         }
         _ => frames.to_vec(),
     };
+    // One listing per split's prediction folder instead of a stat per frame.
+    let mut stored: BTreeMap<PathBuf, HashSet<std::ffi::OsString>> = BTreeMap::new();
     let mut todo = Vec::new();
     for &i in &chosen {
         let Ok(entry) = dataset.frame(i) else { continue };
-        if !options.overwrite && entry.prediction_paths(model).0.exists() {
+        let path = entry.prediction_paths(model).0;
+        let done = !options.overwrite
+            && path.parent().is_some_and(|dir| {
+                let names = stored.entry(dir.to_owned()).or_insert_with(|| {
+                    std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| e.file_name()).collect()
+                });
+                path.file_name().is_some_and(|n| names.contains(n))
+            });
+        if done {
             report.skipped += 1;
         } else {
             todo.push(i);
@@ -92,7 +108,25 @@ pub fn run_batch(
     progress.set_total(chosen.len() as u64);
     progress.add(report.skipped as u64);
     let (tx, rx) = sync_channel::<(usize, Result<FrameData, String>)>(2);
+    let (store_tx, store_rx) = sync_channel::<(usize, super::Prediction)>(2);
     std::thread::scope(|scope| {
+        // Stores predictions while the next frame is predicted; reports what it stored.
+        let writer = std::thread::Builder::new().name("prelabel-store".into()).spawn_scoped(scope, move || {
+            let mut outcomes = Vec::new();
+            for (i, prediction) in store_rx.iter() {
+                let stored = store::save(&dataset.frames()[i], model, &prediction).map_err(|e| e.to_string());
+                progress.add(1);
+                outcomes.push((i, stored));
+            }
+            outcomes
+        });
+        let writer = match writer {
+            Ok(w) => w,
+            Err(e) => {
+                report.failed.push(format!("cannot start the writer thread: {e}"));
+                return;
+            }
+        };
         let decoder = std::thread::Builder::new().name("prelabel-decode".into()).spawn_scoped(scope, || {
             for &i in &todo {
                 if cancel.is_cancelled() {
@@ -113,22 +147,36 @@ pub fn run_batch(
             if cancel.is_cancelled() {
                 break;
             }
-            let name = dataset.frames()[i].name.clone();
-            let result = data.and_then(|d| predictor.predict(&d, cancel)).and_then(|p| {
-                if cancel.is_cancelled() {
-                    return Err("cancelled".into());
-                }
-                store::save(&dataset.frames()[i], model, &p).map_err(|e| e.to_string())
+            let result = data.and_then(|d| {
+                let started = Instant::now();
+                let p = predictor.predict(&d, cancel);
+                report.predicting += started.elapsed();
+                p
             });
             match result {
-                Ok(()) => report.done += 1,
+                Ok(_) if cancel.is_cancelled() => break,
+                Ok(prediction) => {
+                    if store_tx.send((i, prediction)).is_err() {
+                        break;
+                    }
+                }
                 Err(_) if cancel.is_cancelled() => break,
-                Err(e) => report.failed.push(format!("{name}: {e}")),
+                Err(e) => {
+                    report.failed.push(format!("{}: {e}", dataset.frames()[i].name));
+                    progress.add(1);
+                }
             }
-            progress.add(1);
         }
-        // Dropping the receiver ends the decoder at its next send.
+        // Dropping the receiver ends the decoder at its next send; closing the sender lets the
+        // writer finish what it was given.
         drop(rx);
+        drop(store_tx);
+        for (i, stored) in writer.join().unwrap_or_default() {
+            match stored {
+                Ok(()) => report.done += 1,
+                Err(e) => report.failed.push(format!("{}: {e}", dataset.frames()[i].name)),
+            }
+        }
     });
     report.cancelled = cancel.is_cancelled() && report.done + report.skipped + report.failed.len() < chosen.len();
     report
