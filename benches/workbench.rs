@@ -4,6 +4,7 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use rgbt_label::app::frame_list::FrameList;
 use rgbt_label::base::classes::ClassSet;
 use rgbt_label::base::raster::{self, Plane};
 use rgbt_label::dataset::Dataset;
@@ -13,6 +14,8 @@ use rgbt_label::edit::paint::{PaintRule, PixelRect, brush_dab, flood_fill};
 use rgbt_label::edit::session::{BrushParams, FrameSession};
 use rgbt_label::render::overlay::{OverlayStyle, composite_labels, rgb_to_rgba};
 use rgbt_label::render::thermal::{Palette, ThermalStyle, percentile_window, render_gray16};
+use rgbt_label::workflow::ops::{self, FrameStatus};
+use rgbt_label::workflow::{FrameState, Role};
 
 const W: u32 = 1280;
 const H: u32 = 720;
@@ -135,14 +138,14 @@ fn io(c: &mut Criterion) {
     });
     group.bench_function("rgb+thermal+raw+labels, sequential PNG decode only", |b| {
         b.iter(|| {
-            black_box(raster::read_rgb8(entry.rgb.as_ref().unwrap()).unwrap());
-            black_box(raster::read_gray8(entry.thermal.as_ref().unwrap()).unwrap());
-            black_box(raster::read_gray16(entry.thermal_raw.as_ref().unwrap()).unwrap());
-            black_box(raster::read_labels(&entry.label_path, 4).unwrap());
+            black_box(raster::read_rgb8(entry.rgb().as_ref().unwrap()).unwrap());
+            black_box(raster::read_gray8(entry.thermal().as_ref().unwrap()).unwrap());
+            black_box(raster::read_gray16(entry.thermal_raw().as_ref().unwrap()).unwrap());
+            black_box(raster::read_labels(&entry.label_path(), 4).unwrap());
         })
     });
     group.bench_function("rgb PNG decode", |b| {
-        b.iter(|| black_box(raster::read_rgb8(entry.rgb.as_ref().unwrap()).unwrap()))
+        b.iter(|| black_box(raster::read_rgb8(entry.rgb().as_ref().unwrap()).unwrap()))
     });
     group.finish();
 
@@ -151,6 +154,32 @@ fn io(c: &mut Criterion) {
     let mut group = c.benchmark_group("index");
     group.sample_size(10);
     group.bench_function("open 10,000-frame PST900 dataset", |b| b.iter(|| black_box(Dataset::open(&big).unwrap())));
+    group.finish();
+    // Issue #35: what walks every frame, at 10,000 frames here and at `SCALE_DS` (a dataset of
+    // benches/scale.sh, 100,000 frames) when set.
+    let mut sets = vec![("10,000", big.clone())];
+    if let Some(ds) = std::env::var_os("SCALE_DS") {
+        sets.push(("SCALE_DS", ds.into()));
+    }
+    let mut group = c.benchmark_group("whole dataset");
+    group.sample_size(10);
+    for (name, root) in sets {
+        let d = Dataset::open(&root).unwrap();
+        let statuses = ops::all_status(&d);
+        let shown: Vec<Option<FrameStatus>> = statuses.iter().cloned().map(Some).collect();
+        let list = FrameList { text: "frame00000".into(), state: Some(FrameState::Submitted), ..Default::default() };
+        group.bench_function(format!("frame list filter (name + state), {name} frames"), |b| {
+            b.iter(|| {
+                let matcher = list.matcher();
+                let n = (0..d.frames().len()).filter(|&i| matcher.matches(&d, i, shown[i].as_ref())).count();
+                black_box(n)
+            })
+        });
+        group.bench_function(format!("next task (verifier), {name} frames"), |b| {
+            b.iter(|| black_box(ops::next_task(&d, &statuses, "ver", Role::Verifier, None, &[])))
+        });
+        group.bench_function(format!("dashboard, {name} frames"), |b| b.iter(|| black_box(ops::dashboard(&d))));
+    }
     group.finish();
 }
 

@@ -101,8 +101,8 @@ pub fn frame_job(dataset: &Dataset, index: usize) -> Option<FrameJob> {
     Some(FrameJob {
         label: format!("{}/{}", entry.split, entry.name),
         index,
-        rgb: entry.rgb.clone(),
-        depth: entry.depth.clone(),
+        rgb: entry.rgb(),
+        depth: entry.depth(),
         thermal: thermal.map(|t| (t, out("thermal"))),
         thermal_raw: raw.map(|t| (t, out("thermal_raw"))),
     })

@@ -23,6 +23,43 @@ pub struct FrameList {
     pub open_issues: bool,
 }
 
+/// [`FrameList`]'s filters ready to test 100,000 frames per repaint without an allocation each.
+pub struct FrameMatcher<'a> {
+    list: &'a FrameList,
+    /// The name filter, lower case.
+    text: String,
+}
+
+impl FrameMatcher<'_> {
+    /// Whether frame `index` passes (see [`FrameList::passes`]).
+    pub fn matches(&self, dataset: &Dataset, index: usize, status: Option<&FrameStatus>) -> bool {
+        let Some(f) = dataset.frames().get(index) else { return false };
+        let list = self.list;
+        if list.split.as_ref().is_some_and(|s| &f.split != s) || !name_has(&f.name, &self.text) {
+            return false;
+        }
+        if list.state.is_none() && list.labelled_by.is_empty() && !list.open_issues {
+            return true;
+        }
+        let Some(s) = status else { return false };
+        list.state.is_none_or(|want| s.state.state == want)
+            && (list.labelled_by.is_empty()
+                || s.labelled_by.as_deref().is_some_and(|u| u.contains(list.labelled_by.as_str())))
+            && (!list.open_issues || s.open_issues > 0)
+    }
+}
+
+/// Whether `name` contains `lower` (lower case) ignoring case; ASCII without allocating.
+fn name_has(name: &str, lower: &str) -> bool {
+    if lower.is_empty() {
+        return true;
+    }
+    if name.is_ascii() && lower.is_ascii() {
+        return name.as_bytes().windows(lower.len()).any(|w| w.eq_ignore_ascii_case(lower.as_bytes()));
+    }
+    name.to_lowercase().contains(lower)
+}
+
 /// A filter or an ordering in force on the list, shown as a removable chip above it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Chip {
@@ -75,21 +112,12 @@ impl FrameList {
     /// Whether frame `index` with workflow status `status` passes the name, split, state, user and
     /// issue filters.
     pub fn passes(&self, dataset: &Dataset, index: usize, status: Option<&FrameStatus>) -> bool {
-        let Some(f) = dataset.frames().get(index) else { return false };
-        let text = self.text.to_lowercase();
-        if self.split.as_ref().is_some_and(|s| &f.split != s)
-            || !(text.is_empty() || f.name.to_lowercase().contains(&text))
-        {
-            return false;
-        }
-        if self.state.is_none() && self.labelled_by.is_empty() && !self.open_issues {
-            return true;
-        }
-        let Some(s) = status else { return false };
-        self.state.is_none_or(|want| s.state.state == want)
-            && (self.labelled_by.is_empty()
-                || s.labelled_by.as_deref().is_some_and(|u| u.contains(self.labelled_by.as_str())))
-            && (!self.open_issues || s.open_issues > 0)
+        self.matcher().matches(dataset, index, status)
+    }
+
+    /// The filters prepared for testing many frames (the name filter lower-cased once).
+    pub fn matcher(&self) -> FrameMatcher<'_> {
+        FrameMatcher { list: self, text: self.text.to_lowercase() }
     }
 
     /// The list's own filters in force, as chips with their text.

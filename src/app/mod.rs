@@ -288,8 +288,9 @@ impl WorkbenchApp {
     pub fn visible_frames(&self) -> Vec<usize> {
         let Some(wb) = &self.workbench else { return Vec::new() };
         let status = |i: usize| self.review.statuses.get(i).and_then(Option::as_ref);
+        let matcher = self.frame_list.matcher();
         let mut frames: Vec<usize> =
-            (0..wb.dataset().frames().len()).filter(|&i| self.frame_list.passes(wb.dataset(), i, status(i))).collect();
+            (0..wb.dataset().frames().len()).filter(|&i| matcher.matches(wb.dataset(), i, status(i))).collect();
         self.eval_order(&mut frames);
         self.align_order(&mut frames);
         frames

@@ -693,7 +693,7 @@ fn run_eval(
             for f in d.frames().iter().filter(|f| f.labelled) {
                 let (p, _) = f.prediction_paths(&name);
                 if p.exists() {
-                    pairs.push((p, f.label_path.clone()));
+                    pairs.push((p, f.label_path()));
                 }
             }
             if pairs.is_empty() {

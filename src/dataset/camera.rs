@@ -225,6 +225,7 @@ pub fn list_camera_frames(dir: &Path, split: &str) -> Result<(Vec<FrameEntry>, V
     let mut warnings = unread_camera_files(dir);
     let opened: Vec<Result<ThermalFile, ThermalError>> = files.par_iter().map(|p| ThermalFile::open(p)).collect();
     let labels_dir = dir.join("labels");
+    let folders = std::sync::Arc::new(super::FrameFolders::labels_only(&labels_dir));
     let mut frames = Vec::new();
     let mut names: BTreeMap<String, PathBuf> = BTreeMap::new();
     for (path, opened) in files.iter().zip(opened) {
@@ -252,18 +253,12 @@ pub fn list_camera_frames(dir: &Path, split: &str) -> Result<(Vec<FrameEntry>, V
                 name
             };
             names.insert(name.clone(), path.clone());
-            let label_path = labels_dir.join(format!("{name}.png"));
-            frames.push(FrameEntry {
-                labelled: label_path.is_file(),
-                name,
-                split: split.to_owned(),
-                rgb: None,
-                thermal: None,
-                thermal_raw: None,
-                depth: None,
-                label_path,
-                camera: Some(CameraSource { path: path.clone(), frame: k, has_visible: file.has_visible() }),
-            });
+            let mut entry = FrameEntry::new(name, split.to_owned(), folders.clone());
+            if entry.label_path().is_file() {
+                entry = entry.with_file(super::Modality::Labels, false);
+            }
+            entry.camera = Some(CameraSource { path: path.clone(), frame: k, has_visible: file.has_visible() });
+            frames.push(entry);
         }
     }
     Ok((frames, warnings))
@@ -350,13 +345,13 @@ pub fn load_camera_frame(
     };
     let (width, height) = raw.size();
     let labels = if entry.labelled {
-        let labels = raster::read_labels(&entry.label_path, classes.max_id())?;
+        let labels = raster::read_labels(&entry.label_path(), classes.max_id())?;
         if labels.size() != (width, height) {
             return Err(DatasetError::SizeMismatch {
                 a: path.clone(),
                 aw: width,
                 ah: height,
-                b: entry.label_path.clone(),
+                b: entry.label_path(),
                 bw: labels.width(),
                 bh: labels.height(),
             });

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use super::camera::CameraSettings;
-use super::layout::{DatasetError, Format, FrameEntry};
+use super::layout::{DatasetError, Format, FrameEntry, Modality};
 use crate::base::classes::ClassSet;
 use crate::base::raster::{self, Gray8, Gray16, Labels, Plane, RasterError, Rgb8};
 
@@ -64,28 +64,30 @@ pub fn load_entry(
         path.map(|p| read(p)).transpose()
     }
     let max_id = classes.max_id();
-    let label_path = entry.labelled.then_some(&entry.label_path);
+    let paths = Modality::ALL.map(|m| entry.file(m));
+    let [rgb_path, thermal_file, raw_path, depth_path, label_file] = &paths;
+    let label_path = label_file.as_ref();
     // Decode the modalities in parallel: PNG inflate dominates and the files are independent.
     let ((rgbt, thermal), (raw, (depth, labels))) = rayon::join(
         || {
             rayon::join(
                 || match format {
                     Format::Mfnet => {
-                        opt(entry.rgb.as_ref(), raster::read_rgbt).map(|o| o.map(|(rgb, t)| (rgb, Some(t))))
+                        opt(rgb_path.as_ref(), raster::read_rgbt).map(|o| o.map(|(rgb, t)| (rgb, Some(t))))
                     }
                     Format::Pst900 | Format::Camera => {
-                        opt(entry.rgb.as_ref(), raster::read_rgb8).map(|o| o.map(|rgb| (rgb, None)))
+                        opt(rgb_path.as_ref(), raster::read_rgb8).map(|o| o.map(|rgb| (rgb, None)))
                     }
                 },
-                || opt(entry.thermal.as_ref(), raster::read_gray8),
+                || opt(thermal_file.as_ref(), raster::read_gray8),
             )
         },
         || {
             rayon::join(
-                || opt(entry.thermal_raw.as_ref(), raster::read_gray16),
+                || opt(raw_path.as_ref(), raster::read_gray16),
                 || {
                     rayon::join(
-                        || opt(entry.depth.as_ref(), raster::read_gray16),
+                        || opt(depth_path.as_ref(), raster::read_gray16),
                         || label_path.map(|p| raster::read_labels(p, max_id)).transpose(),
                     )
                 },
@@ -98,13 +100,13 @@ pub fn load_entry(
     };
     let thermal = thermal?.or(alpha_thermal);
     let (raw, depth, labels) = (raw?, depth?, labels?);
-    let thermal_path = entry.thermal.as_ref().or(entry.rgb.as_ref());
+    let thermal_path = thermal_file.as_ref().or(rgb_path.as_ref());
     type Sized<'a> = (Option<&'a PathBuf>, Option<(u32, u32)>);
     let sized: [Sized; 5] = [
-        (entry.rgb.as_ref(), rgb.as_ref().map(Plane::size)),
+        (rgb_path.as_ref(), rgb.as_ref().map(Plane::size)),
         (thermal_path, thermal.as_ref().map(Plane::size)),
-        (entry.thermal_raw.as_ref(), raw.as_ref().map(Plane::size)),
-        (entry.depth.as_ref(), depth.as_ref().map(Plane::size)),
+        (raw_path.as_ref(), raw.as_ref().map(Plane::size)),
+        (depth_path.as_ref(), depth.as_ref().map(Plane::size)),
         (label_path, labels.as_ref().map(Plane::size)),
     ];
     let mut reference: Option<(&PathBuf, (u32, u32))> = None;

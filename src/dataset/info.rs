@@ -56,10 +56,11 @@ impl Dataset {
             .map(|f| {
                 let mut problems = Vec::new();
                 let mut size: Option<(u32, u32, PathBuf)> = None;
+                let [rgb, thermal, raw, depth, label] = super::Modality::ALL.map(|m| f.file(m));
                 // The label is the one file other tools rewrite in place: its stamp is always compared.
                 let checks: [(Option<&PathBuf>, &[image::ColorType], &str, bool); 5] = [
                     (
-                        f.rgb.as_ref(),
+                        rgb.as_ref(),
                         if self.format == Format::Mfnet {
                             &[image::ColorType::Rgba8]
                         } else {
@@ -68,10 +69,10 @@ impl Dataset {
                         if self.format == Format::Mfnet { "8-bit RGBA" } else { "8-bit RGB" },
                         false,
                     ),
-                    (f.thermal.as_ref(), &[image::ColorType::L8], "8-bit grey", false),
-                    (f.thermal_raw.as_ref(), &[image::ColorType::L16], "16-bit grey", false),
-                    (f.depth.as_ref(), &[image::ColorType::L16], "16-bit grey", false),
-                    (f.labelled.then_some(&f.label_path), &[image::ColorType::L8], "8-bit grey", true),
+                    (thermal.as_ref(), &[image::ColorType::L8], "8-bit grey", false),
+                    (raw.as_ref(), &[image::ColorType::L16], "16-bit grey", false),
+                    (depth.as_ref(), &[image::ColorType::L16], "16-bit grey", false),
+                    (label.as_ref(), &[image::ColorType::L8], "8-bit grey", true),
                 ];
                 for (path, allowed, expected, is_label) in checks {
                     let Some(path) = path else { continue };

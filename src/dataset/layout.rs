@@ -75,6 +75,41 @@ impl Modality {
 /// Depth PNG value per metre (PST900 `DEPTH_SCALING`).
 pub const DEPTH_UNITS_PER_METRE: f32 = 2560.0;
 
+/// The folders a split's frames keep their files in (for MFNet: `images/` and `labels/` at the
+/// root), shared by the split's frames: 100,000 frames' five full paths each were most of an open
+/// dataset's memory, so a frame's paths are made when asked for.
+#[derive(Debug, PartialEq, Eq, Default)]
+pub struct FrameFolders {
+    /// One folder per modality, in [`Modality::ALL`] order.
+    dirs: [PathBuf; 5],
+}
+
+impl FrameFolders {
+    /// A PST900 split's `rgb/`, `thermal/`, `thermal_raw/`, `depth/` and `labels/`.
+    pub fn pst900(split_dir: &Path) -> Self {
+        Self { dirs: Modality::ALL.map(|m| split_dir.join(m.folder())) }
+    }
+
+    /// An MFNet root's `images/` (the RGBA file, as the colour modality) and `labels/`.
+    pub fn mfnet(root: &Path) -> Self {
+        let mut dirs: [PathBuf; 5] = Default::default();
+        dirs[0] = root.join("images");
+        dirs[4] = root.join("labels");
+        Self { dirs }
+    }
+
+    /// Only a labels folder (a folder of camera files, whose images come from the camera's file).
+    pub fn labels_only(labels: &Path) -> Self {
+        let mut dirs: [PathBuf; 5] = Default::default();
+        dirs[4] = labels.to_owned();
+        Self { dirs }
+    }
+
+    fn dir(&self, m: Modality) -> &Path {
+        &self.dirs[m as usize]
+    }
+}
+
 /// Where one frame's files are.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct FrameEntry {
@@ -82,20 +117,82 @@ pub struct FrameEntry {
     pub name: String,
     /// Split the frame belongs to ("train", "test", ...).
     pub split: String,
-    /// Colour image (for MFNet: the RGBA file, also the thermal source).
-    pub rgb: Option<PathBuf>,
-    /// 8-bit thermal (PST900 only; MFNet thermal is the RGBA file's alpha).
-    pub thermal: Option<PathBuf>,
-    /// Raw 16-bit thermal.
-    pub thermal_raw: Option<PathBuf>,
-    /// Depth.
-    pub depth: Option<PathBuf>,
-    /// Where the label file is or will be written.
-    pub label_path: PathBuf,
+    folders: std::sync::Arc<FrameFolders>,
+    /// A bit per modality ([`Modality`] order) that has a file.
+    present: u8,
+    /// A bit per modality whose file ends in `.PNG` rather than `.png`.
+    upper_case: u8,
     /// Whether the label file existed when the dataset was opened.
     pub labelled: bool,
     /// For a folder of camera files: the file and frame that hold every image.
     pub camera: Option<super::camera::CameraSource>,
+}
+
+impl FrameEntry {
+    /// A frame called `name` with no files yet, in `folders`.
+    pub fn new(name: String, split: String, folders: std::sync::Arc<FrameFolders>) -> Self {
+        Self { name, split, folders, present: 0, upper_case: 0, labelled: false, camera: None }
+    }
+
+    /// The entry with a file of modality `m` (`upper_case`: it ends in `.PNG`).
+    pub fn with_file(mut self, m: Modality, upper_case: bool) -> Self {
+        self.present |= 1 << m as u8;
+        if upper_case {
+            self.upper_case |= 1 << m as u8;
+        }
+        if m == Modality::Labels {
+            self.labelled = true;
+        }
+        self
+    }
+
+    /// Whether modality `m` has a file (for labels: whether the label file existed at opening).
+    pub fn has(&self, m: Modality) -> bool {
+        if m == Modality::Labels { self.labelled } else { self.present & (1 << m as u8) != 0 }
+    }
+
+    /// The path of modality `m`'s file, or `None` when the frame has none (labels: see
+    /// [`FrameEntry::label_path`]).
+    pub fn file(&self, m: Modality) -> Option<PathBuf> {
+        self.has(m).then(|| self.path_of(m))
+    }
+
+    fn path_of(&self, m: Modality) -> PathBuf {
+        let dir = self.folders.dir(m);
+        let ext = if self.upper_case & (1 << m as u8) != 0 { ".PNG" } else { ".png" };
+        let mut file = std::ffi::OsString::with_capacity(self.name.len() + ext.len());
+        file.push(&self.name);
+        file.push(ext);
+        let mut path = PathBuf::with_capacity(dir.as_os_str().len() + file.len() + 1);
+        path.push(dir);
+        path.push(file);
+        path
+    }
+
+    /// Colour image (for MFNet: the RGBA file, also the thermal source).
+    pub fn rgb(&self) -> Option<PathBuf> {
+        self.file(Modality::Rgb)
+    }
+
+    /// 8-bit thermal (PST900 only; MFNet thermal is the RGBA file's alpha).
+    pub fn thermal(&self) -> Option<PathBuf> {
+        self.file(Modality::Thermal)
+    }
+
+    /// Raw 16-bit thermal.
+    pub fn thermal_raw(&self) -> Option<PathBuf> {
+        self.file(Modality::ThermalRaw)
+    }
+
+    /// Depth.
+    pub fn depth(&self) -> Option<PathBuf> {
+        self.file(Modality::Depth)
+    }
+
+    /// Where the label file is or will be written.
+    pub fn label_path(&self) -> PathBuf {
+        self.path_of(Modality::Labels)
+    }
 }
 
 impl FrameEntry {
@@ -112,16 +209,16 @@ impl FrameEntry {
             }
             return m;
         }
-        if self.rgb.is_some() {
+        if self.has(Modality::Rgb) {
             m.push(Modality::Rgb);
         }
-        if self.thermal.is_some() || (format == Format::Mfnet && self.rgb.is_some()) {
+        if self.has(Modality::Thermal) || (format == Format::Mfnet && self.has(Modality::Rgb)) {
             m.push(Modality::Thermal);
         }
-        if self.thermal_raw.is_some() {
+        if self.has(Modality::ThermalRaw) {
             m.push(Modality::ThermalRaw);
         }
-        if self.depth.is_some() {
+        if self.has(Modality::Depth) {
             m.push(Modality::Depth);
         }
         if self.labelled {
@@ -250,9 +347,9 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     Ok(out)
 }
 
-/// Every `.png` in `dir` as `(stem, path)`, sorted by stem (empty when `dir` is absent), from the
+/// Every `.png` in `dir` as `(stem, ends in .PNG)`, sorted by stem (empty when `dir` is absent), from the
 /// index's listing when the folder is unchanged.
-fn list_pngs(index: Option<&Session>, dir: &Path) -> Result<Vec<(String, PathBuf)>, DatasetError> {
+fn list_pngs(index: Option<&Session>, dir: &Path) -> Result<Vec<(String, bool)>, DatasetError> {
     let names = match index {
         Some(session) => session.list(dir),
         None => match fs::metadata(dir) {
@@ -273,15 +370,16 @@ fn list_pngs(index: Option<&Session>, dir: &Path) -> Result<Vec<(String, PathBuf
         }
         Err(source) => return Err(DatasetError::Io { path: dir.to_owned(), source }),
     };
-    let mut pngs: Vec<(String, PathBuf)> = names
+    let mut pngs: Vec<(String, bool)> = names
         .into_iter()
         // Temp files of an interrupted atomic save start with a dot; they are not frames.
         .filter(|name| !name.starts_with('.'))
         .filter_map(|mut name| {
+            let upper_case = name.ends_with(".PNG");
             let stem_len = name.strip_suffix(".png").or_else(|| name.strip_suffix(".PNG"))?.len();
-            let path = dir.join(&name);
             name.truncate(stem_len);
-            Some((name, path))
+            name.shrink_to_fit();
+            Some((name, upper_case))
         })
         .collect();
     // Stable: the listing is mostly in order already (runs are found in linear time); of `a.png`
@@ -292,12 +390,12 @@ fn list_pngs(index: Option<&Session>, dir: &Path) -> Result<Vec<(String, PathBuf
 }
 
 /// Whether a sorted listing has `stem`.
-fn has_stem(listing: &[(String, PathBuf)], stem: &str) -> bool {
+fn has_stem(listing: &[(String, bool)], stem: &str) -> bool {
     listing.binary_search_by(|(s, _)| s.as_str().cmp(stem)).is_ok()
 }
 
-/// Every stem of the sorted `listings`, in order, once, with each listing's path for it.
-fn merge<const N: usize>(listings: [Vec<(String, PathBuf)>; N]) -> Vec<(String, [Option<PathBuf>; N])> {
+/// Every stem of the sorted `listings`, in order, once, with each listing's entry for it.
+fn merge<const N: usize>(listings: [Vec<(String, bool)>; N]) -> Vec<(String, [Option<bool>; N])> {
     let mut cursors = listings.map(|l| l.into_iter().peekable());
     let mut out = Vec::new();
     loop {
@@ -387,8 +485,9 @@ impl Dataset {
         if let Some(classes) = config.classes.clone() {
             dataset.classes = classes;
         }
+        std::sync::Arc::make_mut(&mut dataset.frames).shrink_to_fit();
         dataset.config = config;
-        let label_dir = dataset.frames.first().and_then(|f| f.label_path.parent().map(Path::to_owned));
+        let label_dir = dataset.frames.first().and_then(|f| f.label_path().parent().map(Path::to_owned));
         dataset.read_only = !is_writable(label_dir.as_deref().unwrap_or(&dataset.root));
         if !dataset.read_only {
             dataset.sweep_stale_temp_files_indexed(index);
@@ -461,27 +560,21 @@ impl Dataset {
         let raw = list_pngs(index, &dir.join("thermal_raw"))?;
         let depth = list_pngs(index, &dir.join("depth"))?;
         let labels = list_pngs(index, &dir.join("labels"))?;
-        let has = |m: &[(String, PathBuf)]| !m.is_empty();
+        let has = |m: &[(String, bool)]| !m.is_empty();
         let expected = [
             (Modality::Rgb, has(&rgb)),
             (Modality::Thermal, has(&thermal)),
             (Modality::ThermalRaw, has(&raw)),
             (Modality::Depth, has(&depth)),
         ];
-        let labels_dir = dir.join("labels");
-        for (name, [rgb, thermal, thermal_raw, depth, label]) in merge([rgb, thermal, raw, depth, labels]) {
-            let labelled = label.is_some();
-            let entry = FrameEntry {
-                label_path: label.unwrap_or_else(|| labels_dir.join(format!("{name}.png"))),
-                name,
-                split: split.to_owned(),
-                rgb,
-                thermal,
-                thermal_raw,
-                depth,
-                labelled,
-                camera: None,
-            };
+        let folders = std::sync::Arc::new(FrameFolders::pst900(dir));
+        for (name, files) in merge([rgb, thermal, raw, depth, labels]) {
+            let mut entry = FrameEntry::new(name, split.to_owned(), folders.clone());
+            for (m, file) in Modality::ALL.into_iter().zip(files) {
+                if let Some(upper_case) = file {
+                    entry = entry.with_file(m, upper_case);
+                }
+            }
             // A modality is missing when the split has that folder populated but not this frame.
             let missing: Vec<&str> = expected
                 .iter()
@@ -538,24 +631,20 @@ impl Dataset {
                 split_of.entry(name.to_owned()).or_insert_with(|| split.to_owned());
             }
         }
-        let labels_dir = root.join("labels");
+        let folders = std::sync::Arc::new(FrameFolders::mfnet(root));
         for (name, [image, label]) in merge([images, labels]) {
             let split = split_of.get(&name).cloned().unwrap_or_else(|| "unlisted".to_owned());
             if image.is_none() {
                 d.warnings.push(format!("{name}: has a label but no image"));
             }
-            let labelled = label.is_some();
-            std::sync::Arc::make_mut(&mut d.frames).push(FrameEntry {
-                label_path: label.unwrap_or_else(|| labels_dir.join(format!("{name}.png"))),
-                name,
-                split: split.clone(),
-                rgb: image,
-                thermal: None,
-                thermal_raw: None,
-                depth: None,
-                labelled,
-                camera: None,
-            });
+            let mut entry = FrameEntry::new(name, split.clone(), folders.clone());
+            if let Some(upper_case) = image {
+                entry = entry.with_file(Modality::Rgb, upper_case);
+            }
+            if let Some(upper_case) = label {
+                entry = entry.with_file(Modality::Labels, upper_case);
+            }
+            std::sync::Arc::make_mut(&mut d.frames).push(entry);
             if !d.splits.contains(&split) {
                 d.splits.push(split);
             }
@@ -660,7 +749,7 @@ impl Dataset {
     /// original is copied to `labels_orig/`. Returns the written path.
     pub fn save_labels(&mut self, index: usize, labels: &Labels) -> Result<PathBuf, DatasetError> {
         let entry = self.frame(index)?.clone();
-        let path = entry.label_path.clone();
+        let path = entry.label_path();
         if self.read_only {
             return Err(DatasetError::ReadOnly { path });
         }

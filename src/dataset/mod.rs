@@ -16,5 +16,5 @@ pub mod synth;
 
 pub use frame::{FrameData, load_entry};
 pub use info::DatasetInfo;
-pub use layout::{DEPTH_UNITS_PER_METRE, Dataset, DatasetError, Format, FrameEntry, Modality};
+pub use layout::{DEPTH_UNITS_PER_METRE, Dataset, DatasetError, Format, FrameEntry, FrameFolders, Modality};
 pub use store::{DATASET_CONFIG_FILE, DatasetConfig};

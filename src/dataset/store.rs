@@ -38,22 +38,12 @@ impl FrameEntry {
     /// An entry with no image files and its label at `<root>/<split>/labels/<name>.png`: tests.
     #[cfg(test)]
     pub(crate) fn bare(root: &Path, split: &str, name: &str) -> Self {
-        FrameEntry {
-            name: name.into(),
-            split: split.into(),
-            rgb: None,
-            thermal: None,
-            thermal_raw: None,
-            depth: None,
-            label_path: root.join(split).join("labels").join(format!("{name}.png")),
-            labelled: false,
-            camera: None,
-        }
+        FrameEntry::new(name.into(), split.into(), std::sync::Arc::new(super::FrameFolders::pst900(&root.join(split))))
     }
 
     /// The folder that holds this frame's `labels/` (for MFNet, the dataset root).
     pub fn split_dir(&self) -> PathBuf {
-        self.label_path.parent().and_then(Path::parent).unwrap_or(Path::new(".")).to_owned()
+        self.label_path().parent().and_then(Path::parent).unwrap_or(Path::new(".")).to_owned()
     }
 
     fn file_png(&self) -> String {
@@ -62,7 +52,7 @@ impl FrameEntry {
 
     /// `<split>/labels_orig/<name>.png`: the first original of an overwritten label.
     pub fn original_label_path(&self) -> PathBuf {
-        self.split_dir().join(LABELS_ORIG_DIR).join(self.label_path.file_name().unwrap_or_default())
+        self.split_dir().join(LABELS_ORIG_DIR).join(self.label_path().file_name().unwrap_or_default())
     }
 
     /// `<split>/review/<name>.json`: the frame's review sidecar.

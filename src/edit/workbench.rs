@@ -155,7 +155,7 @@ impl Workbench {
     /// yet and is being submitted (what is shown, all background, is what gets submitted).
     pub fn needs_save_before(&self, action: Action) -> bool {
         let Some(s) = self.current.as_ref() else { return false };
-        let no_file = self.dataset.frames().get(s.index).is_some_and(|e| !e.label_path.exists());
+        let no_file = self.dataset.frames().get(s.index).is_some_and(|e| !e.label_path().exists());
         s.is_dirty() || (no_file && matches!(action, Action::Submit | Action::Resubmit))
     }
 
@@ -182,10 +182,10 @@ impl Workbench {
     /// replaces it.
     fn labels_differ_from_disk(&self, index: usize, labels: &Labels) -> bool {
         let Ok(entry) = self.dataset.frame(index) else { return true };
-        if !entry.label_path.exists() {
+        if !entry.label_path().exists() {
             return labels.pixels().iter().any(|&id| id != 0);
         }
-        match crate::base::raster::read_labels(&entry.label_path, u8::MAX) {
+        match crate::base::raster::read_labels(&entry.label_path(), u8::MAX) {
             Ok(on_disk) => {
                 on_disk.width() != labels.width()
                     || on_disk.height() != labels.height()
@@ -206,14 +206,14 @@ impl Workbench {
         s.end_stroke();
         let mut outcome = SaveOutcome::Nothing;
         let mut history_error = None;
-        let no_file = self.dataset.frames().get(s.index).is_some_and(|e| !e.label_path.exists());
+        let no_file = self.dataset.frames().get(s.index).is_some_and(|e| !e.label_path().exists());
         let write =
             (write_missing_labels && no_file) || (s.labels_dirty() && self.labels_differ_from_disk(s.index, &s.labels));
         if write {
             match self.write_labels(s.index, &s.labels, s.accepted_from.as_deref()) {
                 Ok(path) => outcome = SaveOutcome::Labels(path),
                 Err(WorkbenchError::History(e)) => {
-                    outcome = SaveOutcome::Labels(self.dataset.frames()[s.index].label_path.clone());
+                    outcome = SaveOutcome::Labels(self.dataset.frames()[s.index].label_path());
                     history_error = Some(e);
                 }
                 Err(e) => return Err(e),
@@ -521,7 +521,7 @@ mod tests {
         wb.current_mut().unwrap().fill((1, 1), 2, &PaintRule::default());
         assert!(wb.needs_save_before(Action::Verify), "unsaved edits");
         wb.save_current().unwrap();
-        std::fs::remove_file(&wb.dataset().frames()[0].label_path).unwrap();
+        std::fs::remove_file(wb.dataset().frames()[0].label_path()).unwrap();
         assert!(wb.needs_save_before(Action::Submit) && wb.needs_save_before(Action::Resubmit));
         assert!(!wb.needs_save_before(Action::Start), "starting needs no file");
     }
@@ -532,7 +532,7 @@ mod tests {
         wb.user = Some(("ann".into(), Role::Annotator));
         wb.go_to(0).unwrap();
         let entry = wb.dataset().frames()[0].clone();
-        let label_bytes = std::fs::read(&entry.label_path).unwrap();
+        let label_bytes = std::fs::read(entry.label_path()).unwrap();
         // Nothing edited.
         assert_eq!(wb.save_current().unwrap(), SaveOutcome::Nothing);
         // A scribble only: the scribble file, not the labels, no original kept, no history.
@@ -555,12 +555,12 @@ mod tests {
         assert!(s.labels_dirty(), "two edits that cancel out leave the history dirty");
         assert_eq!(wb.save_current().unwrap(), SaveOutcome::Nothing);
         assert!(!wb.has_unsaved(), "and the frame counts as saved");
-        assert_eq!(std::fs::read(&entry.label_path).unwrap(), label_bytes);
+        assert_eq!(std::fs::read(entry.label_path()).unwrap(), label_bytes);
         assert!(!entry.original_label_path().exists(), "no labels_orig/ copy");
         assert!(!entry.sidecar_path().exists(), "no review history");
         // A real change is written and recorded.
         wb.current_mut().unwrap().fill((0, 0), unused, &PaintRule::default());
-        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Labels(entry.label_path.clone()));
+        assert_eq!(wb.save_current().unwrap(), SaveOutcome::Labels(entry.label_path()));
         assert!(entry.original_label_path().exists() && entry.sidecar_path().exists());
     }
 
@@ -569,13 +569,15 @@ mod tests {
         let (dir, wb) = bench();
         let entry = wb.dataset().frames()[0].clone();
         drop(wb);
-        std::fs::remove_file(&entry.label_path).unwrap();
+        std::fs::remove_file(entry.label_path()).unwrap();
         let mut wb = Workbench::open(dir.path()).unwrap();
         wb.go_to(0).unwrap();
         assert_eq!(wb.save_current().unwrap(), SaveOutcome::Nothing, "Ctrl+S on an untouched unlabelled frame");
-        assert!(!entry.label_path.exists());
-        assert_eq!(wb.save_before(Action::Submit).unwrap(), SaveOutcome::Labels(entry.label_path.clone()));
-        assert!(crate::base::raster::read_labels(&entry.label_path, u8::MAX).unwrap().pixels().iter().all(|&v| v == 0));
+        assert!(!entry.label_path().exists());
+        assert_eq!(wb.save_before(Action::Submit).unwrap(), SaveOutcome::Labels(entry.label_path()));
+        assert!(
+            crate::base::raster::read_labels(&entry.label_path(), u8::MAX).unwrap().pixels().iter().all(|&v| v == 0)
+        );
     }
 
     #[test]
@@ -621,9 +623,9 @@ mod tests {
         assert_eq!(s.scribbles().get(20, 10), Some(2));
         // Leaving with a scribble-only change writes the scribble file, not the labels or the review record.
         let entry = wb.dataset().frames()[0].clone();
-        let label_bytes = std::fs::read(&entry.label_path).ok();
+        let label_bytes = std::fs::read(entry.label_path()).ok();
         assert_eq!(wb.go_to(1).unwrap(), LeaveOutcome::Saved(entry.scribble_path()));
-        assert_eq!(std::fs::read(&entry.label_path).ok(), label_bytes);
+        assert_eq!(std::fs::read(entry.label_path()).ok(), label_bytes);
         assert!(!entry.sidecar_path().exists());
         // Coming back loads them.
         wb.go_to(0).unwrap();
@@ -637,7 +639,7 @@ mod tests {
         generate(dir.path(), &SynthOptions { frames: 3, width: 96, height: 64, seed: 5 }).unwrap();
         // Make frame 0 unlabelled.
         let ds = Dataset::open(dir.path()).unwrap();
-        std::fs::remove_file(&ds.frames()[0].label_path).unwrap();
+        std::fs::remove_file(ds.frames()[0].label_path()).unwrap();
         let mut wb = Workbench::open(dir.path()).unwrap();
         wb.user = Some(("ann".into(), Role::Annotator));
         wb.go_to(0).unwrap();

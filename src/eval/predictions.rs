@@ -161,9 +161,9 @@ pub fn evaluate_set(
                 return None;
             }
             Some((|| {
-                let labels = raster::read_labels(&frame.label_path, max).map_err(|e| e.to_string())?;
+                let labels = raster::read_labels(&frame.label_path(), max).map_err(|e| e.to_string())?;
                 let pred = raster::read_labels(file, max).map_err(|e| e.to_string())?;
-                let (pred, labels) = at_comparison_size(pred, labels, size, file, &frame.label_path)?;
+                let (pred, labels) = at_comparison_size(pred, labels, size, file, &frame.label_path())?;
                 FrameErrors::compute(&labels, &pred, classes)
             })())
         })
@@ -178,7 +178,7 @@ pub fn disagreement_counts(dataset: &Dataset, a: &PredictionSet, b: &PredictionS
         .into_par_iter()
         .map(|i| {
             let (fa, fb) = (a.files.get(i)?.as_ref()?, b.files.get(i)?.as_ref()?);
-            let (w, h) = raster::read_png_header(&dataset.frames()[i].label_path)
+            let (w, h) = raster::read_png_header(&dataset.frames()[i].label_path())
                 .or_else(|_| raster::read_png_header(fa))
                 .map(|(w, h, _)| (w, h))
                 .ok()?;

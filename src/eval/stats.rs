@@ -189,7 +189,7 @@ pub fn dataset_stats(dataset: &Dataset, min_area: u32) -> DatasetStats {
         .par_iter()
         .filter(|f| f.labelled)
         .map(|f| {
-            let r = raster::read_labels(&f.label_path, max)
+            let r = raster::read_labels(&f.label_path(), max)
                 .map(|l| count_frame(&l, classes, min_area))
                 .map_err(|e| e.to_string());
             (f.split.clone(), r)

@@ -172,13 +172,13 @@ fn write_images(
         std::fs::copy(from, &to).map(|_| ()).map_err(|source| InterchangeError::Read { path: from.to_owned(), source })
     };
     if dataset.format() == Format::Pst900 {
-        if let Some(rgb) = &entry.rgb {
+        if let Some(rgb) = &entry.rgb() {
             copy(rgb, rgb_rel)?;
         }
-        if let (Some(t), Some(rel)) = (&entry.thermal, thermal_rel) {
+        if let (Some(t), Some(rel)) = (&entry.thermal(), thermal_rel) {
             copy(t, rel)?;
         }
-        return Ok((entry.rgb.is_some(), entry.thermal.is_some() && thermal_rel.is_some()));
+        return Ok((entry.rgb().is_some(), entry.thermal().is_some() && thermal_rel.is_some()));
     }
     let data = dataset.load_frame(index)?;
     let save_err = |rel: &str| {
@@ -218,7 +218,7 @@ fn fill(
                 return Err(String::new());
             }
             let entry = &dataset.frames()[i];
-            let labels = raster::read_labels(&entry.label_path, classes.max_id()).map_err(|e| e.to_string())?;
+            let labels = raster::read_labels(&entry.label_path(), classes.max_id()).map_err(|e| e.to_string())?;
             let instances = components(&labels, Some(0));
             let (w, h) = labels.size();
             let (rgb_rel, thermal_rel) = image_paths(format, &entry.split, &entry.name);
@@ -237,7 +237,7 @@ fn fill(
                 coco: Vec::new(),
                 item: None,
                 thermal: thermal.clone(),
-                label_sha256: crate::workflow::label_hash(&entry.label_path).ok().flatten(),
+                label_sha256: crate::workflow::label_hash(&entry.label_path()).ok().flatten(),
             };
             match format {
                 InterchangeFormat::CvatMask => {

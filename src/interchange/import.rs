@@ -136,9 +136,9 @@ fn frame_size(dataset: &Dataset, index: usize) -> Result<(u32, u32), String> {
     let header = |p: &Path| raster::read_png_header(p).map(|(w, h, _)| (w, h)).map_err(|e| e.to_string());
     if entry.camera.is_none() {
         if entry.labelled {
-            return header(&entry.label_path);
+            return header(&entry.label_path());
         }
-        if let Some(p) = entry.rgb.as_ref().or(entry.thermal.as_ref()).or(entry.thermal_raw.as_ref()) {
+        if let Some(p) = entry.rgb().as_ref().or(entry.thermal().as_ref()).or(entry.thermal_raw().as_ref()) {
             return header(p);
         }
     }
@@ -269,7 +269,7 @@ pub fn import(
         let labels: Labels = Plane::from_pixels(w, h, ids).unwrap_or_else(|| Plane::filled(w, h, 0));
         // Before the state and lease checks: a file equal to the labels changes nothing, so it
         // needs no --force and no lease.
-        if entry.labelled && raster::read_labels(&entry.label_path, u8::MAX).is_ok_and(|old| old == labels) {
+        if entry.labelled && raster::read_labels(&entry.label_path(), u8::MAX).is_ok_and(|old| old == labels) {
             report.unchanged.push(label);
             continue;
         }

@@ -193,7 +193,7 @@ mod tests {
         generate(dir.path(), &SynthOptions { frames: 4, width: 16, height: 16, seed: 1 }).unwrap();
         let before = Dataset::open(dir.path()).unwrap();
         let test_split = before.frames().iter().position(|f| f.split == "test").unwrap();
-        std::fs::remove_file(&before.frames()[test_split].label_path).unwrap();
+        std::fs::remove_file(before.frames()[test_split].label_path()).unwrap();
         let d = Dataset::open(dir.path()).unwrap();
         let in_test: Vec<usize> = (0..4).filter(|&i| d.frames()[i].split == "test").collect();
         assert!(!in_test.is_empty() && in_test.len() < 4, "{in_test:?}");

@@ -103,9 +103,9 @@ pub fn prepare(
         .map(|&i| (i, "train"))
         .chain(split.held_out.iter().map(|&i| (i, "held-out")))
         .map(|(i, role)| {
-            let hash = crate::workflow::label_hash(&frames[i].label_path)
-                .map_err(|e| TrainError::file(&frames[i].label_path, e))?
-                .ok_or_else(|| TrainError::file(&frames[i].label_path, "the label file is gone"))?;
+            let hash = crate::workflow::label_hash(&frames[i].label_path())
+                .map_err(|e| TrainError::file(&frames[i].label_path(), e))?
+                .ok_or_else(|| TrainError::file(&frames[i].label_path(), "the label file is gone"))?;
             Ok(UsedFrame { name: frames[i].name.clone(), label_sha256: hash, role: role.into() })
         })
         .collect::<Result<_, TrainError>>()?;
@@ -225,8 +225,8 @@ fn write_frame(
         }
     }
     raster::save_rgba8(input_path, w as u32, h as u32, &rgba).map_err(|e| TrainError::file(input_path, e))?;
-    let labels = raster::read_labels(&entry.label_path, dataset.classes().max_id())
-        .map_err(|e| TrainError::file(&entry.label_path, e))?;
+    let labels = raster::read_labels(&entry.label_path(), dataset.classes().max_id())
+        .map_err(|e| TrainError::file(&entry.label_path(), e))?;
     let labels = crate::eval::metrics::resize_nearest(&labels, w as u32, h as u32);
     raster::save_labels(label_path, &labels).map_err(|e| TrainError::file(label_path, e))?;
     Ok(labels)

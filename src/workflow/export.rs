@@ -186,15 +186,8 @@ fn fill(
         let file = format!("{}.png", frame.name);
         match dataset.format() {
             Format::Pst900 => {
-                let sources = [
-                    (Modality::Rgb, frame.rgb.as_ref()),
-                    (Modality::Thermal, frame.thermal.as_ref()),
-                    (Modality::ThermalRaw, frame.thermal_raw.as_ref()),
-                    (Modality::Depth, frame.depth.as_ref()),
-                    (Modality::Labels, frame.labelled.then_some(&frame.label_path)),
-                ];
-                for (m, path) in sources {
-                    if let Some(p) = path {
+                for m in Modality::ALL {
+                    if let Some(p) = &frame.file(m) {
                         add(p, Path::new(&frame.split).join(m.folder()).join(&file))?;
                     }
                 }
@@ -212,11 +205,11 @@ fn fill(
                 files.extend(written.files);
             }
             Format::Mfnet => {
-                if let Some(p) = &frame.rgb {
+                if let Some(p) = &frame.rgb() {
                     add(p, Path::new("images").join(&file))?;
                 }
                 if frame.labelled {
-                    add(&frame.label_path, Path::new("labels").join(&file))?;
+                    add(&frame.label_path(), Path::new("labels").join(&file))?;
                 }
                 split_lists.entry(frame.split.clone()).or_default().push(frame.name.clone());
             }
@@ -225,7 +218,7 @@ fn fill(
             split: frame.split.clone(),
             name: frame.name.clone(),
             state: status.state.state,
-            label_sha256: workflow::label_hash(&frame.label_path).ok().flatten(),
+            label_sha256: workflow::label_hash(&frame.label_path()).ok().flatten(),
             files,
         });
     }

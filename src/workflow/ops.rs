@@ -145,8 +145,8 @@ fn act_holding_lease(
     {
         return Err(ReviewError::Unreadable { frame: entry.name.clone(), reason: e.to_string() });
     }
-    let hash = workflow::label_hash(&entry.label_path)
-        .map_err(|source| ReviewError::Label { path: entry.label_path.clone(), source })?;
+    let hash = workflow::label_hash(&entry.label_path())
+        .map_err(|source| ReviewError::Label { path: entry.label_path(), source })?;
     let next = review
         .apply(
             request.action,
@@ -172,8 +172,9 @@ fn keep_version(entry: &FrameEntry, hash: &str) -> Result<(), ReviewError> {
     if target.exists() {
         return Ok(());
     }
-    let err = |source| ReviewError::Label { path: entry.label_path.clone(), source };
-    let bytes = crate::base::files::read_bounded(&entry.label_path, crate::base::files::MAX_IMAGE_FILE).map_err(err)?;
+    let err = |source| ReviewError::Label { path: entry.label_path(), source };
+    let bytes =
+        crate::base::files::read_bounded(&entry.label_path(), crate::base::files::MAX_IMAGE_FILE).map_err(err)?;
     crate::base::raster::write_file_atomic(&target, &bytes).map_err(err)
 }
 
@@ -195,8 +196,8 @@ pub fn record_save(
         Some(r) => r,
         None => ReviewRecord::new(&entry.name, &entry.split, was_labelled),
     };
-    let hash = workflow::label_hash(&entry.label_path)
-        .map_err(|source| ReviewError::Label { path: entry.label_path.clone(), source })?;
+    let hash = workflow::label_hash(&entry.label_path())
+        .map_err(|source| ReviewError::Label { path: entry.label_path(), source })?;
     if review.state == FrameState::Unlabeled
         && let Some(model) = from_model
         && role == Role::Annotator
@@ -229,8 +230,8 @@ pub fn record_import(
         Some(r) => r,
         None => ReviewRecord::new(&entry.name, &entry.split, was_labelled),
     };
-    let hash = workflow::label_hash(&entry.label_path)
-        .map_err(|source| ReviewError::Label { path: entry.label_path.clone(), source })?;
+    let hash = workflow::label_hash(&entry.label_path())
+        .map_err(|source| ReviewError::Label { path: entry.label_path(), source })?;
     review.record_import(user, role, note, hash);
     workflow::write_sidecar(&entry.sidecar_path(), &review)?;
     Ok(())
@@ -335,8 +336,8 @@ mod tests {
         generate(dir.path(), &SynthOptions { frames: 4, width: 48, height: 32, seed: 2 }).unwrap();
         // Two frames without labels, so both annotator tiers exist.
         let d = Dataset::open(dir.path()).unwrap();
-        std::fs::remove_file(&d.frames()[2].label_path).unwrap();
-        std::fs::remove_file(&d.frames()[3].label_path).unwrap();
+        std::fs::remove_file(d.frames()[2].label_path()).unwrap();
+        std::fs::remove_file(d.frames()[3].label_path()).unwrap();
         let d = Dataset::open(dir.path()).unwrap();
         (dir, d)
     }
@@ -351,7 +352,7 @@ mod tests {
         assert_eq!(status(&d.frames()[0]).state.state, FrameState::Submitted, "existing labels wait for a verifier");
         assert_eq!(status(&d.frames()[2]).state.state, FrameState::Unlabeled);
         // Annotator submits frame 2 after painting it.
-        crate::base::raster::save_labels(&d.frames()[2].label_path, &crate::base::raster::Plane::filled(48, 32, 1))
+        crate::base::raster::save_labels(&d.frames()[2].label_path(), &crate::base::raster::Plane::filled(48, 32, 1))
             .unwrap();
         act(&d, 2, req(Action::Submit, "ann", Role::Annotator)).unwrap();
         let issue = (IssueKind::WrongClass, IssueRegion::Point { x: 1.0, y: 1.0 }, None, "not a drill".to_owned());
@@ -368,7 +369,7 @@ mod tests {
         let statuses = all_status(&d);
         assert_eq!(next_task(&d, &statuses, "ver", Role::Verifier, None, &[]), Some(0), "then submitted frames");
         // Changing the label after verification makes it count as submitted again.
-        crate::base::raster::save_labels(&d.frames()[2].label_path, &crate::base::raster::Plane::filled(48, 32, 2))
+        crate::base::raster::save_labels(&d.frames()[2].label_path(), &crate::base::raster::Plane::filled(48, 32, 2))
             .unwrap();
         let s = status(&d.frames()[2]);
         assert_eq!(s.state, EffectiveState { state: FrameState::Submitted, changed_after_verification: true });
@@ -413,7 +414,7 @@ mod tests {
     fn first_save_of_an_unlabelled_frame_is_in_progress() {
         let (_dir, d) = ds();
         let entry = &d.frames()[3];
-        crate::base::raster::save_labels(&entry.label_path, &crate::base::raster::Plane::filled(48, 32, 1)).unwrap();
+        crate::base::raster::save_labels(&entry.label_path(), &crate::base::raster::Plane::filled(48, 32, 1)).unwrap();
         record_save(entry, false, "ann", Role::Annotator, None).unwrap();
         let r = load(entry).unwrap();
         assert_eq!(r.state, FrameState::InProgress);
@@ -425,7 +426,7 @@ mod tests {
     #[test]
     fn a_frame_that_cannot_be_decoded_cannot_be_verified_or_exported() {
         let (dir, d) = ds();
-        let rgb = d.frames()[0].rgb.clone().unwrap();
+        let rgb = d.frames()[0].rgb().unwrap();
         let bytes = std::fs::read(&rgb).unwrap();
         std::fs::write(&rgb, &bytes[..bytes.len() / 2]).unwrap();
         let err = act(&d, 0, req(Action::Verify, "ver", Role::Verifier)).unwrap_err().to_string();

@@ -105,7 +105,7 @@ fn damaged(why: String) -> FrameStatus {
 /// Status of one frame: reads its sidecar and, when verified, hashes its label.
 pub fn status(entry: &FrameEntry) -> FrameStatus {
     match load(entry) {
-        Ok(review) => ReviewDigest::of(&review).status(|| workflow::label_hash(&entry.label_path).ok().flatten()),
+        Ok(review) => ReviewDigest::of(&review).status(|| workflow::label_hash(&entry.label_path()).ok().flatten()),
         Err(e) => damaged(e.to_string()),
     }
 }
@@ -171,7 +171,7 @@ fn statuses(dataset: &Dataset, index: Option<&Session>, digests: &[Result<Review
         .par_iter()
         .zip(dataset.frames())
         .map(|(digest, entry)| match digest {
-            Ok(d) => d.status(|| label_hash(index, &entry.label_path)),
+            Ok(d) => d.status(|| label_hash(index, &entry.label_path())),
             Err(why) => damaged(why.clone()),
         })
         .collect()

@@ -210,7 +210,7 @@ fn a_broken_frame_shows_its_error_and_the_rest_keeps_working() {
     let f = fixture();
     let broken = {
         let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
-        d.frames()[1].rgb.clone().unwrap()
+        d.frames()[1].rgb().unwrap()
     };
     let bytes = std::fs::read(&broken).unwrap();
     std::fs::write(&broken, &bytes[..bytes.len() / 3]).unwrap();
@@ -352,7 +352,7 @@ fn next_task_gives_an_annotator_their_rejected_frame_first() {
     };
     // ann submitted frame 2, ver rejected it; frame 1 has no label at all.
     rgbt_label::workflow::ops::act(&d, 2, req(Action::Start, "ann", Role::Annotator, vec![])).ok();
-    std::fs::remove_file(&d.frames()[1].label_path).unwrap();
+    std::fs::remove_file(d.frames()[1].label_path()).unwrap();
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
     let _ = std::fs::remove_file(d.frames()[2].lease_path());
     let issue =
@@ -396,7 +396,7 @@ fn show_changes_compares_with_the_submitted_version() {
     let f = fixture();
     // Frame 0 without a label file: unlabeled.
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
-    std::fs::remove_file(&d.frames()[0].label_path).unwrap();
+    std::fs::remove_file(d.frames()[0].label_path()).unwrap();
     let mut h = harness_as(&f, "ann", Role::Annotator);
     assert_eq!(state_of(&h), FrameState::Unlabeled);
     clear_labels(&mut h);
@@ -452,7 +452,7 @@ fn model_review_sorts_worst_first_filters_by_confusion_cell_and_sends_back() {
     let perfect = f._dir.path().join("perfect");
     std::fs::create_dir_all(&perfect).unwrap();
     for frame in rgbt_label::dataset::Dataset::open(&f.root).unwrap().frames() {
-        std::fs::copy(&frame.label_path, perfect.join(format!("{}.png", frame.name))).unwrap();
+        std::fs::copy(frame.label_path(), perfect.join(format!("{}.png", frame.name))).unwrap();
     }
     h.state_mut().load_prediction_folder(&perfect, true);
     h.state_mut().wait_for_model_review();

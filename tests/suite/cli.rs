@@ -789,9 +789,9 @@ fn eval_of_a_stored_prediction_set_and_shape_mismatch() {
     // A perfect set stored at half resolution, as PSTNet predicts at 640x360 for 1280x720 labels.
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
     for f in d.frames() {
-        let labels = rgbt_label::base::raster::read_gray8(&f.label_path).unwrap();
+        let labels = rgbt_label::base::raster::read_gray8(&f.label_path()).unwrap();
         let small = rgbt_label::eval::metrics::resize_nearest(&labels, 32, 24);
-        let out = f.label_path.parent().unwrap().parent().unwrap().join("predictions/half");
+        let out = f.label_path().parent().unwrap().parent().unwrap().join("predictions/half");
         fs::create_dir_all(&out).unwrap();
         rgbt_label::base::raster::save_gray8(&out.join(format!("{}.png", f.name)), &small).unwrap();
     }
@@ -803,7 +803,7 @@ fn eval_of_a_stored_prediction_set_and_shape_mismatch() {
     assert!(v["resolution"].as_str().unwrap().contains("32x24"));
     // A prediction of another shape is refused with both names.
     let victim = d.frames()[0]
-        .label_path
+        .label_path()
         .parent()
         .unwrap()
         .parent()
@@ -886,9 +886,9 @@ fn learn_on_five_labelled_frames_prelabel_the_rest_resume_shard_and_infer() {
         "--weights",
         m,
         "--rgb",
-        f.rgb.as_ref().unwrap().to_str().unwrap(),
+        f.rgb().as_ref().unwrap().to_str().unwrap(),
         "--thermal",
-        f.thermal.as_ref().unwrap().to_str().unwrap(),
+        f.thermal().as_ref().unwrap().to_str().unwrap(),
         "--out",
         out_png.to_str().unwrap(),
     ]));
@@ -956,7 +956,7 @@ fn learn_prelabel_and_infer_fail_clearly_on_bad_input() {
     fails_naming(&run(&["prelabel", s, "--arch", "forest", "--weights", broken.to_str().unwrap()]), "not a model file");
     // RGB + thermal model given only RGB.
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
-    let rgb = d.frames()[0].rgb.clone().unwrap();
+    let rgb = d.frames()[0].rgb().unwrap();
     let out_png = dir.path().join("p.png");
     fails_naming(
         &run(&[
@@ -1163,7 +1163,7 @@ fn eval_of_an_mfnet_dataset_defaults_to_its_nine_classes_and_its_convention_and_
     assert_eq!(d.classes().name, "mfnet");
     for f in d.frames() {
         // The prediction: the label with one column band moved to the next class.
-        let mut labels = raster::read_gray8(&f.label_path).unwrap();
+        let mut labels = raster::read_gray8(&f.label_path()).unwrap();
         for (i, v) in labels.pixels_mut().iter_mut().enumerate() {
             if i % 40 < 5 {
                 *v = (*v + 1) % 9;

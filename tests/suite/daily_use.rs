@@ -341,7 +341,7 @@ fn model_review_and_eval_give_the_same_iou_at_the_prediction_size() {
     // pixel so that there are errors to count.
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
     for frame in d.frames() {
-        let labels = raster::read_gray8(&frame.label_path).unwrap();
+        let labels = raster::read_gray8(&frame.label_path()).unwrap();
         let (w, hgt) = (labels.width() / 2, labels.height() / 2);
         let px: Vec<u8> = (0..hgt)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
@@ -464,7 +464,7 @@ fn the_alignment_check_finds_the_slipped_frame_first_and_a_verifier_corrects_it(
     let after = score::score_frame(&dataset, 1).unwrap();
     assert!(after.misalignment_px() < 2.0 && after.at_zero > before.at_zero + 0.1, "{before:?} -> {after:?}");
     let shown = h.state().workbench().unwrap().current().unwrap().data().thermal.clone().unwrap();
-    assert_eq!(shown, raster::read_gray8(&dataset.frames()[1].thermal.clone().unwrap()).unwrap());
+    assert_eq!(shown, raster::read_gray8(&dataset.frames()[1].thermal().unwrap()).unwrap());
     // Blink on its key; swipe by dragging the divider, which paints nothing.
     h.key_press(Key::Backtick);
     h.run_steps(2);
@@ -611,10 +611,10 @@ fn a_rig_is_calibrated_in_the_calibration_window_and_saved_as_the_datasets_calib
 fn a_dataset_is_registered_from_the_calibration_window_and_files_written_beside_the_app_show() {
     let f = rig_fixture((320, 180));
     let thermal_of =
-        |h: &Harness<'_, WorkbenchApp>, k: usize| h.state().workbench().unwrap().dataset().frames()[k].thermal.clone();
+        |h: &Harness<'_, WorkbenchApp>, k: usize| h.state().workbench().unwrap().dataset().frames()[k].thermal();
     // Frame 2's registered thermal is missing when the dataset opens.
     let dataset = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
-    let missing = dataset.frames()[2].thermal.clone().unwrap();
+    let missing = dataset.frames()[2].thermal().unwrap();
     std::fs::remove_file(&missing).unwrap();
     let mut h = harness_sized(&f, "vera", Role::Verifier, egui::Vec2::new(1500.0, 1200.0));
     assert_eq!(thermal_of(&h, 2), None);

@@ -50,7 +50,7 @@ fn add_noise(d: &Dataset, i: usize, amount: i32) {
         state ^= state << 5;
         (state % (2 * amount as u32 + 1)) as i32 - amount
     };
-    let rgb_path = f.rgb.as_ref().unwrap();
+    let rgb_path = &f.rgb().unwrap();
     let mut rgb = raster::read_rgb8(rgb_path).unwrap();
     for px in rgb.pixels_mut() {
         for c in px.iter_mut() {
@@ -58,7 +58,7 @@ fn add_noise(d: &Dataset, i: usize, amount: i32) {
         }
     }
     raster::save_rgb8(rgb_path, &rgb).unwrap();
-    let thermal_path = f.thermal.as_ref().unwrap();
+    let thermal_path = &f.thermal().unwrap();
     let mut thermal = raster::read_gray8(thermal_path).unwrap();
     for v in thermal.pixels_mut() {
         *v = (i32::from(*v) + noise()).clamp(0, 255) as u8;

@@ -187,6 +187,6 @@ fn a_camera_folder_names_the_files_it_skips_and_opens_the_dji_ones() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let d = rgbt_label::dataset::Dataset::open(&converted).unwrap();
     assert_eq!(d.frames().len(), 2);
-    let raw = rgbt_label::base::raster::read_gray16(d.frames()[0].thermal_raw.as_ref().unwrap()).unwrap();
+    let raw = rgbt_label::base::raster::read_gray16(d.frames()[0].thermal_raw().as_ref().unwrap()).unwrap();
     assert_eq!(raw.size(), (640, 512));
 }

@@ -14,7 +14,7 @@ fn scribbling_and_saving_a_submitted_frame_writes_no_label_and_keeps_it_submitte
     let mut h = harness(&f);
     assert_eq!(state_of(&h), FrameState::Submitted);
     let entry = h.state().workbench().unwrap().dataset().frames()[0].clone();
-    let label_bytes = std::fs::read(&entry.label_path).unwrap();
+    let label_bytes = std::fs::read(entry.label_path()).unwrap();
     // Scribbles only, then Ctrl+S.
     h.key_press(Key::S);
     drag_image(&mut h, "Labels over RGB pane", &[(30.0, 30.0), (60.0, 30.0)]);
@@ -33,7 +33,7 @@ fn scribbling_and_saving_a_submitted_frame_writes_no_label_and_keeps_it_submitte
     // Leaving the frame (autosave) writes nothing either.
     h.state_mut().navigate(1);
     h.run_steps(2);
-    assert_eq!(std::fs::read(&entry.label_path).unwrap(), label_bytes, "the label file is untouched");
+    assert_eq!(std::fs::read(entry.label_path()).unwrap(), label_bytes, "the label file is untouched");
     assert!(!entry.original_label_path().exists(), "no labels_orig/ copy");
     assert!(!entry.sidecar_path().exists(), "no review history written");
     h.state_mut().navigate(0);

@@ -57,7 +57,7 @@ fn a_new_annotators_first_session_in_the_real_window() {
     let frame = title.rsplit(" — ").next().unwrap().trim_end_matches(" ●").to_owned();
     let d = rgbt_label::dataset::Dataset::open(&sample).unwrap();
     let entry = d.frames()[d.find(&frame).unwrap_or_else(|| panic!("title {title:?} names no frame"))].clone();
-    let truth = raster::read_gray8(&entry.label_path).unwrap();
+    let truth = raster::read_gray8(&entry.label_path()).unwrap();
     let size = truth.size();
     let mut s = Session { x: &x, window, map: map_file.clone(), shots: dir.path().join("shots"), taken: Vec::new() };
     std::fs::create_dir_all(&s.shots).unwrap();
@@ -173,7 +173,7 @@ fn a_new_annotators_first_session_in_the_real_window() {
         |action: &str| history.iter().find(|h| h["action"] == action).map(|h| (h["user"].clone(), h["role"].clone()));
     assert_eq!(by("submit"), Some(("anna".into(), "annotator".into())), "{history:?}");
     assert_eq!(by("verify"), Some(("vera".into(), "verifier".into())), "{history:?}");
-    let saved = raster::read_gray8(&entry.label_path).unwrap();
+    let saved = raster::read_gray8(&entry.label_path()).unwrap();
     assert_ne!(saved, truth, "the accepted prediction is in the label");
     assert_eq!(saved.get(inside_object.0, inside_object.1), Some(object), "the prediction kept the scribbled object");
     assert_eq!(saved.get(other_bg.0, other_bg.1), Some(0), "and the scribbled background");
@@ -225,7 +225,7 @@ fn tour(width: u32, height: u32) {
     let frame = title.rsplit(" — ").next().unwrap().trim_end_matches(" ●").to_owned();
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
     let entry = d.frames()[d.find(&frame).unwrap_or_else(|| panic!("title {title:?} names no frame"))].clone();
-    let truth = raster::read_gray8(&entry.label_path).unwrap();
+    let truth = raster::read_gray8(&entry.label_path()).unwrap();
     // Straight into target/ (kept also when a step fails, to see where it stood).
     let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("target/tour-{width}x{height}"));
     let _ = std::fs::remove_dir_all(&shots);
@@ -277,7 +277,7 @@ fn tour(width: u32, height: u32) {
     wait_until("the export", long, || std::fs::read_dir(&exported).is_ok_and(|mut d| d.next().is_some()));
     s.shot("exported");
     s.keys(&["Escape"]);
-    let label_before = std::fs::metadata(&entry.label_path).unwrap().modified().unwrap();
+    let label_before = std::fs::metadata(entry.label_path()).unwrap().modified().unwrap();
     s.keys(&["ctrl+i"]);
     s.fill("import-source", exported.to_str().unwrap());
     s.click_when_enabled("Import labels/Read and show the mapping", long);
@@ -285,7 +285,7 @@ fn tour(width: u32, height: u32) {
     assert!(!m["Import labels/Import 0 frame(s)"].enabled, "an import that changes nothing is not offered");
     s.shot("import-unchanged");
     s.keys(&["Escape"]);
-    assert_eq!(std::fs::metadata(&entry.label_path).unwrap().modified().unwrap(), label_before);
+    assert_eq!(std::fs::metadata(entry.label_path()).unwrap().modified().unwrap(), label_before);
 
     // Segment: the model pair chosen in the path dialog, a click on the largest object, Enter.
     let sam = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sam");

@@ -124,9 +124,9 @@ fn mfnet_trained_on_verified_frames_beats_its_initial_weights_and_serves_the_sam
         "--weights",
         weights.to_str().unwrap(),
         "--rgb",
-        entry.rgb.as_ref().unwrap().to_str().unwrap(),
+        entry.rgb().as_ref().unwrap().to_str().unwrap(),
         "--thermal",
-        entry.thermal.as_ref().unwrap().to_str().unwrap(),
+        entry.thermal().as_ref().unwrap().to_str().unwrap(),
         "--out",
         dir.path().join("pred.png").to_str().unwrap(),
         "--logits",
@@ -282,9 +282,9 @@ fn stopped_with_ctrl_c_it_resumes_where_it_stopped_and_every_epoch_appears_once(
         "--weights",
         run.join("model_best.pth").to_str().unwrap(),
         "--rgb",
-        entry.rgb.as_ref().unwrap().to_str().unwrap(),
+        entry.rgb().as_ref().unwrap().to_str().unwrap(),
         "--thermal",
-        entry.thermal.as_ref().unwrap().to_str().unwrap(),
+        entry.thermal().as_ref().unwrap().to_str().unwrap(),
         "--out",
         dir.path().join("p.png").to_str().unwrap(),
     ]);
@@ -332,7 +332,7 @@ fn a_label_id_outside_the_class_set_is_refused_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let ds = verified_dataset(dir.path(), 4);
     let d = rgbt_label::dataset::Dataset::open(&ds).unwrap();
-    let victim = d.frames()[1].label_path.clone();
+    let victim = d.frames()[1].label_path();
     let mut labels = rgbt_label::base::raster::read_gray8(&victim).unwrap();
     let width = labels.width() as usize;
     labels.pixels_mut()[3 * width + 3] = 7;

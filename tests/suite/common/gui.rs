@@ -99,7 +99,7 @@ pub fn click_image(h: &mut Harness<'_, WorkbenchApp>, pane: &str, x: f32, y: f32
 }
 
 pub fn frame_label_file(_f: &Fixture, h: &Harness<'_, WorkbenchApp>, index: usize) -> PathBuf {
-    h.state().workbench().unwrap().dataset().frames()[index].label_path.clone()
+    h.state().workbench().unwrap().dataset().frames()[index].label_path()
 }
 
 pub fn clear_labels(h: &mut Harness<'_, WorkbenchApp>) {
@@ -142,14 +142,14 @@ pub fn harness_sized(
 pub fn store_predictions(f: &Fixture) {
     let d = rgbt_label::dataset::Dataset::open(&f.root).unwrap();
     for (i, frame) in d.frames().iter().enumerate() {
-        let labels = raster::read_gray8(&frame.label_path).unwrap();
+        let labels = raster::read_gray8(&frame.label_path()).unwrap();
         let (w, hgt) = labels.size();
         let shift = 4 * i as u32;
         let px: Vec<u8> = (0..hgt)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
             .map(|(x, y)| if x >= shift { labels.get((x - shift) as i64, y as i64).unwrap() } else { 0 })
             .collect();
-        let dir = frame.label_path.parent().unwrap().parent().unwrap().join("predictions/model");
+        let dir = frame.label_path().parent().unwrap().parent().unwrap().join("predictions/model");
         std::fs::create_dir_all(&dir).unwrap();
         raster::save_gray8(
             &dir.join(format!("{}.png", frame.name)),
