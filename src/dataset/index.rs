@@ -293,7 +293,8 @@ impl Session {
     /// foreign file gives an empty index.
     pub fn open(dir: &Path, root: &Path) -> Self {
         let file = file_for(dir, root);
-        let root_text = root.to_string_lossy().into_owned();
+        // The canonical root: two spellings of one folder share the file without rewriting it.
+        let root_text = root.canonicalize().unwrap_or_else(|_| root.to_owned()).to_string_lossy().into_owned();
         let data = files::read_bounded(&file, MAX_INDEX_FILE)
             .ok()
             .and_then(|bytes| postcard::from_bytes::<IndexData>(&bytes).ok())
@@ -738,7 +739,7 @@ mod tests {
         let s = Session::open(cache.path(), root.path());
         assert!(s.read().data.folders.is_empty());
         drop(s);
-        let root_text = root.path().to_string_lossy().into_owned();
+        let root_text = root.path().canonicalize().unwrap().to_string_lossy().into_owned();
         let mut data = IndexData::empty(&root_text);
         data.folders.insert(
             "labels".into(),
@@ -754,6 +755,14 @@ mod tests {
         fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
         let s = Session::open(cache.path(), root.path());
         assert_eq!(s.read().data.root, root_text, "another root's index is not used");
+        drop(s);
+        // Another spelling of the same folder uses (and keeps) the same index.
+        data.root = root_text.clone();
+        data.folders.insert("labels".into(), FolderRecord::default());
+        fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
+        let dotted = root.path().join(".").join("..").join(root.path().file_name().unwrap());
+        assert_eq!(file_for(cache.path(), &dotted), file);
+        assert_eq!(Session::open(cache.path(), &dotted).read().data.folders.len(), 1);
     }
 
     #[test]

@@ -190,3 +190,27 @@ fn an_issue_box_starts_where_the_button_went_down() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn the_dashboard_counts_in_the_background_and_counts_again_after_an_action() {
+    let f = fixture();
+    let mut h = harness_as(&f, "vera", Role::Verifier);
+    h.state_mut().apply(rgbt_label::app::Command::Dashboard);
+    h.step();
+    // The first frame starts the count in the background instead of freezing the window.
+    assert!(h.state().dashboard_counting() && h.state().dashboard().is_none());
+    h.state_mut().wait_for_dashboard();
+    h.run_steps(2);
+    assert!(h.query_by_label("Counting every frame's review record…").is_none());
+    assert!(h.query_by_label("Refresh").is_some(), "the counts are shown");
+    let frames = h.state().workbench().unwrap().dataset().frames().len();
+    assert_eq!(h.state().dashboard().unwrap().states["submitted"], frames);
+    // A verify makes the counts stale: they are counted again, with one verified frame.
+    h.get_by_label("Verify (V)").click();
+    h.run_steps(2);
+    assert!(h.state().dashboard_counting() || h.state().dashboard().is_some_and(|d| d.states["verified"] == 1));
+    h.state_mut().wait_for_dashboard();
+    h.run_steps(2);
+    let dash = h.state().dashboard().unwrap();
+    assert_eq!((dash.states["submitted"], dash.states["verified"]), (frames - 1, 1));
+}

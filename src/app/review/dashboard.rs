@@ -1,6 +1,7 @@
 //! The progress dashboard window: frames per state, work per annotator and verifier. It shows a
-//! [`Dashboard`] the app computed (reading every sidecar is too much work for every repaint) and
-//! asks for a fresh one with its Refresh button.
+//! [`Dashboard`] a background job computed (every sidecar of 100,000 frames takes about half a
+//! second even from the index: too long for the UI thread) and asks for a fresh one with its
+//! Refresh button.
 
 use egui::{Color32, Rect, Vec2};
 
@@ -14,6 +15,8 @@ pub struct DashboardWindow {
     pub open: bool,
     /// The counts shown (the app fills them when the window opens and after workflow actions).
     pub data: Option<Dashboard>,
+    /// The job counting them, while it runs.
+    pub job: Option<crate::base::jobs::Job<Dashboard>>,
 }
 
 impl DashboardWindow {
@@ -23,13 +26,20 @@ impl DashboardWindow {
         if !self.open {
             return false;
         }
-        let Some(dash) = &self.data else { return true };
-        let mut refresh = false;
+        let counting = self.job.is_some();
+        let mut refresh = self.data.is_none() && !counting;
         let mut open = true;
         crate::app::dialogs::placed_window("Progress", ctx, egui::Align2::CENTER_TOP)
             .open(&mut open)
             .resizable(false)
             .show(ctx, |ui| {
+                let Some(dash) = &self.data else {
+                    ui.horizontal(|ui| {
+                        ui.spinner();
+                        ui.label("Counting every frame's review record…");
+                    });
+                    return;
+                };
                 let total: usize = dash.states.values().sum::<usize>().max(1);
                 egui::Grid::new("dash").show(ui, |ui| {
                     for s in FrameState::ALL {
@@ -65,7 +75,12 @@ impl DashboardWindow {
                 for d in &dash.damaged {
                     ui.colored_label(Color32::from_rgb(255, 120, 100), d);
                 }
-                refresh = ui.button("Refresh").clicked();
+                ui.horizontal(|ui| {
+                    refresh = ui.add_enabled(!counting, egui::Button::new("Refresh")).clicked();
+                    if counting {
+                        ui.spinner();
+                    }
+                });
             });
         self.open = open;
         refresh

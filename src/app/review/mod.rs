@@ -275,6 +275,7 @@ impl WorkbenchApp {
         self.reload_review();
         // The dashboard's counts are stale now; it reads them again when next shown.
         self.review.dashboard.data = None;
+        self.review.dashboard.job = None;
         // `act` releases the lease after anything but start; this window still has the frame open.
         self.take_lease(false);
     }
@@ -391,10 +392,38 @@ impl WorkbenchApp {
 
     /// The dashboard window; its counts are read again when it opens and on Refresh.
     pub(super) fn dashboard_ui(&mut self, ctx: &egui::Context) {
+        if let Some(job) = &mut self.review.dashboard.job
+            && let Some(dash) = job.poll()
+        {
+            self.review.dashboard.data = Some(dash);
+            self.review.dashboard.job = None;
+        }
         if self.review.dashboard.ui(ctx)
+            && self.review.dashboard.job.is_none()
             && let Some(wb) = &self.workbench
         {
-            self.review.dashboard.data = Some(ops::dashboard(wb.dataset()));
+            let dataset = wb.dataset().clone();
+            match Job::spawn("dashboard", self.waker(), move |_, _| ops::dashboard(&dataset)) {
+                Ok(job) => self.review.dashboard.job = Some(job),
+                Err(e) => self.set_error(e.to_string()),
+            }
+        }
+    }
+
+    /// The dashboard's counts, when counted.
+    pub fn dashboard(&self) -> Option<&ops::Dashboard> {
+        self.review.dashboard.data.as_ref()
+    }
+
+    /// Whether the dashboard's counting job runs.
+    pub fn dashboard_counting(&self) -> bool {
+        self.review.dashboard.job.is_some()
+    }
+
+    /// Waits for the dashboard's counts (tests).
+    pub fn wait_for_dashboard(&mut self) {
+        if let Some(job) = self.review.dashboard.job.take() {
+            self.review.dashboard.data = job.wait();
         }
     }
 
