@@ -525,20 +525,8 @@ impl Session {
         path: &Path,
         compute: impl FnOnce(&Path) -> io::Result<Option<[u8; 32]>>,
     ) -> io::Result<Option<[u8; 32]>> {
-        match self.lookup(path, Want::Sha256, true) {
-            Lookup::Hit(Fact::Sha256(h)) => Ok(Some(h)),
-            Lookup::Miss(stamp) => {
-                let Some(stamp) = stamp.or_else(|| fs::metadata(path).ok().as_ref().and_then(Stamp::of)) else {
-                    return compute(path);
-                };
-                let hash = compute(path)?;
-                if let Some(h) = hash {
-                    self.record(path, stamp, Fact::Sha256(h));
-                }
-                Ok(hash)
-            }
-            _ => compute(path),
-        }
+        let unwrap = |f| if let Fact::Sha256(h) = f { Some(h) } else { None };
+        self.cached(path, Want::Sha256, true, compute, Fact::Sha256, unwrap)
     }
 
     /// A summary another module computes from a small file (a sidecar's workflow digest), from the
@@ -548,20 +536,33 @@ impl Session {
         path: &Path,
         compute: impl FnOnce(&Path) -> Result<Option<Vec<u8>>, E>,
     ) -> Result<Option<Vec<u8>>, E> {
-        match self.lookup(path, Want::Summary, false) {
-            Lookup::Hit(Fact::Summary(s)) => Ok(Some(s)),
-            Lookup::Miss(stamp) => {
-                let Some(stamp) = stamp.or_else(|| fs::metadata(path).ok().as_ref().and_then(Stamp::of)) else {
-                    return compute(path);
-                };
-                let summary = compute(path)?;
-                if let Some(s) = &summary {
-                    self.record(path, stamp, Fact::Summary(s.clone()));
-                }
-                Ok(summary)
-            }
-            _ => compute(path),
+        let unwrap = |f| if let Fact::Summary(s) = f { Some(s) } else { None };
+        self.cached(path, Want::Summary, false, compute, Fact::Summary, unwrap)
+    }
+
+    /// A fact from the index, or computed (with the file's stamp taken before) and recorded.
+    fn cached<T: Clone, E>(
+        &self,
+        path: &Path,
+        want: Want,
+        always_stat: bool,
+        compute: impl FnOnce(&Path) -> Result<Option<T>, E>,
+        wrap: fn(T) -> Fact,
+        unwrap: impl Fn(Fact) -> Option<T>,
+    ) -> Result<Option<T>, E> {
+        let stamp = match self.lookup(path, want, always_stat) {
+            Lookup::Hit(fact) => match unwrap(fact) {
+                Some(value) => return Ok(Some(value)),
+                None => return compute(path),
+            },
+            Lookup::Miss(stamp) => stamp.or_else(|| fs::metadata(path).ok().as_ref().and_then(Stamp::of)),
+            Lookup::Uncached => None,
+        };
+        let value = compute(path)?;
+        if let (Some(stamp), Some(v)) = (stamp, &value) {
+            self.record(path, stamp, wrap(v.clone()));
         }
+        Ok(value)
     }
 
     /// Writes the index back if anything changed (atomically; a failure leaves the old file).
@@ -763,6 +764,42 @@ mod tests {
         let dotted = root.path().join(".").join("..").join(root.path().file_name().unwrap());
         assert_eq!(file_for(cache.path(), &dotted), file);
         assert_eq!(Session::open(cache.path(), &dotted).read().data.folders.len(), 1);
+    }
+
+    #[test]
+    fn any_damage_to_a_valid_index_file_gives_an_index_without_panicking() {
+        let cache = tempfile::tempdir().unwrap();
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("labels");
+        fs::create_dir(&dir).unwrap();
+        for n in 0..20 {
+            fs::write(dir.join(format!("f{n}.png")), "x").unwrap();
+        }
+        let s = Session::open(cache.path(), root.path());
+        s.list(&dir).unwrap();
+        s.save().unwrap();
+        let file = s.file().to_owned();
+        drop(s);
+        let good = fs::read(&file).unwrap();
+        // Deterministic mutations: flipped bytes, cuts, huge lengths written over length prefixes.
+        let mut seed = 0x9e37_79b9_u32;
+        for k in 0..600 {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            let mut bad = good.clone();
+            let at = seed as usize % bad.len();
+            match k % 3 {
+                0 => bad[at] ^= (seed >> 8) as u8 | 1,
+                1 => bad.truncate(at),
+                _ => bad.splice(at..at, [0xff, 0xff, 0xff, 0xff, 0x0f]).for_each(drop),
+            }
+            fs::write(&file, &bad).unwrap();
+            let s = Session::open(cache.path(), root.path());
+            // Whatever was decoded, listing answers from the folder or a usable record.
+            let names = s.list(&dir).unwrap().unwrap();
+            assert!(names.iter().all(|n| !n.contains('/')), "{k}");
+        }
     }
 
     #[test]
