@@ -12,6 +12,10 @@ use rgbt_label::dataset::synth::{SynthOptions, generate, synth_frame};
 use rgbt_label::edit::gesture::Gesture;
 use rgbt_label::edit::paint::{PaintRule, PixelRect, brush_dab, flood_fill};
 use rgbt_label::edit::session::{BrushParams, FrameSession};
+use rgbt_label::eval::evaluate::EvalSize;
+use rgbt_label::eval::predictions;
+use rgbt_label::eval::review::{self, DiffFilter, SortKey};
+use rgbt_label::predict::uncertainty::{self, Uncertainty, UncertaintyKey};
 use rgbt_label::render::overlay::{OverlayStyle, composite_labels, rgb_to_rgba};
 use rgbt_label::render::thermal::{Palette, ThermalStyle, percentile_window, render_gray16};
 use rgbt_label::workflow::ops::{self, FrameStatus};
@@ -179,6 +183,47 @@ fn io(c: &mut Criterion) {
             b.iter(|| black_box(ops::next_task(&d, &statuses, "ver", Role::Verifier, None, &[])))
         });
         group.bench_function(format!("dashboard, {name} frames"), |b| b.iter(|| black_box(ops::dashboard(&d))));
+    }
+    // Model review's sort orders over a stored prediction set named `net` (`SCALE_PRED_DS`): the
+    // background evaluation (per-frame errors and stored uncertainties, through the index) and the
+    // sort itself, which runs whenever the frame list changes.
+    if let Some(root) = std::env::var_os("SCALE_PRED_DS") {
+        let d = Dataset::open(Path::new(&root)).unwrap();
+        let set = predictions::discover(&d).into_iter().find(|s| s.name == "net").expect("a stored set named net");
+        group.bench_function("model review: discover stored sets, SCALE_PRED_DS", |b| {
+            b.iter(|| black_box(predictions::discover(&d)))
+        });
+        let evaluate = || {
+            let index = d.index_session();
+            let errors = predictions::evaluate_set_indexed(&d, &set, EvalSize::default(), index.as_ref());
+            let uncertainty: Vec<Option<Uncertainty>> = set
+                .files
+                .iter()
+                .map(|f| f.as_deref().and_then(|f| uncertainty::load_beside(f, index.as_ref()).ok().flatten()))
+                .collect();
+            (errors, uncertainty)
+        };
+        // The first evaluation fills the index when it had nothing for this set: timed once here.
+        let started = std::time::Instant::now();
+        let (errors, uncertainty) = evaluate();
+        eprintln!("model review: first evaluation of SCALE_PRED_DS took {:.2} s", started.elapsed().as_secs_f64());
+        group.bench_function("model review: errors + uncertainty of a stored set, SCALE_PRED_DS", |b| {
+            b.iter(|| black_box(evaluate()))
+        });
+        let all: Vec<usize> = (0..d.frames().len()).collect();
+        let by_uncertainty = |i: usize, key: UncertaintyKey| uncertainty[i].map(|u| u.get(key));
+        for (label, sort) in [
+            ("worst IoU", SortKey::WorstIou),
+            ("least certain (margin)", SortKey::LeastCertain(UncertaintyKey::Margin)),
+        ] {
+            group.bench_function(format!("model review: sort by {label}, SCALE_PRED_DS"), |b| {
+                b.iter(|| {
+                    let mut frames = all.clone();
+                    review::order_frames(&mut frames, &errors, None, &by_uncertainty, sort, DiffFilter::All);
+                    black_box(frames)
+                })
+            });
+        }
     }
     group.finish();
 }

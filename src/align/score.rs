@@ -5,11 +5,12 @@
 //! intensities because RGB and LWIR brightness are unrelated, while object outlines show in both.
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::base::jobs::{Cancel, Progress};
-use crate::base::raster::{Gray8, Rgb8};
+use crate::base::raster::{self, Gray8, Rgb8};
 use crate::dataset::Dataset;
+use crate::dataset::index::Session;
 
 /// The widest shift searched, in RGB pixels, each way.
 pub const MAX_SHIFT_PX: u32 = 20;
@@ -19,7 +20,7 @@ const WORK_WIDTH: u32 = 320;
 const CLEAR_PEAK: f32 = 0.05;
 
 /// The agreement of one frame.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AlignmentScore {
     /// Edge correlation at the registration as it is (-1..1; higher is better).
     pub at_zero: f32,
@@ -188,7 +189,9 @@ pub fn alignment_score(rgb: &Rgb8, thermal: &Gray8) -> Result<AlignmentScore, Sc
         return Err(ScoreError::NoThermal);
     }
     let (ea, eb) = (edges(&a, &a_valid, bw, bh), edges(&b, &b_valid, bw, bh));
-    let reach = MAX_SHIFT_PX.div_ceil(factor as u32) as isize;
+    // A shift past a quarter of the compared image leaves too little overlap to judge, and the
+    // grid's cost grows with its square (a 64x36 frame searched ±20 px took 8 ms for nothing).
+    let reach = (MAX_SHIFT_PX.div_ceil(factor as u32) as usize).min(bw / 4).min(bh / 4).max(1) as isize;
     let side = (2 * reach + 1) as usize;
     // A thermal edge at x + s lines up with the RGB edge at x when the thermal is moved by -s; the
     // reported shift is the move that aligns it.
@@ -329,13 +332,29 @@ fn edge_mask(w: usize, h: usize, value: &(dyn Fn(usize) -> Option<f32> + Sync)) 
     Gray8::from_pixels(w as u32, h as u32, mask).unwrap_or_else(|| Gray8::filled(w as u32, h as u32, 0))
 }
 
+/// The index tag of a stored score: names the computation, so a change to it (work width, shift
+/// range, peak test) must change the tag.
+const INDEX_TAG: &str = "alignment-edges-v2";
+
 /// Scores `frames` (dataset indices) in parallel from their RGB and (registered) 8-bit thermal;
-/// `progress` counts frames, `cancel` stops between frames (the rest are left out).
+/// `progress` counts frames, `cancel` stops between frames (the rest are left out). Scores of
+/// frames whose files are unchanged come from the dataset's index.
 pub fn score_frames(
     dataset: &Dataset,
     frames: &[usize],
     cancel: &Cancel,
     progress: &Progress,
+) -> Vec<(usize, Result<AlignmentScore, String>)> {
+    score_frames_indexed(dataset, frames, cancel, progress, dataset.index_session().as_ref())
+}
+
+/// [`score_frames`] with an index session the caller already holds (`None`: no index).
+pub fn score_frames_indexed(
+    dataset: &Dataset,
+    frames: &[usize],
+    cancel: &Cancel,
+    progress: &Progress,
+    index: Option<&Session>,
 ) -> Vec<(usize, Result<AlignmentScore, String>)> {
     progress.set_total(frames.len() as u64);
     frames
@@ -344,21 +363,45 @@ pub fn score_frames(
             if cancel.is_cancelled() {
                 return None;
             }
-            let result = score_frame(dataset, i);
+            let result = match (index, dataset.frames().get(i)) {
+                (Some(index), Some(entry)) => {
+                    // The thermal image is the 8-bit file, or MFNet's alpha channel in the RGB file.
+                    let inputs: Vec<std::path::PathBuf> = entry.thermal().into_iter().chain(entry.rgb()).collect();
+                    let inputs: Vec<&std::path::Path> = inputs.iter().map(|p| p.as_path()).collect();
+                    index.derived(&inputs, INDEX_TAG, || score_frame(dataset, i))
+                }
+                _ => score_frame(dataset, i),
+            };
             progress.add(1);
             Some((i, result))
         })
         .collect()
 }
 
-/// Scores one frame of a dataset (an error names the file or what is missing).
+/// Scores one frame of a dataset (an error names the file or what is missing). Reads only the
+/// colour and 8-bit thermal images.
 pub fn score_frame(dataset: &Dataset, index: usize) -> Result<AlignmentScore, String> {
-    let data = dataset.load_frame(index).map_err(|e| e.to_string())?;
-    let name = dataset.frames().get(index).map_or("", |f| f.name.as_str());
-    match (&data.rgb, &data.thermal) {
-        (Some(rgb), Some(thermal)) => alignment_score(rgb, thermal).map_err(|e| format!("{name}: {e}")),
-        _ => Err(format!("{name}: needs both RGB and thermal")),
+    let entry = dataset.frame(index).map_err(|e| e.to_string())?;
+    let name = entry.name.as_str();
+    if entry.camera.is_some() {
+        // Camera files decode through their own reader (and have no index).
+        let data = dataset.load_frame(index).map_err(|e| e.to_string())?;
+        return match (&data.rgb, &data.thermal) {
+            (Some(rgb), Some(thermal)) => alignment_score(rgb, thermal).map_err(|e| format!("{name}: {e}")),
+            _ => Err(format!("{name}: needs both RGB and thermal")),
+        };
     }
+    let rgb_path = entry.rgb().ok_or_else(|| format!("{name}: needs both RGB and thermal"))?;
+    let (rgb, thermal) = match (entry.thermal(), dataset.format()) {
+        (Some(thermal), _) => rayon::join(|| raster::read_rgb8(&rgb_path), || raster::read_gray8(&thermal)),
+        (None, crate::dataset::Format::Mfnet) => {
+            let (rgb, thermal) = raster::read_rgbt(&rgb_path).map_err(|e| e.to_string())?;
+            (Ok(rgb), Ok(thermal))
+        }
+        (None, _) => return Err(format!("{name}: needs both RGB and thermal")),
+    };
+    let (rgb, thermal) = (rgb.map_err(|e| e.to_string())?, thermal.map_err(|e| e.to_string())?);
+    alignment_score(&rgb, &thermal).map_err(|e| format!("{name}: {e}"))
 }
 
 /// Frame indices ordered worst-aligned first: the largest clear misalignment, then the weakest

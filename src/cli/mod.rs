@@ -478,10 +478,17 @@ fn open(path: &Path) -> Result<Dataset> {
     Dataset::open(path).with_context(|| format!("cannot open dataset {}", path.display()))
 }
 
-fn run_status(path: &Path, json: bool) -> Result<()> {
+/// Opens a dataset with one index session that the command goes on using (each session loads and
+/// writes back the whole index file, so a command that walks every frame uses one).
+fn open_with_index(path: &Path) -> Result<(Dataset, Option<crate::dataset::index::Session>)> {
     let index = crate::dataset::index::Session::for_root(path);
     let dataset = Dataset::open_indexed(path, index.as_ref())
         .with_context(|| format!("cannot open dataset {}", path.display()))?;
+    Ok((dataset, index))
+}
+
+fn run_status(path: &Path, json: bool) -> Result<()> {
+    let (dataset, index) = open_with_index(path)?;
     let dash = ops::dashboard_indexed(&dataset, index.as_ref());
     if json {
         let mut value = serde_json::to_value(&dash)?;
@@ -775,8 +782,8 @@ fn run_eval(
 }
 
 fn run_stats(path: &Path, json: bool, format: Option<&str>, min_area: u32) -> Result<()> {
-    let d = open(path)?;
-    let stats = crate::eval::stats::dataset_stats(&d, min_area);
+    let (d, index) = open_with_index(path)?;
+    let stats = crate::eval::stats::dataset_stats_indexed(&d, min_area, index.as_ref());
     match format {
         Some("ini") => {
             print!("{}", crate::eval::stats::weights_ini(&stats, d.classes().name == "pst900"));

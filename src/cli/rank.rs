@@ -44,7 +44,8 @@ pub struct RankArgs {
 
 pub(super) fn run_rank(args: &RankArgs) -> Result<()> {
     crate::predict::check_model_name(&args.pred_set).map_err(anyhow::Error::msg)?;
-    let dataset = super::open(&args.path)?;
+    // One index session for the listing, the workflow states and the uncertainties.
+    let (dataset, index) = super::open_with_index(&args.path)?;
     if let Some(s) = &args.split
         && !dataset.splits().iter().any(|x| x == s)
     {
@@ -55,15 +56,17 @@ pub(super) fn run_rank(args: &RankArgs) -> Result<()> {
         RankBy::Entropy => UncertaintyKey::Entropy,
     };
     let mut verified = 0;
+    // Every frame's state in one pass (sidecar digests from the index), not a sidecar read each.
+    let states = (!args.verified_too).then(|| crate::workflow::ops::all_status_indexed(&dataset, index.as_ref()));
     let frames: Vec<usize> = (0..dataset.frames().len())
         .filter(|&i| args.split.as_ref().is_none_or(|s| &dataset.frames()[i].split == s))
         .filter(|&i| {
-            let is_verified = crate::workflow::ops::status(&dataset.frames()[i]).state.state == FrameState::Verified;
-            verified += usize::from(is_verified && !args.verified_too);
-            args.verified_too || !is_verified
+            let is_verified = states.as_ref().is_some_and(|s| s[i].state.state == FrameState::Verified);
+            verified += usize::from(is_verified);
+            !is_verified
         })
         .collect();
-    let ranking = uncertainty::rank(&dataset, &args.pred_set, &frames, key);
+    let ranking = uncertainty::rank_indexed(&dataset, &args.pred_set, &frames, key, index.as_ref());
     if ranking.ranked.is_empty() {
         let hint = if ranking.without_scores.is_empty() {
             format!("run `rgbt-label prelabel {} --name {}` first", args.path.display(), args.pred_set)

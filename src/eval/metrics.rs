@@ -89,6 +89,16 @@ impl Confusion {
         self.classes
     }
 
+    /// A matrix from its counts in row-major order (`None` unless there are `classes` squared).
+    pub fn from_counts(classes: usize, counts: Vec<u64>) -> Option<Self> {
+        (classes.checked_mul(classes) == Some(counts.len())).then_some(Self { classes, counts })
+    }
+
+    /// The counts in row-major order (label by prediction).
+    pub fn counts(&self) -> &[u64] {
+        &self.counts
+    }
+
     /// Pixels with this label and prediction.
     pub fn get(&self, label: usize, prediction: usize) -> u64 {
         self.counts[label * self.classes + prediction]

@@ -9,12 +9,13 @@ use serde::Serialize;
 
 use crate::base::raster::{self, Labels};
 use crate::dataset::Dataset;
+use crate::dataset::index::Session;
 
 /// Default minimum component area counted as an object (dataset-ninja's PST900 conversion).
 pub const DEFAULT_MIN_AREA: u32 = 30;
 
-/// Per-frame counts.
-#[derive(Clone, Debug, Default)]
+/// Per-frame counts (kept in the dataset's index with the label's stamp).
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
 struct FrameCounts {
     pixels: Vec<u64>,
     /// Areas of the objects (components at least `min_area` px) per class.
@@ -180,18 +181,34 @@ pub struct DatasetStats {
     pub problems: Vec<String>,
 }
 
-/// Computes the statistics over every labelled frame (labels decoded in parallel).
+/// Computes the statistics over every labelled frame (labels decoded in parallel; the counts of a
+/// label unchanged since the last run come from the dataset's index, checked by a stat).
 pub fn dataset_stats(dataset: &Dataset, min_area: u32) -> DatasetStats {
+    dataset_stats_indexed(dataset, min_area, dataset.index_session().as_ref())
+}
+
+/// [`dataset_stats`] with an index session the caller holds (`None`: every label is decoded).
+pub fn dataset_stats_indexed(dataset: &Dataset, min_area: u32, index: Option<&Session>) -> DatasetStats {
     let classes = dataset.classes().len();
     let max = dataset.classes().max_id();
+    let tag = format!("label-counts-v1/{classes}/{max}/{min_area}");
     let counted: Vec<(String, Result<FrameCounts, String>)> = dataset
         .frames()
         .par_iter()
         .filter(|f| f.labelled)
         .map(|f| {
-            let r = raster::read_labels(&f.label_path(), max)
-                .map(|l| count_frame(&l, classes, min_area))
-                .map_err(|e| e.to_string());
+            let path = f.label_path();
+            let count = || {
+                raster::read_labels(&path, max).map(|l| count_frame(&l, classes, min_area)).map_err(|e| e.to_string())
+            };
+            let r = match index {
+                Some(index) => match index.derived(&[&path], &tag, count) {
+                    // A stored entry of another shape (a damaged index) is counted again.
+                    Ok(c) if c.pixels.len() != classes || c.objects.len() != classes => count(),
+                    other => other,
+                },
+                None => count(),
+            };
             (f.split.clone(), r)
         })
         .collect();

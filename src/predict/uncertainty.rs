@@ -7,6 +7,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::dataset::index::Session;
 use crate::dataset::{Dataset, FrameEntry};
 
 /// A frame's uncertainty under one model: means over its pixels of the class probabilities'
@@ -23,6 +24,12 @@ pub struct Uncertainty {
 pub use crate::eval::review::UncertaintyKey;
 
 impl Uncertainty {
+    /// Whether both values are numbers in 0..=1.
+    pub fn is_valid(&self) -> bool {
+        let valid = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
+        valid(self.margin) && valid(self.entropy)
+    }
+
     /// The value `key` reads.
     pub fn get(&self, key: UncertaintyKey) -> f64 {
         match key {
@@ -97,13 +104,30 @@ pub fn load(entry: &FrameEntry, model: &str) -> Result<Option<Uncertainty>, Stri
     read(&entry.uncertainty_path(model))
 }
 
+/// [`load`] through the dataset's index (a file unchanged since it was last read is not read).
+pub fn load_indexed(entry: &FrameEntry, model: &str, index: Option<&Session>) -> Result<Option<Uncertainty>, String> {
+    read_indexed(&entry.uncertainty_path(model), index)
+}
+
 /// Reads the uncertainty stored beside a prediction file (`<dir>/<frame>.png` ->
-/// `<dir>/uncertainty/<frame>.json`; `Ok(None)`: none stored).
-pub fn load_beside(prediction: &Path) -> Result<Option<Uncertainty>, String> {
+/// `<dir>/uncertainty/<frame>.json`; `Ok(None)`: none stored), through the dataset's index.
+pub fn load_beside(prediction: &Path, index: Option<&Session>) -> Result<Option<Uncertainty>, String> {
     let (Some(dir), Some(stem)) = (prediction.parent(), prediction.file_stem()) else { return Ok(None) };
     let mut name = stem.to_owned();
     name.push(".json");
-    read(&dir.join("uncertainty").join(name))
+    read_indexed(&dir.join("uncertainty").join(name), index)
+}
+
+/// The index tag of a stored uncertainty (the file's checked values).
+const INDEX_TAG: &str = "uncertainty-v1";
+
+fn read_indexed(path: &Path, index: Option<&Session>) -> Result<Option<Uncertainty>, String> {
+    let Some(index) = index else { return read(path) };
+    match index.derived(&[path], INDEX_TAG, || read(path))? {
+        Some(u) if u.is_valid() => Ok(Some(u)),
+        // Not stored, or a damaged index entry: the file decides.
+        _ => read(path),
+    }
 }
 
 fn read(path: &Path) -> Result<Option<Uncertainty>, String> {
@@ -113,8 +137,7 @@ fn read(path: &Path) -> Result<Option<Uncertainty>, String> {
         Err(e) => return Err(format!("{}: {e}", path.display())),
     };
     let u: Uncertainty = serde_json::from_slice(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-    let valid = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
-    if !valid(u.margin) || !valid(u.entropy) {
+    if !u.is_valid() {
         return Err(format!("{}: values outside 0..1", path.display()));
     }
     Ok(Some(u))
@@ -135,10 +158,22 @@ pub struct Ranking {
 
 /// Ranks `frames` (dataset indices) by `key`, least certain first, from `model`'s stored set.
 pub fn rank(dataset: &Dataset, model: &str, frames: &[usize], key: UncertaintyKey) -> Ranking {
+    rank_indexed(dataset, model, frames, key, dataset.index_session().as_ref())
+}
+
+/// [`rank`] with the dataset's index session (stored uncertainties unchanged since they were last
+/// read come from there).
+pub fn rank_indexed(
+    dataset: &Dataset,
+    model: &str,
+    frames: &[usize],
+    key: UncertaintyKey,
+    index: Option<&Session>,
+) -> Ranking {
     let mut ranking = Ranking::default();
     for &i in frames {
         let Ok(entry) = dataset.frame(i) else { continue };
-        match load(entry, model) {
+        match load_indexed(entry, model, index) {
             Ok(Some(u)) => ranking.ranked.push((i, u)),
             Ok(None) if entry.prediction_paths(model).0.exists() => ranking.without_scores.push(i),
             Ok(None) => ranking.unpredicted += 1,

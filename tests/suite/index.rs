@@ -166,3 +166,67 @@ fn a_damaged_index_is_rebuilt_and_never_read_from_the_dataset() {
     }
     assert!(found.is_empty(), "{found:?}");
 }
+
+/// `align-check --json` and `rank --json` (frame scores the index keeps), and their counts lines.
+fn scores(ds: &Path, index: Option<&Path>) -> (String, String, String) {
+    let ds = ds.to_str().unwrap();
+    let align = rgbt(&["align-check", ds, "--json"], index);
+    let rank = rgbt(&["rank", ds, "--pred-set", "net", "--json", "--verified-too"], index);
+    let counts = format!("{}{}", String::from_utf8_lossy(&align.stderr), String::from_utf8_lossy(&rank.stderr));
+    (String::from_utf8(align.stdout).unwrap(), String::from_utf8(rank.stdout).unwrap(), counts)
+}
+
+#[test]
+fn stored_scores_through_a_stale_index_are_the_scores_of_none() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    let index = tmp.path().join("index");
+    let d = ds.to_str().unwrap();
+    rgbt(&["synth", d, "--frames", "6", "--width", "96", "--height", "64"], None);
+    let train = stems(&ds.join("train/rgb"));
+    // A stored prediction set with an uncertainty per frame, as `prelabel` writes them.
+    let set = ds.join("train/predictions/net");
+    fs::create_dir_all(set.join("uncertainty")).unwrap();
+    for (k, frame) in train.iter().enumerate() {
+        fs::copy(ds.join("train/labels").join(format!("{frame}.png")), set.join(format!("{frame}.png"))).unwrap();
+        let u = format!("{{\"margin\": {:.2}, \"entropy\": 0.5}}", 0.1 * k as f64);
+        fs::write(set.join("uncertainty").join(format!("{frame}.json")), u).unwrap();
+    }
+    age_all(&ds);
+
+    let plain = scores(&ds, None);
+    let first = scores(&ds, Some(&index));
+    let second = scores(&ds, Some(&index));
+    assert_eq!((&first.0, &first.1), (&plain.0, &plain.1));
+    assert_eq!((&second.0, &second.1), (&plain.0, &plain.1));
+    assert!(
+        count(&second.2, "misses") == 0 && count(&second.2, "hits") >= 2 * train.len(),
+        "the second run computes no score and reads no uncertainty: {}",
+        second.2
+    );
+
+    // Behind its back: one frame's thermal replaced by another's (atomically), another frame's
+    // colour rewritten in place, one uncertainty rewritten in place with the same length.
+    let thermal = ds.join("train/thermal");
+    let moved = thermal.join(".swap.tmp");
+    fs::copy(thermal.join(format!("{}.png", train[1])), &moved).unwrap();
+    fs::rename(&moved, thermal.join(format!("{}.png", train[0]))).unwrap();
+    let rgb = ds.join("train/rgb").join(format!("{}.png", train[2]));
+    let flipped = image::imageops::flip_horizontal(&image::open(&rgb).unwrap().to_rgb8());
+    let encoded = tmp.path().join("flipped.png");
+    flipped.save(&encoded).unwrap();
+    fs::write(&rgb, fs::read(&encoded).unwrap()).unwrap();
+    fs::write(set.join("uncertainty").join(format!("{}.json", train[3])), "{\"margin\": 0.90, \"entropy\": 0.5}")
+        .unwrap();
+    for changed in
+        [thermal.join(format!("{}.png", train[0])), rgb, set.join("uncertainty").join(format!("{}.json", train[3]))]
+    {
+        fs::File::open(&changed).unwrap().set_modified(SystemTime::now() - Duration::from_secs(600)).unwrap();
+    }
+    let changed = scores(&ds, None);
+    assert_ne!(changed.0, plain.0, "the changes show without an index");
+    assert_ne!(changed.1, plain.1);
+    let stale = scores(&ds, Some(&index));
+    assert_eq!((&stale.0, &stale.1), (&changed.0, &changed.1), "through the stale index");
+    assert_eq!(count(&stale.2, "misses"), 3, "only the three changed frames computed again: {}", stale.2);
+}

@@ -122,3 +122,23 @@ fn the_path_dialog_chooses_a_folder_on_a_double_click() {
     assert!(h.state_mut().path_dialog_mut().is_none(), "the double-click chose the folder");
     assert_eq!(h.state().workbench().unwrap().dataset().root(), second.as_path());
 }
+
+#[test]
+fn the_statistics_window_counts_the_labels_in_the_background() {
+    let f = fixture();
+    let mut h = harness(&f);
+    h.key_press(Key::F4);
+    h.run_steps(1);
+    // The window is up at once with a spinner; the labels are counted off the UI thread.
+    assert!(h.query_by_label("Statistics").is_some());
+    assert!(h.state().statistics().is_none());
+    h.state_mut().wait_for_statistics();
+    h.run_steps(2);
+    assert!(h.query_by_label("Counting every label's classes…").is_none());
+    let labelled = h.state().workbench().unwrap().dataset().frames().iter().filter(|f| f.labelled).count();
+    assert_eq!(h.state().statistics().unwrap().groups["all"].frames, labelled);
+    assert!(
+        h.query_by_label_contains(&format!("Pixel share per class ({labelled} labelled frames")).is_some(),
+        "the counts are shown"
+    );
+}

@@ -163,11 +163,16 @@ impl WorkbenchApp {
         let job = Job::spawn("model-review", self.waker(), move |_, _| {
             // The papers' comparison size, as `rgbt-label eval` uses by default.
             let size = EvalSize::default();
-            let errors = predictions::evaluate_set(&dataset, &a, size);
-            let errors_b = b.as_ref().map(|b| predictions::evaluate_set(&dataset, b, size));
-            let disagreement = b.map(|b| predictions::disagreement_counts(&dataset, &a, &b));
-            let uncertainty =
-                a.files.iter().map(|f| f.as_deref().and_then(|f| uncertainty::load_beside(f).ok().flatten())).collect();
+            // One index session for the whole evaluation (loaded once, written back once).
+            let index = dataset.index_session();
+            let errors = predictions::evaluate_set_indexed(&dataset, &a, size, index.as_ref());
+            let errors_b = b.as_ref().map(|b| predictions::evaluate_set_indexed(&dataset, b, size, index.as_ref()));
+            let disagreement = b.map(|b| predictions::disagreement_counts(&dataset, &a, &b, index.as_ref()));
+            let uncertainty = a
+                .files
+                .iter()
+                .map(|f| f.as_deref().and_then(|f| uncertainty::load_beside(f, index.as_ref()).ok().flatten()))
+                .collect();
             Evaluated { errors, errors_b, disagreement, uncertainty }
         });
         match job {
@@ -176,6 +181,18 @@ impl WorkbenchApp {
             Err(e) => self.set_error(e.to_string()),
         }
         self.eval.overlay = None;
+    }
+
+    /// Blocks until the statistics window's counts are done (tests).
+    pub fn wait_for_statistics(&mut self) {
+        if let Some(job) = self.eval.stats.job.take() {
+            self.eval.stats.stats = job.wait();
+        }
+    }
+
+    /// The statistics window's counts, once counted.
+    pub fn statistics(&self) -> Option<&crate::eval::stats::DatasetStats> {
+        self.eval.stats.stats.as_ref()
     }
 
     /// Blocks until the background evaluation is done (tests).
@@ -368,16 +385,36 @@ impl WorkbenchApp {
         }
     }
 
-    /// The statistics window; the dataset's statistics are computed once, when it first opens.
+    /// The statistics window; the dataset's statistics are computed once, in the background, when
+    /// it first opens.
     pub(super) fn stats_window_ui(&mut self, ctx: &egui::Context) {
-        let Some(wb) = &self.workbench else { return };
-        if !self.eval.stats.open {
+        if self.workbench.is_none() || !self.eval.stats.open {
             return;
         }
-        if self.eval.stats.stats.is_none() {
-            let stats = crate::eval::stats::dataset_stats(wb.dataset(), crate::eval::stats::DEFAULT_MIN_AREA);
+        if let Some(job) = &mut self.eval.stats.job
+            && let Some(stats) = job.poll()
+        {
             self.eval.stats.stats = Some(stats);
+            self.eval.stats.job = None;
         }
+        if self.eval.stats.stats.is_none()
+            && self.eval.stats.job.is_none()
+            && let Some(dataset) = self.workbench.as_ref().map(|wb| wb.dataset().clone())
+        {
+            let job = Job::spawn("statistics", self.waker(), move |_, _| {
+                crate::eval::stats::dataset_stats(&dataset, crate::eval::stats::DEFAULT_MIN_AREA)
+            });
+            match job {
+                Ok(job) => self.eval.stats.job = Some(job),
+                Err(e) => {
+                    let message = e.to_string();
+                    self.eval.stats.open = false;
+                    self.set_error(message);
+                    return;
+                }
+            }
+        }
+        let Some(wb) = &self.workbench else { return };
         let mut states = [0usize; 7];
         for s in self.review.statuses.iter().flatten() {
             if let Some(i) = FrameState::ALL.iter().position(|x| *x == s.state.state) {

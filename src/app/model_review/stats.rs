@@ -18,6 +18,9 @@ pub struct StatsWindow {
     pub open: bool,
     /// The dataset's statistics, once computed.
     pub stats: Option<DatasetStats>,
+    /// The job computing them (every label of the dataset: seconds at 100,000 frames the first
+    /// time), while it runs.
+    pub job: Option<crate::base::jobs::Job<DatasetStats>>,
 }
 
 impl StatsWindow {
@@ -30,6 +33,12 @@ impl StatsWindow {
         let (total, _, _) = review::total_confusion(errors, classes.len());
         let mut open = true;
         crate::app::dialogs::placed_window("Statistics", ctx, egui::Align2::LEFT_TOP).open(&mut open).show(ctx, |ui| {
+            if self.stats.is_none() {
+                ui.horizontal(|ui| {
+                    ui.spinner();
+                    ui.label("Counting every label's classes…");
+                });
+            }
             if let Some(stats) = &self.stats
                 && let Some(all) = stats.groups.get("all")
             {

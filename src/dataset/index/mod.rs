@@ -35,7 +35,7 @@ use sha2::{Digest, Sha256};
 use crate::base::files;
 
 /// The file layout's version; a file of another version is ignored and rewritten.
-pub const INDEX_FORMAT: u32 = 1;
+pub const INDEX_FORMAT: u32 = 2;
 
 /// How long after its last change a folder's or file's mtime is trusted (nanoseconds): longer than
 /// the coarsest timestamp granularity of the file systems a dataset lives on (FAT's 2 s).
@@ -175,7 +175,22 @@ struct FileRecord {
 struct Extra {
     sha256: Option<[u8; 32]>,
     summary: Option<Vec<u8>>,
+    /// Values computed from this file and others (see [`Session::derived`]), one per tag.
+    derived: Vec<DerivedFact>,
 }
+
+/// A value derived from several files, valid while every input's stamp is what `key` records.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct DerivedFact {
+    tag: String,
+    /// The inputs' stamps, in the caller's order.
+    key: Vec<Stamp>,
+    value: Vec<u8>,
+}
+
+/// Most derived values kept per file (a prediction scored at several comparison sizes, say); the
+/// oldest goes first.
+const MAX_DERIVED_PER_FILE: usize = 4;
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct FolderRecord {
@@ -565,6 +580,73 @@ impl Session {
         Ok(value)
     }
 
+    /// A value computed from the files `inputs` (an alignment score from RGB and thermal, a
+    /// frame's confusion matrix from label and prediction), from the index or by `compute`.
+    /// It is stored with the first input's record under `tag` (which should name the computation
+    /// and its parameters) and reused only while every input has the (length, mtime) it had when
+    /// the value was computed: each input is stat'ed on every call, so a file rewritten in place
+    /// is seen. Inputs changed within [`SETTLE_NS`], missing or outside the root record nothing;
+    /// errors are never recorded. A stored value that does not decode as `T` counts as a miss.
+    pub fn derived<T, E>(&self, inputs: &[&Path], tag: &str, compute: impl FnOnce() -> Result<T, E>) -> Result<T, E>
+    where
+        T: Serialize + serde::de::DeserializeOwned,
+    {
+        let stamps: Option<Vec<Stamp>> =
+            inputs.iter().map(|p| fs::metadata(p).ok().as_ref().and_then(Stamp::of)).collect();
+        let (Some(stamps), Some(anchor)) = (stamps, inputs.first()) else { return compute() };
+        let Some((rel, name)) = self.split_path(anchor) else { return compute() };
+        if let Some(value) = self.recorded_derived(rel, name, tag, &stamps) {
+            self.counters.hits.fetch_add(1, Ordering::Relaxed);
+            return Ok(value);
+        }
+        let value = compute()?;
+        self.counters.misses.fetch_add(1, Ordering::Relaxed);
+        let now = now_ns();
+        if stamps.iter().all(|s| now.saturating_sub(s.mtime_ns) > SETTLE_NS)
+            && let Ok(bytes) = postcard::to_stdvec(&value)
+        {
+            // The anchor's folder must be in the index for its record to exist.
+            let listed = self.read().data.folders.contains_key(rel);
+            if listed || anchor.parent().is_some_and(|dir| self.refresh(dir).is_ok()) {
+                self.record_derived(rel, name, stamps, tag, bytes);
+            }
+        }
+        Ok(value)
+    }
+
+    fn recorded_derived<T: serde::de::DeserializeOwned>(
+        &self,
+        rel: &str,
+        name: &str,
+        tag: &str,
+        stamps: &[Stamp],
+    ) -> Option<T> {
+        let state = self.read();
+        let record = state.data.folders.get(rel)?.file(name)?;
+        let fact = record.extra.as_ref()?.derived.iter().find(|d| d.tag == tag)?;
+        if fact.key != stamps {
+            return None;
+        }
+        postcard::from_bytes(&fact.value).ok()
+    }
+
+    fn record_derived(&self, rel: &str, name: &str, stamps: Vec<Stamp>, tag: &str, value: Vec<u8>) {
+        let mut state = self.write();
+        let Some(file) = state.data.folders.get_mut(rel).and_then(|f| f.file_mut(name)) else { return };
+        let anchor = stamps[0];
+        if file.stamp != Some(anchor) {
+            // Facts of another version of the file are dropped.
+            *file = FileRecord { name: file.name.clone(), stamp: Some(anchor), ..Default::default() };
+        }
+        let derived = &mut file.extra.get_or_insert_default().derived;
+        derived.retain(|d| d.tag != tag);
+        if derived.len() >= MAX_DERIVED_PER_FILE {
+            derived.remove(0);
+        }
+        derived.push(DerivedFact { tag: tag.to_owned(), key: stamps, value });
+        state.dirty = true;
+    }
+
     /// Writes the index back if anything changed (atomically; a failure leaves the old file).
     pub fn save(&self) -> io::Result<()> {
         let mut state = self.write();
@@ -653,160 +735,4 @@ fn forget_unused(dir: &Path) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn age(path: &Path, secs: u64) {
-        let t = SystemTime::now() - Duration::from_secs(secs);
-        fs::File::open(path).unwrap().set_modified(t).unwrap();
-    }
-
-    fn header(path: &Path) -> io::Result<(PngFacts, Option<fs::Metadata>)> {
-        let bytes = fs::read(path)?;
-        let meta = fs::metadata(path).ok();
-        Ok((PngFacts { width: bytes.len() as u32, height: 1, color: 0 }, meta))
-    }
-
-    #[test]
-    fn listings_and_facts_are_reused_only_while_unchanged() {
-        let cache = tempfile::tempdir().unwrap();
-        let root = tempfile::tempdir().unwrap();
-        let dir = root.path().join("labels");
-        fs::create_dir(&dir).unwrap();
-        for n in ["a", "b"] {
-            fs::write(dir.join(n), n.repeat(3)).unwrap();
-            age(&dir.join(n), 60);
-        }
-        age(&dir, 60);
-        {
-            let s = Session::open(cache.path(), root.path());
-            assert_eq!(s.list(&dir).unwrap().unwrap(), ["a", "b"]);
-            assert_eq!(s.png_header(&dir.join("a"), false, header).unwrap().width, 3);
-            assert_eq!(s.counts(), Counts { listings_read: 1, misses: 1, ..Default::default() });
-        }
-        let s = Session::open(cache.path(), root.path());
-        assert_eq!(s.list(&dir).unwrap().unwrap(), ["a", "b"]);
-        assert_eq!(s.png_header(&dir.join("a"), false, |_| Err::<(PngFacts, _), _>("read")).unwrap().width, 3);
-        assert_eq!(s.counts(), Counts { listings_reused: 1, hits: 1, ..Default::default() });
-        drop(s);
-        // A new file changes the folder: listed again, the old file's facts checked by stat.
-        fs::write(dir.join("c"), "c").unwrap();
-        let s = Session::open(cache.path(), root.path());
-        assert_eq!(s.list(&dir).unwrap().unwrap(), ["a", "b", "c"]);
-        assert_eq!(s.png_header(&dir.join("a"), false, |_| Err::<(PngFacts, _), _>("read")).unwrap().width, 3);
-        // Rewritten in place: another stamp, read again.
-        fs::write(dir.join("a"), "aaaaa").unwrap();
-        assert_eq!(s.png_header(&dir.join("a"), false, header).unwrap().width, 5);
-        let c = s.counts();
-        assert_eq!((c.listings_read, c.hits, c.misses), (1, 1, 1));
-    }
-
-    #[test]
-    fn hashes_are_always_checked_by_stat_and_fresh_files_are_not_recorded() {
-        let cache = tempfile::tempdir().unwrap();
-        let root = tempfile::tempdir().unwrap();
-        let dir = root.path().join("labels");
-        fs::create_dir(&dir).unwrap();
-        let file = dir.join("a.png");
-        fs::write(&file, "one").unwrap();
-        age(&file, 60);
-        age(&dir, 60);
-        let hash = |p: &Path| -> io::Result<Option<[u8; 32]>> { Ok(Some(Sha256::digest(fs::read(p)?).into())) };
-        {
-            let s = Session::open(cache.path(), root.path());
-            s.list(&dir).unwrap();
-            s.sha256(&file, hash).unwrap();
-        }
-        // Same length, rewritten in place a minute later: the folder is unchanged, the stat sees it.
-        fs::write(&file, "two").unwrap();
-        age(&file, 30);
-        let s = Session::open(cache.path(), root.path());
-        s.list(&dir).unwrap();
-        assert_eq!(s.sha256(&file, hash).unwrap(), hash(&file).unwrap());
-        assert_eq!(s.counts().misses, 1);
-        // A file changed just now is hashed every time until it settles.
-        fs::write(&file, "three").unwrap();
-        s.sha256(&file, hash).unwrap();
-        s.sha256(&file, hash).unwrap();
-        assert_eq!(s.counts().misses, 3);
-    }
-
-    #[test]
-    fn damaged_foreign_or_hostile_files_give_an_empty_index() {
-        let cache = tempfile::tempdir().unwrap();
-        let root = tempfile::tempdir().unwrap();
-        let file = file_for(cache.path(), root.path());
-        fs::write(&file, b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\x01garbage").unwrap();
-        let s = Session::open(cache.path(), root.path());
-        assert!(s.read().data.folders.is_empty());
-        drop(s);
-        let root_text = root.path().canonicalize().unwrap().to_string_lossy().into_owned();
-        let mut data = IndexData::empty(&root_text);
-        data.folders.insert(
-            "labels".into(),
-            FolderRecord {
-                files: vec![FileRecord { name: "../../etc".into(), ..Default::default() }],
-                ..Default::default()
-            },
-        );
-        fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
-        assert!(Session::open(cache.path(), root.path()).read().data.folders.is_empty(), "a name leaving its folder");
-        data.folders.clear();
-        data.root = "/elsewhere".into();
-        fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
-        let s = Session::open(cache.path(), root.path());
-        assert_eq!(s.read().data.root, root_text, "another root's index is not used");
-        drop(s);
-        // Another spelling of the same folder uses (and keeps) the same index.
-        data.root = root_text.clone();
-        data.folders.insert("labels".into(), FolderRecord::default());
-        fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
-        let dotted = root.path().join(".").join("..").join(root.path().file_name().unwrap());
-        assert_eq!(file_for(cache.path(), &dotted), file);
-        assert_eq!(Session::open(cache.path(), &dotted).read().data.folders.len(), 1);
-    }
-
-    #[test]
-    fn any_damage_to_a_valid_index_file_gives_an_index_without_panicking() {
-        let cache = tempfile::tempdir().unwrap();
-        let root = tempfile::tempdir().unwrap();
-        let dir = root.path().join("labels");
-        fs::create_dir(&dir).unwrap();
-        for n in 0..20 {
-            fs::write(dir.join(format!("f{n}.png")), "x").unwrap();
-        }
-        let s = Session::open(cache.path(), root.path());
-        s.list(&dir).unwrap();
-        s.save().unwrap();
-        let file = s.file().to_owned();
-        drop(s);
-        let good = fs::read(&file).unwrap();
-        // Deterministic mutations: flipped bytes, cuts, huge lengths written over length prefixes.
-        let mut seed = 0x9e37_79b9_u32;
-        for k in 0..600 {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            let mut bad = good.clone();
-            let at = seed as usize % bad.len();
-            match k % 3 {
-                0 => bad[at] ^= (seed >> 8) as u8 | 1,
-                1 => bad.truncate(at),
-                _ => bad.splice(at..at, [0xff, 0xff, 0xff, 0xff, 0x0f]).for_each(drop),
-            }
-            fs::write(&file, &bad).unwrap();
-            let s = Session::open(cache.path(), root.path());
-            // Whatever was decoded, listing answers from the folder or a usable record.
-            let names = s.list(&dir).unwrap().unwrap();
-            assert!(names.iter().all(|n| !n.contains('/')), "{k}");
-        }
-    }
-
-    #[test]
-    fn colour_codes_round_trip() {
-        use image::ColorType as C;
-        for c in [C::L8, C::La8, C::Rgb8, C::Rgba8, C::L16, C::La16, C::Rgb16, C::Rgba16, C::Rgb32F, C::Rgba32F] {
-            assert_eq!(color_of(color_code(c).unwrap()), Some(c));
-        }
-    }
-}
+mod tests;
