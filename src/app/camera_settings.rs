@@ -194,10 +194,9 @@ impl WorkbenchApp {
         let is_camera = self.workbench.as_ref().is_some_and(|w| w.dataset().format() == Format::Camera);
         let info = if is_camera { self.camera_info() } else { None };
         let saved = self.workbench.as_ref().map(|w| w.dataset().config().thermal_camera.object).unwrap_or_default();
-        crate::app::dialogs::placed_window("Thermal camera", ctx, egui::Align2::CENTER_TOP)
+        crate::app::dialogs::fitted_window("Thermal camera", ctx, egui::Align2::CENTER_TOP)
             .open(&mut open)
             .default_width(420.0)
-            .resizable(false)
             .show(ctx, |ui| {
                 let Some(info) = info else {
                     ui.label(

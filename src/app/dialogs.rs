@@ -53,7 +53,7 @@ pub fn unsaved_dialog(ctx: &egui::Context, frame: Option<&str>) -> Option<Unsave
 /// The hotkey table, from the command table. Returns false when the user closed it.
 pub fn hotkeys_window(ctx: &egui::Context) -> bool {
     let mut open = true;
-    placed_window("Hotkeys", ctx, egui::Align2::CENTER_TOP).open(&mut open).resizable(false).show(ctx, |ui| {
+    fitted_window("Hotkeys", ctx, egui::Align2::CENTER_TOP).open(&mut open).show(ctx, |ui| {
         egui::Grid::new("hotkeys").striped(true).show(ui, |ui| {
             for c in Command::ALL {
                 ui.label(c.shortcuts_text());
@@ -96,12 +96,20 @@ pub fn placed_window<'a>(title: &'a str, ctx: &egui::Context, anchor: egui::Alig
         .id(this)
         .pivot(egui::Align2([anchor.x(), egui::Align::Min]))
         .default_pos(egui::pos2(x, top))
-        // A resizable window starts as tall as fits (it scrolls within); a fixed-size one shrinks
-        // to its content.
+        // A resizable window starts as tall as fits (it scrolls within).
         .default_height(height)
         .max_height(height)
         .constrain_to(area)
         .vscroll(true)
+}
+
+/// A [`placed_window`] that is not resizable and as tall as its content, scrolling only when that
+/// is taller than fits (a non-resizable window kept the placed window's full height, mostly empty).
+pub fn fitted_window<'a>(title: &'a str, ctx: &egui::Context, anchor: egui::Align2) -> egui::Window<'a> {
+    let fits = (ctx.content_rect().bottom() - 80.0).max(200.0);
+    // Auto-sizing alone would let full-width rows (separators) stretch the window across the
+    // screen: egui's own default width, which callers may widen.
+    placed_window(title, ctx, anchor).auto_sized().vscroll(true).max_height(fits).default_width(320.0)
 }
 
 /// The first-run question "who is labelling?": the name being typed.

@@ -350,10 +350,9 @@ impl WorkbenchApp {
             let mut open = true;
             let w = &mut self.interchange;
             let will_write = export_count;
-            crate::app::dialogs::placed_window("Export labels", ctx, egui::Align2::CENTER_TOP)
+            crate::app::dialogs::fitted_window("Export labels", ctx, egui::Align2::CENTER_TOP)
                 .open(&mut open)
                 .default_width(460.0)
-                .resizable(false)
                 .show(ctx, |ui| {
                     egui::Grid::new("export-grid").num_columns(2).show(ui, |ui| {
                         ui.label("Format");
@@ -459,10 +458,9 @@ impl WorkbenchApp {
         if self.interchange.import_open {
             let mut open = true;
             let w = &mut self.interchange;
-            crate::app::dialogs::placed_window("Import labels", ctx, egui::Align2::CENTER_TOP)
+            crate::app::dialogs::fitted_window("Import labels", ctx, egui::Align2::CENTER_TOP)
                 .open(&mut open)
                 .default_width(520.0)
-                .resizable(false)
                 .show(ctx, |ui| {
                 egui::Grid::new("import-grid").num_columns(2).show(ui, |ui| {
                     ui.label("Format");

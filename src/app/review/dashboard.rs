@@ -29,59 +29,52 @@ impl DashboardWindow {
         let counting = self.job.is_some();
         let mut refresh = self.data.is_none() && !counting;
         let mut open = true;
-        crate::app::dialogs::placed_window("Progress", ctx, egui::Align2::CENTER_TOP)
-            .open(&mut open)
-            .resizable(false)
-            .show(ctx, |ui| {
-                let Some(dash) = &self.data else {
-                    ui.horizontal(|ui| {
-                        ui.spinner();
-                        ui.label("Counting every frame's review record…");
-                    });
-                    return;
-                };
-                let total: usize = dash.states.values().sum::<usize>().max(1);
-                egui::Grid::new("dash").show(ui, |ui| {
-                    for s in FrameState::ALL {
-                        let n = dash.states.get(s.name()).copied().unwrap_or(0);
-                        ui.label(s.name());
-                        bar(ui, n as f32 / total as f32, state_color(s));
-                        ui.label(n.to_string());
-                        ui.end_row();
-                    }
-                });
-                ui.separator();
-                ui.label(format!(
-                    "open issues {}   rejection rate {:.1} %",
-                    dash.open_issues,
-                    dash.rejection_rate * 100.0
-                ));
-                let max_ann = dash.per_annotator.values().copied().max().unwrap_or(1).max(1);
-                egui::Grid::new("dash-people").show(ui, |ui| {
-                    for (u, n) in &dash.per_annotator {
-                        ui.label(format!("annotator {u}"));
-                        bar(ui, *n as f32 / max_ann as f32, Color32::from_rgb(90, 160, 230));
-                        ui.label(format!("{n} submitted"));
-                        ui.end_row();
-                    }
-                    for (u, c) in &dash.per_verifier {
-                        let all = (c.verified + c.rejected).max(1);
-                        ui.label(format!("verifier {u}"));
-                        bar(ui, c.verified as f32 / all as f32, Color32::from_rgb(90, 200, 90));
-                        ui.label(format!("{} verified, {} rejected", c.verified, c.rejected));
-                        ui.end_row();
-                    }
-                });
-                for d in &dash.damaged {
-                    ui.colored_label(Color32::from_rgb(255, 120, 100), d);
-                }
+        crate::app::dialogs::fitted_window("Progress", ctx, egui::Align2::CENTER_TOP).open(&mut open).show(ctx, |ui| {
+            let Some(dash) = &self.data else {
                 ui.horizontal(|ui| {
-                    refresh = ui.add_enabled(!counting, egui::Button::new("Refresh")).clicked();
-                    if counting {
-                        ui.spinner();
-                    }
+                    ui.spinner();
+                    ui.label("Counting every frame's review record…");
                 });
+                return;
+            };
+            let total: usize = dash.states.values().sum::<usize>().max(1);
+            egui::Grid::new("dash").show(ui, |ui| {
+                for s in FrameState::ALL {
+                    let n = dash.states.get(s.name()).copied().unwrap_or(0);
+                    ui.label(s.name());
+                    bar(ui, n as f32 / total as f32, state_color(s));
+                    ui.label(n.to_string());
+                    ui.end_row();
+                }
             });
+            ui.separator();
+            ui.label(format!("open issues {}   rejection rate {:.1} %", dash.open_issues, dash.rejection_rate * 100.0));
+            let max_ann = dash.per_annotator.values().copied().max().unwrap_or(1).max(1);
+            egui::Grid::new("dash-people").show(ui, |ui| {
+                for (u, n) in &dash.per_annotator {
+                    ui.label(format!("annotator {u}"));
+                    bar(ui, *n as f32 / max_ann as f32, Color32::from_rgb(90, 160, 230));
+                    ui.label(format!("{n} submitted"));
+                    ui.end_row();
+                }
+                for (u, c) in &dash.per_verifier {
+                    let all = (c.verified + c.rejected).max(1);
+                    ui.label(format!("verifier {u}"));
+                    bar(ui, c.verified as f32 / all as f32, Color32::from_rgb(90, 200, 90));
+                    ui.label(format!("{} verified, {} rejected", c.verified, c.rejected));
+                    ui.end_row();
+                }
+            });
+            for d in &dash.damaged {
+                ui.colored_label(Color32::from_rgb(255, 120, 100), d);
+            }
+            ui.horizontal(|ui| {
+                refresh = ui.add_enabled(!counting, egui::Button::new("Refresh")).clicked();
+                if counting {
+                    ui.spinner();
+                }
+            });
+        });
         self.open = open;
         refresh
     }

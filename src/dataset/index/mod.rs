@@ -35,7 +35,7 @@ use sha2::{Digest, Sha256};
 use crate::base::files;
 
 /// The file layout's version; a file of another version is ignored and rewritten.
-pub const INDEX_FORMAT: u32 = 2;
+pub const INDEX_FORMAT: u32 = 3;
 
 /// How long after its last change a folder's or file's mtime is trusted (nanoseconds): longer than
 /// the coarsest timestamp granularity of the file systems a dataset lives on (FAT's 2 s).
@@ -175,22 +175,7 @@ struct FileRecord {
 struct Extra {
     sha256: Option<[u8; 32]>,
     summary: Option<Vec<u8>>,
-    /// Values computed from this file and others (see [`Session::derived`]), one per tag.
-    derived: Vec<DerivedFact>,
 }
-
-/// A value derived from several files, valid while every input's stamp is what `key` records.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-struct DerivedFact {
-    tag: String,
-    /// The inputs' stamps, in the caller's order.
-    key: Vec<Stamp>,
-    value: Vec<u8>,
-}
-
-/// Most derived values kept per file (a prediction scored at several comparison sizes, say); the
-/// oldest goes first.
-const MAX_DERIVED_PER_FILE: usize = 4;
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct FolderRecord {
@@ -300,6 +285,9 @@ pub struct Session {
     root: PathBuf,
     // Lookups read concurrently; listings and new facts write.
     state: RwLock<State>,
+    /// Values derived from several files, in their own file, loaded at the first lookup: opening a
+    /// dataset, `info` and `status` never read them.
+    derived: derived::Store,
     counters: Counters,
 }
 
@@ -312,10 +300,11 @@ impl Session {
         let root_text = root.canonicalize().unwrap_or_else(|_| root.to_owned()).to_string_lossy().into_owned();
         let data = files::read_bounded(&file, MAX_INDEX_FILE)
             .ok()
-            .and_then(|bytes| postcard::from_bytes::<IndexData>(&bytes).ok())
+            .and_then(|bytes| decode_checked::<IndexData>(&bytes))
             .filter(|d| d.usable_for(&root_text))
             .unwrap_or_else(|| IndexData::empty(&root_text));
         Self {
+            derived: derived::Store::new(derived::file_beside(&file), root_text),
             file,
             root: root.to_owned(),
             state: RwLock::new(State { data, dirty: false }),
@@ -580,80 +569,14 @@ impl Session {
         Ok(value)
     }
 
-    /// A value computed from the files `inputs` (an alignment score from RGB and thermal, a
-    /// frame's confusion matrix from label and prediction), from the index or by `compute`.
-    /// It is stored with the first input's record under `tag` (which should name the computation
-    /// and its parameters) and reused only while every input has the (length, mtime) it had when
-    /// the value was computed: each input is stat'ed on every call, so a file rewritten in place
-    /// is seen. Inputs changed within [`SETTLE_NS`], missing or outside the root record nothing;
-    /// errors are never recorded. A stored value that does not decode as `T` counts as a miss.
-    pub fn derived<T, E>(&self, inputs: &[&Path], tag: &str, compute: impl FnOnce() -> Result<T, E>) -> Result<T, E>
-    where
-        T: Serialize + serde::de::DeserializeOwned,
-    {
-        let stamps: Option<Vec<Stamp>> =
-            inputs.iter().map(|p| fs::metadata(p).ok().as_ref().and_then(Stamp::of)).collect();
-        let (Some(stamps), Some(anchor)) = (stamps, inputs.first()) else { return compute() };
-        let Some((rel, name)) = self.split_path(anchor) else { return compute() };
-        if let Some(value) = self.recorded_derived(rel, name, tag, &stamps) {
-            self.counters.hits.fetch_add(1, Ordering::Relaxed);
-            return Ok(value);
-        }
-        let value = compute()?;
-        self.counters.misses.fetch_add(1, Ordering::Relaxed);
-        let now = now_ns();
-        if stamps.iter().all(|s| now.saturating_sub(s.mtime_ns) > SETTLE_NS)
-            && let Ok(bytes) = postcard::to_stdvec(&value)
-        {
-            // The anchor's folder must be in the index for its record to exist.
-            let listed = self.read().data.folders.contains_key(rel);
-            if listed || anchor.parent().is_some_and(|dir| self.refresh(dir).is_ok()) {
-                self.record_derived(rel, name, stamps, tag, bytes);
-            }
-        }
-        Ok(value)
-    }
-
-    fn recorded_derived<T: serde::de::DeserializeOwned>(
-        &self,
-        rel: &str,
-        name: &str,
-        tag: &str,
-        stamps: &[Stamp],
-    ) -> Option<T> {
-        let state = self.read();
-        let record = state.data.folders.get(rel)?.file(name)?;
-        let fact = record.extra.as_ref()?.derived.iter().find(|d| d.tag == tag)?;
-        if fact.key != stamps {
-            return None;
-        }
-        postcard::from_bytes(&fact.value).ok()
-    }
-
-    fn record_derived(&self, rel: &str, name: &str, stamps: Vec<Stamp>, tag: &str, value: Vec<u8>) {
-        let mut state = self.write();
-        let Some(file) = state.data.folders.get_mut(rel).and_then(|f| f.file_mut(name)) else { return };
-        let anchor = stamps[0];
-        if file.stamp != Some(anchor) {
-            // Facts of another version of the file are dropped.
-            *file = FileRecord { name: file.name.clone(), stamp: Some(anchor), ..Default::default() };
-        }
-        let derived = &mut file.extra.get_or_insert_default().derived;
-        derived.retain(|d| d.tag != tag);
-        if derived.len() >= MAX_DERIVED_PER_FILE {
-            derived.remove(0);
-        }
-        derived.push(DerivedFact { tag: tag.to_owned(), key: stamps, value });
-        state.dirty = true;
-    }
-
     /// Writes the index back if anything changed (atomically; a failure leaves the old file).
     pub fn save(&self) -> io::Result<()> {
+        self.save_derived()?;
         let mut state = self.write();
         if !state.dirty {
             return Ok(());
         }
-        let bytes = postcard::to_stdvec(&state.data).map_err(io::Error::other)?;
+        let bytes = encode_checked(&state.data)?;
         if let Some(dir) = self.file.parent() {
             fs::create_dir_all(dir)?;
             forget_unused(dir);
@@ -675,6 +598,7 @@ impl Drop for Session {
         // memory in its per-thread arenas, where the GUI would hold it for the whole session.
         let state = std::mem::take(&mut *self.write());
         drop(state);
+        self.derived.clear();
         #[cfg(all(target_os = "linux", target_env = "gnu"))]
         // SAFETY: malloc_trim only returns free memory to the OS; it has no preconditions.
         unsafe {
@@ -705,6 +629,22 @@ fn fact_of(record: &FileRecord, want: Want) -> Option<Fact> {
     }
 }
 
+/// Postcard bytes followed by their CRC-32 (little-endian): a damaged file (a bit flipped on disk,
+/// a cut write of another tool) must read as no index, not as other facts.
+fn encode_checked<T: Serialize>(value: &T) -> io::Result<Vec<u8>> {
+    let mut bytes = postcard::to_stdvec(value).map_err(io::Error::other)?;
+    let crc = crc32fast::hash(&bytes);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    Ok(bytes)
+}
+
+/// The value [`encode_checked`] wrote, `None` when the checksum or the decoding fails.
+fn decode_checked<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Option<T> {
+    let (payload, crc) = bytes.split_at_checked(bytes.len().checked_sub(4)?)?;
+    let crc = u32::from_le_bytes(crc.try_into().ok()?);
+    (crc32fast::hash(payload) == crc).then(|| postcard::from_bytes(payload).ok()).flatten()
+}
+
 fn name_hash(name: &str) -> u64 {
     use std::hash::{Hash, Hasher};
     let mut h = std::collections::hash_map::DefaultHasher::new();
@@ -728,11 +668,14 @@ fn forget_unused(dir: &Path) {
     let Ok(entries) = fs::read_dir(dir) else { return };
     for e in entries.flatten() {
         let old = e.metadata().ok().and_then(|m| m.modified().ok()).and_then(|t| t.elapsed().ok());
-        if e.file_name().to_string_lossy().ends_with(".idx") && old.is_some_and(|age| age > FORGET_AFTER) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ours = name.ends_with(".idx") || name.ends_with(derived::EXTENSION);
+        if ours && old.is_some_and(|age| age > FORGET_AFTER) {
             let _ = fs::remove_file(e.path());
         }
     }
 }
 
+mod derived;
 #[cfg(test)]
 mod tests;

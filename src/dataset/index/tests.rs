@@ -95,18 +95,18 @@ fn damaged_foreign_or_hostile_files_give_an_empty_index() {
             ..Default::default()
         },
     );
-    fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
+    fs::write(&file, encode_checked(&data).unwrap()).unwrap();
     assert!(Session::open(cache.path(), root.path()).read().data.folders.is_empty(), "a name leaving its folder");
     data.folders.clear();
     data.root = "/elsewhere".into();
-    fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
+    fs::write(&file, encode_checked(&data).unwrap()).unwrap();
     let s = Session::open(cache.path(), root.path());
     assert_eq!(s.read().data.root, root_text, "another root's index is not used");
     drop(s);
     // Another spelling of the same folder uses (and keeps) the same index.
     data.root = root_text.clone();
     data.folders.insert("labels".into(), FolderRecord::default());
-    fs::write(&file, postcard::to_stdvec(&data).unwrap()).unwrap();
+    fs::write(&file, encode_checked(&data).unwrap()).unwrap();
     let dotted = root.path().join(".").join("..").join(root.path().file_name().unwrap());
     assert_eq!(file_for(cache.path(), &dotted), file);
     assert_eq!(Session::open(cache.path(), &dotted).read().data.folders.len(), 1);
@@ -212,8 +212,57 @@ fn a_file_keeps_a_bounded_number_of_derived_values() {
     for k in 0..10u32 {
         s.derived(&[f.as_path()], &format!("size-{k}"), || Ok::<_, ()>(k)).unwrap();
     }
-    let state = s.read();
-    let record = state.data.folders["p"].file("f.png").unwrap();
-    assert_eq!(record.extra.as_ref().unwrap().derived.len(), MAX_DERIVED_PER_FILE);
-    assert_eq!(record.extra.as_ref().unwrap().derived.last().unwrap().tag, "size-9");
+    let recorded = s.derived.recorded("p", "f.png");
+    assert_eq!(recorded.len(), derived::MAX_PER_FILE);
+    assert_eq!(recorded.last().unwrap().tag, "size-9");
+}
+
+#[test]
+fn damaged_files_never_give_wrong_values() {
+    let cache = tempfile::tempdir().unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let dir = root.path().join("thermal");
+    fs::create_dir(&dir).unwrap();
+    let files: Vec<PathBuf> = (0..8).map(|n| dir.join(format!("f{n}.png"))).collect();
+    for (n, f) in files.iter().enumerate() {
+        fs::write(f, "x".repeat(n + 1)).unwrap();
+        age(f, 60);
+    }
+    age(&dir, 60);
+    let value = |n: usize| n as u64 * 1_000_003;
+    let s = Session::open(cache.path(), root.path());
+    s.list(&dir).unwrap();
+    for (n, f) in files.iter().enumerate() {
+        s.png_header(f, false, header).unwrap();
+        s.derived(&[f.as_path()], "v", || Ok::<_, ()>(value(n))).unwrap();
+    }
+    s.save().unwrap();
+    let (index_file, derived_file) = (s.file().to_owned(), derived::file_beside(s.file()));
+    drop(s);
+    let good = (fs::read(&index_file).unwrap(), fs::read(&derived_file).unwrap());
+    let mut seed = 0x2545_f491_u32;
+    for k in 0..400 {
+        seed ^= seed << 13;
+        seed ^= seed >> 17;
+        seed ^= seed << 5;
+        let (target, original) = if k % 2 == 0 { (&index_file, &good.0) } else { (&derived_file, &good.1) };
+        let mut bad = original.clone();
+        let at = seed as usize % bad.len();
+        match k % 3 {
+            0 => bad[at] ^= (seed >> 8) as u8 | 1,
+            1 => bad.truncate(at),
+            _ => bad.splice(at..at, [0xff, 0xff, 0xff, 0x0f]).for_each(drop),
+        }
+        fs::write(target, &bad).unwrap();
+        let s = Session::open(cache.path(), root.path());
+        s.list(&dir).unwrap();
+        for (n, f) in files.iter().enumerate() {
+            // Every answer is the file's own, whether from the index or computed again.
+            assert_eq!(s.png_header(f, false, header).unwrap().width, n as u32 + 1, "{k}");
+            assert_eq!(s.derived(&[f.as_path()], "v", || Ok::<_, ()>(value(n))), Ok(value(n)), "{k}");
+        }
+        drop(s);
+        fs::write(&index_file, &good.0).unwrap();
+        fs::write(&derived_file, &good.1).unwrap();
+    }
 }
