@@ -44,7 +44,8 @@ pub fn discover(dataset: &Dataset) -> Vec<PredictionSet> {
     for (split_dir, frames) in by_split {
         let Ok(entries) = std::fs::read_dir(crate::dataset::store::predictions_dir(&split_dir)) else { continue };
         for e in entries.flatten() {
-            if !e.file_type().is_ok_and(|t| t.is_dir()) {
+            // A set may be a symlink to a folder elsewhere (a shared drive's predictions).
+            if !e.file_type().is_ok_and(|t| t.is_dir() || (t.is_symlink() && e.path().is_dir())) {
                 continue;
             }
             let name = e.file_name().to_string_lossy().into_owned();
@@ -319,5 +320,26 @@ mod tests {
         let s = session();
         assert_eq!(summary(&evaluate_set_indexed(&d, &sets[0], EvalSize::Prediction, Some(&s))), changed);
         assert_eq!(s.counts().misses, 1);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_set_that_is_a_symlink_to_a_folder_is_found_and_a_symlink_to_a_file_is_not() {
+        let dir = tempfile::tempdir().unwrap();
+        let elsewhere = tempfile::tempdir().unwrap();
+        let opts = crate::dataset::synth::SynthOptions { frames: 3, width: 24, height: 16, seed: 5 };
+        crate::dataset::synth::generate(dir.path(), &opts).unwrap();
+        let d = Dataset::open(dir.path()).unwrap();
+        let f = &d.frames()[1];
+        let (file, _) = f.prediction_paths("linked");
+        let predictions = file.parent().unwrap().parent().unwrap().to_owned();
+        std::fs::create_dir_all(&predictions).unwrap();
+        raster::save_labels(&elsewhere.path().join(file.file_name().unwrap()), &Plane::filled(24, 16, 0u8)).unwrap();
+        std::os::unix::fs::symlink(elsewhere.path(), predictions.join("linked")).unwrap();
+        std::os::unix::fs::symlink(elsewhere.path().join(file.file_name().unwrap()), predictions.join("a-file"))
+            .unwrap();
+        let sets = discover(&d);
+        assert_eq!(sets.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(), ["linked"]);
+        assert_eq!(sets[0].files.iter().map(Option::is_some).collect::<Vec<_>>(), [false, true, false]);
     }
 }

@@ -32,7 +32,7 @@ impl StatsWindow {
         }
         let (total, _, _) = review::total_confusion(errors, classes.len());
         let mut open = true;
-        crate::app::dialogs::placed_window("Statistics", ctx, egui::Align2::LEFT_TOP).open(&mut open).show(ctx, |ui| {
+        crate::app::dialogs::fitted_window("Statistics", ctx, egui::Align2::LEFT_TOP).open(&mut open).show(ctx, |ui| {
             if self.stats.is_none() {
                 ui.horizontal(|ui| {
                     ui.spinner();

@@ -12,7 +12,7 @@ use std::sync::{RwLock, RwLockWriteGuard};
 
 use serde::{Deserialize, Serialize};
 
-use super::{INDEX_FORMAT, MAX_INDEX_FILE, SETTLE_NS, Session, Stamp, decode_checked, encode_checked, now_ns};
+use super::{INDEX_FORMAT, MAX_INDEX_FILE, SETTLE_NS, Session, Stamp, decode_checked, now_ns, write_checked};
 use crate::base::files;
 
 /// The derived-values file's extension.
@@ -123,11 +123,7 @@ impl Store {
             names.retain(|name, _| !gone(rel, name));
         }
         loaded.data.facts.retain(|_, names| !names.is_empty());
-        let bytes = encode_checked(&loaded.data)?;
-        if let Some(dir) = self.file.parent() {
-            fs::create_dir_all(dir)?;
-        }
-        crate::base::raster::write_file_atomic(&self.file, &bytes)?;
+        write_checked(&self.file, &loaded.data)?;
         loaded.dirty = false;
         Ok(())
     }
@@ -183,13 +179,7 @@ impl Session {
     /// of their folder no longer has are dropped.
     pub(super) fn save_derived(&self) -> io::Result<()> {
         let state = self.read();
-        let gone = |rel: &str, name: &str| {
-            state
-                .data
-                .folders
-                .get(rel)
-                .is_some_and(|f| f.files.binary_search_by(|r| r.name.as_str().cmp(name)).is_err())
-        };
+        let gone = |rel: &str, name: &str| state.data.folders.get(rel).is_some_and(|f| !f.contains(name));
         self.derived.save(gone)
     }
 }

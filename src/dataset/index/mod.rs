@@ -35,7 +35,7 @@ use sha2::{Digest, Sha256};
 use crate::base::files;
 
 /// The file layout's version; a file of another version is ignored and rewritten.
-pub const INDEX_FORMAT: u32 = 3;
+pub const INDEX_FORMAT: u32 = 4;
 
 /// How long after its last change a folder's or file's mtime is trusted (nanoseconds): longer than
 /// the coarsest timestamp granularity of the file systems a dataset lives on (FAT's 2 s).
@@ -162,56 +162,7 @@ pub fn color_of(code: u8) -> Option<image::ColorType> {
     })
 }
 
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-struct FileRecord {
-    name: String,
-    stamp: Option<Stamp>,
-    png: Option<PngFacts>,
-    // Boxed: most files are images without either.
-    extra: Option<Box<Extra>>,
-}
-
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-struct Extra {
-    sha256: Option<[u8; 32]>,
-    summary: Option<Vec<u8>>,
-}
-
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-struct FolderRecord {
-    mtime_ns: i64,
-    listed_ns: i64,
-    /// Sorted by name.
-    files: Vec<FileRecord>,
-    /// Validated in this session with the listing reused: its files need no stat.
-    #[serde(skip)]
-    trusted: bool,
-    /// Name hash -> position in `files`, built at the first lookup (a binary search over 100,000
-    /// names sharing long prefixes is mostly string comparisons).
-    #[serde(skip)]
-    by_hash: OnceLock<HashMap<u64, u32>>,
-}
-
-impl FolderRecord {
-    fn file(&self, name: &str) -> Option<&FileRecord> {
-        let by_hash = self
-            .by_hash
-            .get_or_init(|| self.files.iter().enumerate().map(|(i, f)| (name_hash(&f.name), i as u32)).collect());
-        if let Some(&i) = by_hash.get(&name_hash(name))
-            && let Some(f) = self.files.get(i as usize).filter(|f| f.name == name)
-        {
-            return Some(f);
-        }
-        // A hash shared by two names.
-        self.files.binary_search_by(|f| f.name.as_str().cmp(name)).ok().map(|i| &self.files[i])
-    }
-
-    fn file_mut(&mut self, name: &str) -> Option<&mut FileRecord> {
-        self.files.binary_search_by(|f| f.name.as_str().cmp(name)).ok().map(|i| &mut self.files[i])
-    }
-}
-
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Debug, Default, Serialize, Deserialize)]
 struct IndexData {
     format: u32,
     program: String,
@@ -237,9 +188,10 @@ impl IndexData {
         self.format == INDEX_FORMAT
             && self.program == env!("CARGO_PKG_VERSION")
             && self.root == root
-            && self.folders.iter().all(|(rel, f)| {
-                (rel.is_empty() || rel.split(['/', '\\']).all(plain)) && f.files.iter().all(|r| plain(&r.name))
-            })
+            && self
+                .folders
+                .iter()
+                .all(|(rel, f)| (rel.is_empty() || rel.split(['/', '\\']).all(plain)) && f.names_are_plain())
     }
 }
 
@@ -422,26 +374,16 @@ impl Session {
             names.sort_unstable();
             names.dedup();
             state = self.write();
-            let old = state.data.folders.remove(rel).unwrap_or_default();
-            let mut old_files = old.files.into_iter().peekable();
-            let mut files = Vec::with_capacity(names.len());
-            // Both sorted: keep the facts of the names still there (checked by stat before use).
-            for name in names {
-                while old_files.peek().is_some_and(|f| f.name < name) {
-                    old_files.next();
-                }
-                match old_files.peek() {
-                    Some(f) if f.name == name => files.extend(old_files.next()),
-                    _ => files.push(FileRecord { name, ..Default::default() }),
-                }
-            }
-            let record = FolderRecord { mtime_ns: mtime, listed_ns, files, ..Default::default() };
+            let old = state.data.folders.remove(rel);
+            let Some(record) = FolderRecord::from_listing(mtime, listed_ns, &names, old) else {
+                return Ok(Some(use_names(&mut names.iter().map(String::as_str))));
+            };
             state.data.folders.insert(rel.to_owned(), record);
             self.counters.listings_read.fetch_add(1, Ordering::Relaxed);
             state.dirty = true;
         }
         let record = &state.data.folders[rel];
-        Ok(Some(use_names(&mut record.files.iter().map(|f| f.name.as_str()))))
+        Ok(Some(use_names(&mut record.names())))
     }
 
     /// A recorded fact of `path`: without a stat in a trusted folder (unless `always_stat`), else
@@ -449,9 +391,17 @@ impl Session {
     fn lookup(&self, path: &Path, want: Want, always_stat: bool) -> Lookup {
         let Some((rel, name)) = self.split_path(path) else { return Lookup::Uncached };
         let (recorded, trusted) = {
-            let state = self.read();
+            let mut state = self.read();
+            if state.data.folders.get(rel).is_some_and(|f| f.facts().is_none()) {
+                // The folder's facts are decoded at its first fact lookup.
+                drop(state);
+                if let Some(folder) = self.write().data.folders.get_mut(rel) {
+                    folder.facts_mut();
+                }
+                state = self.read();
+            }
             let folder = state.data.folders.get(rel);
-            let record = folder.and_then(|f| f.file(name));
+            let record = folder.and_then(|f| f.facts()?.get(f.position(name)?));
             let fact = record.and_then(|r| fact_of(r, want));
             (fact.map(|f| (f, record.and_then(|r| r.stamp))), folder.is_some_and(|f| f.trusted))
         };
@@ -488,10 +438,11 @@ impl Session {
         }
         let mut state = self.write();
         let Some(folder) = state.data.folders.get_mut(rel) else { return };
-        let Some(file) = folder.file_mut(name) else { return };
+        let Some(i) = folder.position(name) else { return };
+        let Some(file) = folder.facts_mut().get_mut(i) else { return };
         if file.stamp != Some(stamp) {
             // Facts of another version of the file are dropped.
-            *file = FileRecord { name: file.name.clone(), stamp: Some(stamp), ..Default::default() };
+            *file = FileFacts { stamp: Some(stamp), ..Default::default() };
         }
         match fact {
             Fact::Png(p) => file.png = Some(p),
@@ -576,12 +527,11 @@ impl Session {
         if !state.dirty {
             return Ok(());
         }
-        let bytes = encode_checked(&state.data)?;
         if let Some(dir) = self.file.parent() {
             fs::create_dir_all(dir)?;
             forget_unused(dir);
         }
-        crate::base::raster::write_file_atomic(&self.file, &bytes)?;
+        write_checked(&self.file, &state.data)?;
         state.dirty = false;
         Ok(())
     }
@@ -621,7 +571,7 @@ enum Fact {
     Summary(Vec<u8>),
 }
 
-fn fact_of(record: &FileRecord, want: Want) -> Option<Fact> {
+fn fact_of(record: &FileFacts, want: Want) -> Option<Fact> {
     match want {
         Want::Png => record.png.map(Fact::Png),
         Want::Sha256 => record.extra.as_ref()?.sha256.map(Fact::Sha256),
@@ -631,6 +581,7 @@ fn fact_of(record: &FileRecord, want: Want) -> Option<Fact> {
 
 /// Postcard bytes followed by their CRC-32 (little-endian): a damaged file (a bit flipped on disk,
 /// a cut write of another tool) must read as no index, not as other facts.
+#[cfg(test)]
 fn encode_checked<T: Serialize>(value: &T) -> io::Result<Vec<u8>> {
     let mut bytes = postcard::to_stdvec(value).map_err(io::Error::other)?;
     let crc = crc32fast::hash(&bytes);
@@ -638,18 +589,40 @@ fn encode_checked<T: Serialize>(value: &T) -> io::Result<Vec<u8>> {
     Ok(bytes)
 }
 
+/// Writes `value` as [`encode_checked`] lays it out, atomically, streaming: the 40 MB of a
+/// 100,000-frame index are never held twice.
+fn write_checked<T: Serialize>(path: &Path, value: &T) -> io::Result<()> {
+    /// Passes bytes on and checksums them.
+    struct Checksummed<W> {
+        inner: W,
+        crc: crc32fast::Hasher,
+    }
+    impl<W: io::Write> io::Write for Checksummed<W> {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            let n = self.inner.write(buf)?;
+            self.crc.update(&buf[..n]);
+            Ok(n)
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            self.inner.flush()
+        }
+    }
+    if let Some(dir) = path.parent() {
+        fs::create_dir_all(dir)?;
+    }
+    crate::base::raster::write_file_atomic_with(path, |out| {
+        let writer = Checksummed { inner: &mut *out, crc: crc32fast::Hasher::new() };
+        let writer = postcard::to_io(value, writer).map_err(io::Error::other)?;
+        let crc = writer.crc.finalize();
+        io::Write::write_all(out, &crc.to_le_bytes())
+    })
+}
+
 /// The value [`encode_checked`] wrote, `None` when the checksum or the decoding fails.
 fn decode_checked<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Option<T> {
     let (payload, crc) = bytes.split_at_checked(bytes.len().checked_sub(4)?)?;
     let crc = u32::from_le_bytes(crc.try_into().ok()?);
     (crc32fast::hash(payload) == crc).then(|| postcard::from_bytes(payload).ok()).flatten()
-}
-
-fn name_hash(name: &str) -> u64 {
-    use std::hash::{Hash, Hasher};
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    name.hash(&mut h);
-    h.finish()
 }
 
 fn read_names(dir: &Path) -> io::Result<Vec<String>> {
@@ -677,5 +650,8 @@ fn forget_unused(dir: &Path) {
 }
 
 mod derived;
+mod folder;
+
+use folder::{FileFacts, FolderRecord};
 #[cfg(test)]
 mod tests;

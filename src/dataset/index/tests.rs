@@ -88,13 +88,7 @@ fn damaged_foreign_or_hostile_files_give_an_empty_index() {
     drop(s);
     let root_text = root.path().canonicalize().unwrap().to_string_lossy().into_owned();
     let mut data = IndexData::empty(&root_text);
-    data.folders.insert(
-        "labels".into(),
-        FolderRecord {
-            files: vec![FileRecord { name: "../../etc".into(), ..Default::default() }],
-            ..Default::default()
-        },
-    );
+    data.folders.insert("labels".into(), FolderRecord::from_listing(0, 0, &["../../etc".to_owned()], None).unwrap());
     fs::write(&file, encode_checked(&data).unwrap()).unwrap();
     assert!(Session::open(cache.path(), root.path()).read().data.folders.is_empty(), "a name leaving its folder");
     data.folders.clear();
@@ -265,4 +259,42 @@ fn damaged_files_never_give_wrong_values() {
         fs::write(&index_file, &good.0).unwrap();
         fs::write(&derived_file, &good.1).unwrap();
     }
+}
+
+#[test]
+fn a_lookup_decodes_only_its_own_folders_facts_and_others_are_saved_as_read() {
+    let cache = tempfile::tempdir().unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let dirs: Vec<PathBuf> = ["rgb", "labels"].iter().map(|d| root.path().join(d)).collect();
+    for dir in &dirs {
+        fs::create_dir(dir).unwrap();
+        for n in 0..3 {
+            fs::write(dir.join(format!("{n}.png")), "x".repeat(n + 1)).unwrap();
+            age(&dir.join(format!("{n}.png")), 60);
+        }
+        age(dir, 60);
+    }
+    {
+        let s = Session::open(cache.path(), root.path());
+        for dir in &dirs {
+            s.list(dir).unwrap();
+            s.png_header(&dir.join("2.png"), false, header).unwrap();
+        }
+    }
+    let s = Session::open(cache.path(), root.path());
+    let decoded = |s: &Session| -> Vec<bool> {
+        ["rgb", "labels"].iter().map(|d| s.read().data.folders[*d].facts().is_some()).collect()
+    };
+    assert_eq!(decoded(&s), [false, false], "opening decodes names only");
+    assert_eq!(s.list(&dirs[0]).unwrap().unwrap(), ["0.png", "1.png", "2.png"]);
+    assert_eq!(decoded(&s), [false, false], "listing decodes names only");
+    assert_eq!(s.png_header(&dirs[1].join("2.png"), false, |_| Err::<(PngFacts, _), _>("read")).unwrap().width, 3);
+    assert_eq!(decoded(&s), [false, true]);
+    // A new fact in labels/ saves rgb/'s facts as they were read, and they still answer.
+    s.png_header(&dirs[1].join("0.png"), false, header).unwrap();
+    drop(s);
+    let s = Session::open(cache.path(), root.path());
+    s.list(&dirs[0]).unwrap();
+    assert_eq!(s.png_header(&dirs[0].join("2.png"), false, |_| Err::<(PngFacts, _), _>("read")).unwrap().width, 3);
+    assert_eq!(s.png_header(&dirs[1].join("0.png"), false, |_| Err::<(PngFacts, _), _>("read")).unwrap().width, 1);
 }
