@@ -10,6 +10,7 @@ mod calibrate;
 mod interchange;
 mod learn;
 mod rank;
+mod reports;
 mod segment;
 mod thermal;
 mod train;
@@ -19,8 +20,7 @@ pub use segment::SegmentArgs;
 
 use crate::dataset::synth::{self, SynthOptions};
 use crate::dataset::{Dataset, DatasetInfo};
-use crate::workflow::ops;
-use crate::workflow::{self, Action, FrameState, Role};
+use crate::workflow::{Action, Role};
 
 /// Build and audit RGB-thermal segmentation datasets (PST900, MFNet).
 #[derive(Debug, Parser)]
@@ -372,10 +372,10 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             );
             Ok(Outcome::Done)
         }
-        Some(Command::Status { path, json }) => run_status(&path, json).map(|_| Outcome::Done),
+        Some(Command::Status { path, json }) => reports::run_status(&path, json).map(|_| Outcome::Done),
         Some(Command::Workflow { path, frame, action, role, note, issue, take_over, user }) => {
             let user = user.or(cli.user);
-            run_workflow(&path, &frame, action, user, role, &note, &issue, take_over).map(|_| Outcome::Done)
+            reports::run_workflow(&path, &frame, action, user, role, &note, &issue, take_over).map(|_| Outcome::Done)
         }
         Some(Command::Export(args)) => interchange::run_export(&args).map(|_| Outcome::Done),
         Some(Command::Import(args)) => {
@@ -432,8 +432,8 @@ pub fn run(cli: Cli) -> Result<Outcome> {
                 },
                 skip_bad,
             };
-            let sources = EvalSources { dataset: dataset.as_ref(), pred, gt, pred_set };
-            run_eval(sources, &options, &names, per_frame, json).map(|_| Outcome::Done)
+            let sources = reports::EvalSources { dataset: dataset.as_ref(), pred, gt, pred_set };
+            reports::run_eval(sources, &options, &names, per_frame, json).map(|_| Outcome::Done)
         }
         Some(Command::Register(args)) => run_register(&args).map(|_| Outcome::Done),
         Some(Command::RegisterDataset(args)) => align::run_register_dataset(&args).map(|_| Outcome::Done),
@@ -453,7 +453,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             run_fill_holes(&input, &output, method, radius, legacy_edges).map(|_| Outcome::Done)
         }
         Some(Command::Stats { path, json, format, min_area }) => {
-            run_stats(&path, json, format.as_deref(), min_area).map(|_| Outcome::Done)
+            reports::run_stats(&path, json, format.as_deref(), min_area).map(|_| Outcome::Done)
         }
         Some(Command::Info { path, json, decode }) => {
             // One index session for the listing and the headers; --decode reads every file anyway.
@@ -467,7 +467,7 @@ pub fn run(cli: Cli) -> Result<Outcome> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&info)?);
             } else {
-                print!("{}", info_text(&info));
+                print!("{}", reports::info_text(&info));
             }
             Ok(Outcome::Done)
         }
@@ -485,67 +485,6 @@ fn open_with_index(path: &Path) -> Result<(Dataset, Option<crate::dataset::index
     let dataset = Dataset::open_indexed(path, index.as_ref())
         .with_context(|| format!("cannot open dataset {}", path.display()))?;
     Ok((dataset, index))
-}
-
-fn run_status(path: &Path, json: bool) -> Result<()> {
-    let (dataset, index) = open_with_index(path)?;
-    let dash = ops::dashboard_indexed(&dataset, index.as_ref());
-    if json {
-        let mut value = serde_json::to_value(&dash)?;
-        value["frames"] = dataset.frames().len().into();
-        println!("{}", serde_json::to_string_pretty(&value)?);
-        return Ok(());
-    }
-    println!("dataset   {} ({} frames)", dataset.root().display(), dataset.frames().len());
-    for state in FrameState::ALL {
-        let n = dash.states.get(state.name()).copied().unwrap_or(0);
-        println!("  {:<14} {n:>6}", state.name());
-    }
-    println!("open issues {}", dash.open_issues);
-    if dash.changed_after_verification > 0 {
-        println!("changed after verification {}", dash.changed_after_verification);
-    }
-    println!("rejection rate {:.1} %", dash.rejection_rate * 100.0);
-    for (user, n) in &dash.per_annotator {
-        println!("  annotator {user}: {n} frames submitted");
-    }
-    for (user, c) in &dash.per_verifier {
-        println!("  verifier {user}: {} verified, {} rejected", c.verified, c.rejected);
-    }
-    for d in &dash.damaged {
-        println!("  damaged: {d}");
-    }
-    Ok(())
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run_workflow(
-    path: &Path,
-    frame: &str,
-    action: Action,
-    user: Option<String>,
-    role: Option<Role>,
-    note: &str,
-    issues: &[String],
-    take_over_expired: bool,
-) -> Result<()> {
-    let user = user.filter(|u| !u.trim().is_empty()).context("workflow needs --user NAME")?;
-    let dataset = open(path)?;
-    let index = ops::find_frame(&dataset, frame)
-        .with_context(|| format!("dataset {} has no frame named {frame}", path.display()))?;
-    let issues = issues
-        .iter()
-        .map(|spec| workflow::parse_issue_spec(spec).map_err(anyhow::Error::msg))
-        .collect::<Result<Vec<_>>>()?;
-    let max = dataset.classes().max_id();
-    if let Some(class) = issues.iter().find_map(|i| i.2.filter(|&c| c > max)) {
-        bail!("issue names class {class}, but the class set only has ids 0..={max}");
-    }
-    let role = role.unwrap_or(action.role());
-    let state =
-        ops::act(&dataset, index, ops::ActionRequest { action, user: &user, role, note, issues, take_over_expired })?;
-    println!("{}: {action} by {user} ({role}) -> {state}", dataset.frames()[index].name);
-    Ok(())
 }
 
 /// How `fill-holes` fills.
@@ -678,189 +617,5 @@ fn run_register(args: &RegisterArgs) -> Result<()> {
     Ok(())
 }
 
-/// Where `eval` finds its predictions and labels.
-struct EvalSources<'a> {
-    dataset: Option<&'a Dataset>,
-    pred: Option<PathBuf>,
-    gt: Option<PathBuf>,
-    pred_set: Option<String>,
-}
-
-fn run_eval(
-    sources: EvalSources<'_>,
-    options: &crate::eval::evaluate::EvalOptions,
-    names: &crate::base::classes::ClassSet,
-    per_frame: bool,
-    json: bool,
-) -> Result<()> {
-    let pairs = match (sources.dataset, sources.pred, sources.gt, sources.pred_set) {
-        (None, Some(pred), Some(gt), None) => crate::eval::evaluate::pair(&pred, &gt, options.pair_by)?,
-        (Some(d), None, None, Some(name)) => {
-            let mut pairs = Vec::new();
-            for f in d.frames().iter().filter(|f| f.labelled) {
-                let (p, _) = f.prediction_paths(&name);
-                if p.exists() {
-                    pairs.push((p, f.label_path()));
-                }
-            }
-            if pairs.is_empty() {
-                bail!(
-                    "no predictions named {name} in {} (expected <split>/predictions/{name}/<frame>.png)",
-                    d.root().display()
-                );
-            }
-            pairs
-        }
-        _ => bail!("give either --pred DIR --gt DIR, or a dataset PATH with --pred-set NAME"),
-    };
-    let mut report = crate::eval::evaluate::evaluate(&pairs, options)?;
-    if !per_frame {
-        report.per_frame.clear();
-    }
-    // Nothing evaluated is a failure a script must see, not a table of NaN.
-    let nothing = || {
-        anyhow::anyhow!(
-            "nothing was evaluated: 0 frames ({} skipped{})",
-            report.skipped.len(),
-            if report.skipped.is_empty() { "; no prediction had a label to pair with" } else { "" }
-        )
-    };
-    if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-        if report.frames == 0 {
-            return Err(nothing());
-        }
-        return Ok(());
-    }
-    if report.frames == 0 {
-        for s in &report.skipped {
-            eprintln!("  skipped {s}");
-        }
-        return Err(nothing());
-    }
-    let fmt = |v: Option<f64>| v.map_or_else(|| "   NaN".to_owned(), |v| format!("{v:.4}"));
-    println!(
-        "convention {} | {} | {} frames | paired by {:?}",
-        report.convention.name(),
-        report.resolution,
-        report.frames,
-        report.pair_by
-    );
-    // Class names, cut to the column width (ids beyond the set's names show as numbers).
-    let header: Vec<String> = (0..report.per_class_iou.len())
-        .map(|c| {
-            let name = u8::try_from(c).map_or_else(|_| c.to_string(), |id| names.name_of(id));
-            format!("{:>6}", name.chars().take(6).collect::<String>())
-        })
-        .collect();
-    println!("class   {}    mIoU", header.join(" "));
-    let ious: Vec<String> = report.per_class_iou.iter().map(|v| fmt(*v)).collect();
-    println!("IoU     {}  {}", ious.join(" "), fmt(report.miou));
-    if report.miou != report.miou_ignoring_nan {
-        println!("mIoU over classes present: {}", fmt(report.miou_ignoring_nan));
-    }
-    let row = |values: &[Option<f64>]| values.iter().map(|v| fmt(*v)).collect::<Vec<_>>().join(" ");
-    println!("prec    {}", row(&report.precision));
-    println!("recall  {}", row(&report.recall));
-    println!("pixel accuracy {:.4}", report.pixel_accuracy);
-    if report.convention.first_counted_class() > 0 {
-        println!(
-            "({}: as in its IoU, pixels labelled or predicted 0 are left out of every denominator; class 0 has no precision or recall)",
-            report.convention.name()
-        );
-    }
-    for f in &report.per_frame {
-        println!("{}  {:.4}", f.prediction, f.miou);
-    }
-    if !report.skipped.is_empty() {
-        println!("skipped {}:", report.skipped.len());
-        for s in &report.skipped {
-            println!("  {s}");
-        }
-    }
-    Ok(())
-}
-
-fn run_stats(path: &Path, json: bool, format: Option<&str>, min_area: u32) -> Result<()> {
-    let (d, index) = open_with_index(path)?;
-    let stats = crate::eval::stats::dataset_stats_indexed(&d, min_area, index.as_ref());
-    match format {
-        Some("ini") => {
-            print!("{}", crate::eval::stats::weights_ini(&stats, d.classes().name == "pst900"));
-            return Ok(());
-        }
-        Some(other) => bail!("unknown --format {other:?} (ini)"),
-        None => {}
-    }
-    if json {
-        println!("{}", serde_json::to_string_pretty(&stats)?);
-        return Ok(());
-    }
-    for (split, g) in &stats.groups {
-        println!(
-            "{split}: {} labelled frames, {} without objects, {:.2} objects per frame",
-            g.frames, g.frames_without_objects, g.objects_per_frame
-        );
-        println!(
-            "  {:<20} {:>9} {:>10} {:>8}  objects (min / median / max px)",
-            "class", "pixels %", "frames %", "weight"
-        );
-        for (i, name) in stats.classes.iter().enumerate() {
-            let sizes = g
-                .object_sizes
-                .get(i)
-                .and_then(Option::as_ref)
-                .map_or(String::new(), |s| format!("{} ({} / {} / {})", s.count, s.min, s.median, s.max));
-            println!(
-                "  {:<20} {:>9.3} {:>10.1} {:>8.3}  {sizes}",
-                name, g.pixel_share[i], g.instance_share[i], g.class_weights[i]
-            );
-        }
-    }
-    for p in &stats.problems {
-        println!("problem: {p}");
-    }
-    Ok(())
-}
-
-fn info_text(info: &DatasetInfo) -> String {
-    use std::fmt::Write;
-    let mut s = String::new();
-    let _ = writeln!(s, "dataset   {}", info.root);
-    let _ = writeln!(s, "format    {}", info.format.name());
-    let _ = writeln!(s, "frames    {} ({} labelled)", info.frames, info.labelled);
-    let splits: Vec<String> = info.splits.iter().map(|(k, v)| format!("{k} {v}")).collect();
-    let _ = writeln!(s, "splits    {}", splits.join(", "));
-    let mods: Vec<String> = info.modalities.iter().map(|(k, v)| format!("{k} {v}")).collect();
-    let _ = writeln!(s, "modalities {}", mods.join(", "));
-    let sizes: Vec<String> = info.sizes.iter().map(|(k, v)| format!("{k} ({v} frames)")).collect();
-    let _ = writeln!(s, "sizes     {}", sizes.join(", "));
-    let classes: Vec<String> = info.classes.classes.iter().map(|c| format!("{}={}", c.id, c.name)).collect();
-    let _ = writeln!(s, "classes   {} [{}]", info.classes.name, classes.join(", "));
-    if info.read_only {
-        let _ = writeln!(s, "read-only: labels cannot be saved here");
-    }
-    let _ = writeln!(s, "warnings  {}", info.warnings.len());
-    for w in &info.warnings {
-        let _ = writeln!(s, "  - {w}");
-    }
-    let _ = writeln!(s, "problems  {}", info.problems.len());
-    for p in &info.problems {
-        let _ = writeln!(s, "  - {p}");
-    }
-    s
-}
-
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn an_error_report_names_each_cause_once() {
-        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
-        let e = anyhow::Error::new(io).context("cannot read a.png: no such file").context("cannot open dataset d");
-        assert_eq!(error_report(&e), "error: cannot open dataset d\n  caused by: cannot read a.png: no such file");
-        let e = anyhow::anyhow!("disk full").context("cannot save b.png");
-        assert_eq!(error_report(&e), "error: cannot save b.png\n  caused by: disk full");
-    }
-}
+mod tests;
